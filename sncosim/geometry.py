@@ -1,0 +1,113 @@
+"""Geometry helpers: angles, oriented boxes, separating-axis overlap, polylines/Frenet frames.
+
+All functions are pure and vectorised over leading dimensions where stated. Units: m, rad.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def wrap_angle(theta: np.ndarray | float) -> np.ndarray | float:
+    """Wrap angles to (-pi, pi]."""
+    return np.arctan2(np.sin(theta), np.cos(theta))
+
+
+def box_corners(x, y, theta, length, width) -> np.ndarray:
+    """Corners of oriented boxes centred at (x, y), shape (..., 4, 2), counter-clockwise.
+
+    Inputs broadcast against each other.
+    """
+    x, y, theta, length, width = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, theta, length, width)))
+    c, s = np.cos(theta), np.sin(theta)
+    hl, hw = length / 2.0, width / 2.0
+    local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float)  # (4, 2) in (l, w) units
+    lx = local[:, 0] * hl[..., None]
+    ly = local[:, 1] * hw[..., None]
+    cx = x[..., None] + lx * c[..., None] - ly * s[..., None]
+    cy = y[..., None] + lx * s[..., None] + ly * c[..., None]
+    return np.stack([cx, cy], axis=-1)
+
+
+def rear_axle_to_center(x, y, theta, center_offset: float):
+    """Shift rear-axle poses forward by ``center_offset`` (m) to the box centre."""
+    return x + center_offset * np.cos(theta), y + center_offset * np.sin(theta)
+
+
+def boxes_overlap(a: np.ndarray, b: np.ndarray, margin: float = 0.0) -> np.ndarray:
+    """Separating-axis test for oriented boxes given as corners (..., 4, 2); broadcasts.
+
+    ``margin`` (m) inflates the test: boxes closer than ``margin`` along every axis count as
+    overlapping (a conservative, axis-wise inflation). Returns a boolean array (...).
+    """
+    a, b = np.broadcast_arrays(a, b)
+    overlap = np.ones(a.shape[:-2], dtype=bool)
+    for poly in (a, b):
+        for i in range(2):  # two edge normals per rectangle suffice
+            edge = poly[..., i + 1, :] - poly[..., i, :]
+            axis = np.stack([-edge[..., 1], edge[..., 0]], axis=-1)
+            axis = axis / np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-12)
+            pa = np.einsum("...kd,...d->...k", a, axis)
+            pb = np.einsum("...kd,...d->...k", b, axis)
+            sep = (pa.min(-1) > pb.max(-1) + margin) | (pb.min(-1) > pa.max(-1) + margin)
+            overlap &= ~sep
+    return overlap
+
+
+def polyline_arclength(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length (N,) of a (N, 2) polyline, starting at 0."""
+    if len(points) == 0:
+        return np.zeros(0)
+    seg = np.hypot(*np.diff(points, axis=0).T)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def project_to_polyline(points: np.ndarray, line: np.ndarray, arclength: np.ndarray | None = None):
+    """Project points (M, 2) onto a polyline (N, 2).
+
+    Returns (s, d, seg_index): arc length of the foot point (M,), signed lateral offset
+    (M,, positive to the left of the direction of travel) and the segment index (M,).
+    """
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    line = np.asarray(line, dtype=float)
+    if arclength is None:
+        arclength = polyline_arclength(line)
+    if len(line) < 2:
+        diff = points - line[0]
+        return np.zeros(len(points)), np.hypot(diff[:, 0], diff[:, 1]), np.zeros(len(points), dtype=int)
+    p0 = line[:-1]
+    seg = line[1:] - p0  # (N-1, 2)
+    seg_len2 = np.maximum((seg**2).sum(-1), 1e-12)
+    rel = points[:, None, :] - p0[None]  # (M, N-1, 2)
+    u = np.clip((rel * seg[None]).sum(-1) / seg_len2[None], 0.0, 1.0)
+    foot = p0[None] + u[..., None] * seg[None]
+    dist2 = ((points[:, None, :] - foot) ** 2).sum(-1)
+    k = np.argmin(dist2, axis=1)
+    idx = np.arange(len(points))
+    s = arclength[k] + u[idx, k] * np.sqrt(seg_len2[k])
+    cross = seg[k, 0] * rel[idx, k, 1] - seg[k, 1] * rel[idx, k, 0]
+    d = np.sign(cross) * np.sqrt(dist2[idx, k])
+    return s, d, k
+
+
+def interpolate_polyline(line: np.ndarray, arclength: np.ndarray, s: np.ndarray):
+    """Points (M, 2) and headings (M,) at arc lengths ``s`` along a polyline (clamped to its ends,
+    extrapolated straight beyond them)."""
+    s = np.asarray(s, dtype=float)
+    seg = np.diff(line, axis=0)
+    headings = np.arctan2(seg[:, 1], seg[:, 0])
+    k = np.clip(np.searchsorted(arclength, s, side="right") - 1, 0, len(seg) - 1)
+    ds = s - arclength[k]
+    hx, hy = np.cos(headings[k]), np.sin(headings[k])
+    pts = line[k] + np.stack([hx * ds, hy * ds], axis=-1)
+    return pts, headings[k]
+
+
+def resample_polyline(line: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points equally spaced in arc length along a (N, 2) polyline."""
+    line = np.asarray(line, dtype=float)
+    if len(line) == 1:
+        return np.repeat(line, n, axis=0)
+    s = polyline_arclength(line)
+    t = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(t, s, line[:, 0]), np.interp(t, s, line[:, 1])], axis=-1)

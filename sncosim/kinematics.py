@@ -1,0 +1,107 @@
+"""The jerk/curvature unicycle model of the paper (eqs. 2-4), in numpy.
+
+    x' = v cos(theta), y' = v sin(theta), theta' = kappa v, v' = a, a' = j
+
+integrated with explicit Euler at ``dt`` (s_{t+1} = s_t + s'_t dt), controls clipped by the
+vehicle limits gamma (jerk, acceleration, curvature and so steering angle, speed >= 0).
+The ML decoder (sncosim.ml) mirrors this function in torch; a test keeps them equal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sncosim.types import EgoState, Trajectory, VehicleParams
+
+
+@dataclass(frozen=True)
+class KinematicLimits:
+    """The clip set gamma of the kinematic layer (eq. 2)."""
+
+    max_jerk: float  # m/s^3, magnitude
+    max_accel: float  # m/s^2
+    max_decel: float  # m/s^2, positive
+    max_curvature: float  # 1/m, magnitude (tan(max steer) / wheelbase)
+    max_speed: float  # m/s
+
+    @staticmethod
+    def from_vehicle(vehicle: VehicleParams) -> KinematicLimits:
+        return KinematicLimits(
+            max_jerk=vehicle.max_jerk,
+            max_accel=vehicle.max_accel,
+            max_decel=vehicle.max_decel,
+            max_curvature=vehicle.max_curvature,
+            max_speed=vehicle.max_speed,
+        )
+
+
+def rollout(
+    start: EgoState,
+    jerk: np.ndarray,
+    kappa: np.ndarray,
+    dt: float,
+    limits: KinematicLimits,
+) -> Trajectory:
+    """Roll the unicycle forward from ``start`` for len(jerk) steps of ``dt`` seconds.
+
+    ``jerk`` (T,) m/s^3 and ``kappa`` (T,) 1/m are the controls applied during each step.
+    Returns T + 1 states (row 0 = start). The stored jerk/kappa columns are the *effective*
+    (clipped) controls, so the trajectory is self-consistent.
+    """
+    jerk = np.asarray(jerk, dtype=float)
+    kappa = np.asarray(kappa, dtype=float)
+    n = len(jerk)
+    out = np.zeros((n + 1, 7))
+    x, y, th, v, a = start.x, start.y, start.theta, start.v, start.a
+    out[0] = [x, y, th, v, a, np.clip(start.kappa, -limits.max_curvature, limits.max_curvature), start.jerk]
+    for t in range(n):
+        k = float(np.clip(kappa[t], -limits.max_curvature, limits.max_curvature))
+        j = float(np.clip(jerk[t], -limits.max_jerk, limits.max_jerk))
+        x_n = x + v * np.cos(th) * dt
+        y_n = y + v * np.sin(th) * dt
+        th_n = th + k * v * dt
+        v_n = v + a * dt
+        a_n = float(np.clip(a + j * dt, -limits.max_decel, limits.max_accel))
+        if v_n <= 0.0:  # no reversing: come to rest and hold
+            v_n, a_n = 0.0, max(a_n, 0.0)
+        elif v_n >= limits.max_speed:
+            v_n, a_n = limits.max_speed, min(a_n, 0.0)
+        j_eff = (a_n - a) / dt
+        out[t, 5], out[t, 6] = k, j_eff
+        x, y, th, v, a = x_n, y_n, th_n, v_n, a_n
+        out[t + 1, :5] = [x, y, th, v, a]
+    out[n, 5:] = out[n - 1, 5:] if n else out[0, 5:]
+    return Trajectory(t0=start.time, dt=dt, states=out)
+
+
+def derive_controls(xy: np.ndarray, dt: float) -> np.ndarray:
+    """Finite-difference a (N, 2) path sampled every ``dt`` s into (N, 7) trajectory states.
+
+    Heading from the path direction (held when nearly at rest), v, a, jerk and curvature from
+    first/second/third differences. Used to turn logged positions into full states.
+    """
+    xy = np.asarray(xy, dtype=float)
+    n = len(xy)
+    out = np.zeros((n, 7))
+    out[:, :2] = xy
+    if n < 2:
+        return out
+    d = np.diff(xy, axis=0)
+    step = np.hypot(d[:, 0], d[:, 1])
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    for i in range(1, len(heading)):  # hold heading while at rest
+        if step[i] < 1e-3:
+            heading[i] = heading[i - 1]
+    out[:-1, 2] = heading
+    out[-1, 2] = heading[-1]
+    v = np.concatenate([step / dt, step[-1:] / dt])
+    out[:, 3] = v
+    out[:, 4] = np.gradient(v, dt)
+    out[:, 6] = np.gradient(out[:, 4], dt)
+    dth = np.diff(np.unwrap(out[:, 2]))
+    kappa = np.where(step > 1e-3, dth / np.maximum(step, 1e-9), 0.0)
+    out[:-1, 5] = kappa
+    out[-1, 5] = kappa[-1]
+    return out
