@@ -1,0 +1,316 @@
+"""Ego-centric VectorNet polylines from an :class:`~sncosim.types.Observation`.
+
+One pure function, :func:`extract_features`, is used for training (on observations rebuilt from
+recorded frames) and in the closed loop (on the live observation), so both see identical inputs.
+
+Frame: the ego's rear axle at the origin, its heading along +x (metres, radians).
+
+Layout of one sample (P = total polylines, N = ``points_per_polyline``), all float32 / bool:
+
+- ``points`` (P, N, 6): per point ``x, y, cos(heading), sin(heading), speed (m/s), t (s, <= 0)``.
+  History polylines (ego, agents) are oldest first and end at the current state (t = 0); map
+  polylines run along the direction of travel (crosswalks: around the outline) with speed = t = 0.
+- ``point_mask`` (P, N): True where a point is real.
+- ``attrs`` (P, 23): per polyline, see ``ATTR_*`` below: box length / width (lane width for lanes),
+  speed limit, element type one-hot (6), agent kind one-hot (6), on-route flag, internal-lane flag,
+  signal class one-hot (6).
+- ``poly_mask`` (P,): True where a polyline is real. Slot 0 (the ego) is always real.
+- ``ego`` (3,): the ego's current ``v`` (m/s), ``a`` (m/s^2) and the current lane's speed limit.
+
+Polyline slots are fixed: ``[ego | agents | lanes | crosswalks | stop lines | route]`` with the
+caps of :class:`FeatureConfig`; each group is filled nearest first and padded with masks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from sncosim.geometry import polyline_arclength, project_to_polyline
+from sncosim.types import AgentKind, Observation
+
+POINT_DIM = 6
+# polyline element types
+ELEMENT_TYPES = ("ego", "agent", "lane", "crosswalk", "stop_line", "route")
+AGENT_KINDS = tuple(k.value for k in AgentKind)  # car bus truck cyclist motorcycle pedestrian
+# SUMO link letters grouped into classes a planner cares about (see docs/ml.md)
+SIGNAL_CLASSES = ("none", "go_priority", "go_yield", "amber", "red", "stop")
+SIGNAL_OF_LINK = {
+    "G": "go_priority",
+    "M": "go_priority",
+    "g": "go_yield",
+    "m": "go_yield",
+    "w": "go_yield",
+    "o": "go_yield",
+    "O": "go_yield",
+    "y": "amber",
+    "Y": "amber",
+    "u": "red",
+    "r": "red",
+    "s": "stop",
+    "=": "stop",
+}
+ATTR_LENGTH, ATTR_WIDTH, ATTR_SPEED_LIMIT = 0, 1, 2
+ATTR_TYPE = 3
+ATTR_KIND = ATTR_TYPE + len(ELEMENT_TYPES)
+ATTR_ON_ROUTE = ATTR_KIND + len(AGENT_KINDS)
+ATTR_INTERNAL = ATTR_ON_ROUTE + 1
+ATTR_SIGNAL = ATTR_INTERNAL + 1
+ATTR_DIM = ATTR_SIGNAL + len(SIGNAL_CLASSES)  # 23
+EGO_DIM = 3
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """Caps and windows of the feature extractor. Stored in every checkpoint."""
+
+    history_steps: int = 10  # points of ego / agent history (current state included)
+    history_dt: float = 0.1  # s between history samples of the observation
+    points_per_polyline: int = 10  # N; >= history_steps
+    max_agents: int = 20
+    agent_radius: float = 60.0  # m
+    max_lanes: int = 24
+    lane_radius: float = 60.0  # m, lanes whose centre line comes this close
+    lane_behind: float = 15.0  # m of each lane kept behind the ego's projection
+    lane_ahead: float = 55.0  # m kept ahead of it
+    max_crosswalks: int = 4
+    max_stop_lines: int = 4
+    route_behind: float = 10.0  # m
+    route_ahead: float = 80.0  # m
+
+    def __post_init__(self) -> None:
+        if self.points_per_polyline < self.history_steps:
+            raise ValueError("FeatureConfig: points_per_polyline must be >= history_steps")
+
+    @property
+    def num_polylines(self) -> int:
+        return 1 + self.max_agents + self.max_lanes + self.max_crosswalks + self.max_stop_lines + 1
+
+    def slots(self) -> dict[str, slice]:
+        """Slot range of each polyline group."""
+        out, i = {}, 0
+        for name, n in (
+            ("ego", 1),
+            ("agents", self.max_agents),
+            ("lanes", self.max_lanes),
+            ("crosswalks", self.max_crosswalks),
+            ("stop_lines", self.max_stop_lines),
+            ("route", 1),
+        ):
+            out[name] = slice(i, i + n)
+            i += n
+        return out
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Features:
+    """One sample (or a batch, with a leading batch dimension). See the module docstring."""
+
+    points: np.ndarray
+    point_mask: np.ndarray
+    attrs: np.ndarray
+    poly_mask: np.ndarray
+    ego: np.ndarray
+
+    @staticmethod
+    def stack(items: list[Features]) -> Features:
+        return Features(*(np.stack([getattr(f, n) for f in items]) for n in FEATURE_FIELDS))
+
+
+FEATURE_FIELDS = ("points", "point_mask", "attrs", "poly_mask", "ego")
+
+
+def signal_class(link_state: str) -> int:
+    """Index into SIGNAL_CLASSES of one SUMO link letter ('' -> none)."""
+    return SIGNAL_CLASSES.index(SIGNAL_OF_LINK.get(link_state, "none")) if link_state else 0
+
+
+class _Frame:
+    """World -> ego frame (rear axle at origin, heading +x)."""
+
+    def __init__(self, x: float, y: float, theta: float) -> None:
+        self.x, self.y, self.theta = x, y, theta
+        self.c, self.s = np.cos(theta), np.sin(theta)
+
+    def xy(self, pts: np.ndarray) -> np.ndarray:
+        dx = pts[..., 0] - self.x
+        dy = pts[..., 1] - self.y
+        return np.stack([self.c * dx + self.s * dy, -self.s * dx + self.c * dy], axis=-1)
+
+    def heading(self, theta: np.ndarray) -> np.ndarray:
+        return np.asarray(theta) - self.theta
+
+
+def _polyline_heading(p: np.ndarray) -> np.ndarray:
+    """Direction (N,) at each vertex of a (N, 2) polyline (last segment's for the end)."""
+    if len(p) < 2:
+        return np.zeros(len(p))
+    d = np.diff(p, axis=0)
+    h = np.arctan2(d[:, 1], d[:, 0])
+    return np.concatenate([h, h[-1:]])
+
+
+def _window(line: np.ndarray, s_from: float, s_to: float, n: int, arc: np.ndarray | None = None) -> np.ndarray:
+    """``n`` points equally spaced in arc length over [s_from, s_to] of a polyline (clamped)."""
+    if arc is None:
+        arc = polyline_arclength(line)
+    s_from = max(s_from, 0.0)
+    s_to = min(s_to, float(arc[-1]))
+    if s_to <= s_from:
+        s_to = s_from
+    s = np.linspace(s_from, s_to, n)
+    return np.stack([np.interp(s, arc, line[:, 0]), np.interp(s, arc, line[:, 1])], axis=-1)
+
+
+def _fill_history(dst: np.ndarray, mask: np.ndarray, xy, theta, v, t) -> None:
+    h = len(xy)
+    dst[:h, 0:2] = xy
+    dst[:h, 2] = np.cos(theta)
+    dst[:h, 3] = np.sin(theta)
+    dst[:h, 4] = v
+    dst[:h, 5] = t
+    mask[:h] = True
+
+
+def _fill_path(dst: np.ndarray, mask: np.ndarray, xy: np.ndarray) -> None:
+    h = _polyline_heading(xy)
+    n = len(xy)
+    dst[:n, 0:2] = xy
+    dst[:n, 2] = np.cos(h)
+    dst[:n, 3] = np.sin(h)
+    mask[:n] = True
+
+
+def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
+    """The ego-centric polylines of one observation (float32 / bool numpy; see module doc)."""
+    P, N = cfg.num_polylines, cfg.points_per_polyline
+    H = cfg.history_steps
+    pts = np.zeros((P, N, POINT_DIM), dtype=np.float64)
+    pmask = np.zeros((P, N), dtype=bool)
+    attrs = np.zeros((P, ATTR_DIM), dtype=np.float32)
+    polymask = np.zeros(P, dtype=bool)
+    slots = cfg.slots()
+    e = obs.ego
+    fr = _Frame(e.x, e.y, e.theta)
+
+    # ego history (rear axle)
+    hist = np.asarray(obs.ego_history, dtype=float)[-H:]
+    if len(hist) == 0:
+        hist = np.array([[obs.time, e.x, e.y, e.theta, e.v]])
+    _fill_history(pts[0], pmask[0], fr.xy(hist[:, 1:3]), fr.heading(hist[:, 3]), hist[:, 4], hist[:, 0] - obs.time)
+    polymask[0] = True
+    attrs[0, ATTR_LENGTH] = obs.vehicle.length
+    attrs[0, ATTR_WIDTH] = obs.vehicle.width
+    attrs[0, ATTR_SPEED_LIMIT] = obs.speed_limit
+    attrs[0, ATTR_TYPE + 0] = 1.0
+    attrs[0, ATTR_ON_ROUTE] = 1.0
+
+    # agents, nearest first
+    if obs.agents and cfg.max_agents:
+        axy = np.array([[a.x, a.y] for a in obs.agents])
+        dist = np.hypot(axy[:, 0] - e.x, axy[:, 1] - e.y)
+        order = [i for i in np.argsort(dist, kind="stable") if dist[i] <= cfg.agent_radius][: cfg.max_agents]
+        t_hist = -cfg.history_dt * np.arange(H - 1, -1, -1)
+        base = slots["agents"].start
+        for j, i in enumerate(order):
+            a = obs.agents[i]
+            ah = np.asarray(a.history, dtype=float)[-H:]
+            if len(ah) == 0:
+                ah = np.array([[a.x, a.y, a.theta, a.v]])
+            k = base + j
+            _fill_history(pts[k], pmask[k], fr.xy(ah[:, 0:2]), fr.heading(ah[:, 2]), ah[:, 3], t_hist[-len(ah) :])
+            polymask[k] = True
+            attrs[k, ATTR_LENGTH] = a.length
+            attrs[k, ATTR_WIDTH] = a.width
+            attrs[k, ATTR_TYPE + 1] = 1.0
+            kind = a.kind.value if isinstance(a.kind, AgentKind) else str(a.kind)
+            attrs[k, ATTR_KIND + (AGENT_KINDS.index(kind) if kind in AGENT_KINDS else 0)] = 1.0
+
+    # signal class per lane from the links ahead (from lane and internal via lane)
+    lane_signal: dict[str, int] = {}
+    for link in obs.links_ahead:
+        c = signal_class(link.state)
+        for lid in (link.from_lane, link.via_lane):
+            if lid and lid not in lane_signal:
+                lane_signal[lid] = c
+
+    # lanes: window around the ego's projection, nearest first
+    if obs.lanes and cfg.max_lanes:
+        cand = []
+        ego_pt = np.array([[e.x, e.y]])
+        for lane in obs.lanes:
+            line = np.asarray(lane.centerline, dtype=float)
+            if len(line) < 2:
+                continue
+            arc = polyline_arclength(line)
+            s0, d0, _ = project_to_polyline(ego_pt, line, arc)
+            dist = abs(float(d0[0]))
+            if dist <= cfg.lane_radius:
+                cand.append((dist, lane, line, arc, float(s0[0])))
+        cand.sort(key=lambda c: c[0])
+        base = slots["lanes"].start
+        for j, (_, lane, line, arc, s0) in enumerate(cand[: cfg.max_lanes]):
+            k = base + j
+            _fill_path(pts[k], pmask[k], fr.xy(_window(line, s0 - cfg.lane_behind, s0 + cfg.lane_ahead, N, arc)))
+            polymask[k] = True
+            attrs[k, ATTR_WIDTH] = lane.width
+            attrs[k, ATTR_SPEED_LIMIT] = lane.speed_limit
+            attrs[k, ATTR_TYPE + 2] = 1.0
+            attrs[k, ATTR_ON_ROUTE] = float(lane.on_route)
+            attrs[k, ATTR_INTERNAL] = float(lane.is_internal)
+            attrs[k, ATTR_SIGNAL + lane_signal.get(lane.id, 0)] = 1.0
+
+    # crosswalks: outline, nearest first
+    if obs.crosswalks and cfg.max_crosswalks:
+        cand = []
+        for cw in obs.crosswalks:
+            poly = np.asarray(cw.polygon, dtype=float)
+            if len(poly) < 2:
+                continue
+            cand.append((float(np.min(np.hypot(poly[:, 0] - e.x, poly[:, 1] - e.y))), poly))
+        cand.sort(key=lambda c: c[0])
+        base = slots["crosswalks"].start
+        for j, (_, poly) in enumerate(cand[: cfg.max_crosswalks]):
+            k = base + j
+            _fill_path(pts[k], pmask[k], fr.xy(_window(poly, 0.0, np.inf, N)))
+            polymask[k] = True
+            attrs[k, ATTR_TYPE + 3] = 1.0
+
+    # stop lines of the links ahead, one per from-lane, nearest first
+    if obs.links_ahead and cfg.max_stop_lines:
+        seen, cand = set(), []
+        for link in sorted(obs.links_ahead, key=lambda lk: lk.distance):
+            sl = np.asarray(link.stop_line, dtype=float)
+            if link.from_lane in seen or sl.shape != (2, 2):
+                continue
+            seen.add(link.from_lane)
+            cand.append((link, sl))
+        base = slots["stop_lines"].start
+        for j, (link, sl) in enumerate(cand[: cfg.max_stop_lines]):
+            k = base + j
+            _fill_path(pts[k], pmask[k], fr.xy(sl))
+            polymask[k] = True
+            attrs[k, ATTR_TYPE + 4] = 1.0
+            attrs[k, ATTR_ON_ROUTE] = 1.0
+            attrs[k, ATTR_SIGNAL + signal_class(link.state)] = 1.0
+
+    # route ahead of the ego
+    route = np.asarray(obs.route.centerline, dtype=float)
+    if len(route) >= 2:
+        k = slots["route"].start
+        arc = np.asarray(obs.route.arclength, dtype=float)
+        if len(arc) != len(route):
+            arc = polyline_arclength(route)
+        s0 = float(obs.route_progress)
+        _fill_path(pts[k], pmask[k], fr.xy(_window(route, s0 - cfg.route_behind, s0 + cfg.route_ahead, N, arc)))
+        polymask[k] = True
+        attrs[k, ATTR_TYPE + 5] = 1.0
+        attrs[k, ATTR_ON_ROUTE] = 1.0
+        attrs[k, ATTR_SPEED_LIMIT] = obs.speed_limit
+
+    ego = np.array([e.v, e.a, obs.speed_limit], dtype=np.float32)
+    return Features(pts.astype(np.float32), pmask, attrs, polymask, ego)

@@ -1,0 +1,165 @@
+"""'idm': an in-house lane-following planner with the Intelligent Driver Model.
+
+Follows the route centre line; longitudinal speed from IDM against the nearest obstacle ahead:
+the leading agent in the ego's corridor, or a virtual stopped car at the stop line of a red /
+yellow (when stoppable) / stop-sign / yield-with-foes link. Plans 4 s at 0.1 s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sncosim.geometry import interpolate_polyline, project_to_polyline
+from sncosim.planners.base import PLAN_DT_S, PLAN_HORIZON_STEPS, PlannerInit, PlannerOutput
+from sncosim.types import AgentKind, Observation, Trajectory
+
+
+@dataclass(frozen=True)
+class IDMParams:
+    """IDM parameters (Treiber et al. 2000; 'comfortable' values)."""
+
+    time_headway_s: float = 1.5
+    min_gap_m: float = 2.5
+    max_accel: float = 1.5  # m/s^2
+    comfort_decel: float = 2.0  # m/s^2
+    exponent: float = 4.0
+    stop_line_margin_m: float = 1.0  # stop this far before the line
+    yellow_stop_decel: float = 3.0  # m/s^2: stop at yellow if it needs no more than this
+    stop_sign_wait_s: float = 1.0  # s at rest before a stop line counts as obeyed
+    corridor_margin_m: float = 0.3  # m added to half widths when looking for a leader
+    lateral_settle_s: float = 2.0  # s to bring a lateral offset back to the centre line
+    obey_signals: bool = True  # False: an 'idm' that ignores red lights (fallback stress test)
+
+
+class IDMPlanner:
+    """Lane-following IDM on the route; stops for red lights, stop lines and leaders."""
+
+    sumo_drives_ego = False
+
+    def __init__(self, params: IDMParams | None = None, name: str = "idm") -> None:
+        self.params = params or IDMParams()
+        self.name = name
+
+    def initialize(self, init: PlannerInit) -> None:
+        self._route = init.route
+        self._vehicle = init.vehicle
+        self._stopped_at: dict[str, float] = {}  # stop line id -> time the ego came to rest there
+
+    # -- obstacles ahead, as (gap from front bumper along the route (m), speed (m/s))
+    def _leader(self, obs: Observation) -> tuple[float, float] | None:
+        route = obs.route
+        veh = obs.vehicle
+        front_s = obs.route_progress + veh.front_from_rear_axle
+        best = None
+        agents = [a for a in obs.agents if a.kind != AgentKind.PEDESTRIAN]
+        if not agents:
+            return None
+        xy = np.array([[a.x, a.y] for a in agents])
+        s, d, _ = project_to_polyline(xy, route.centerline, route.arclength)
+        for a, sa, da in zip(agents, s, d):
+            half = a.width / 2.0 + veh.width / 2.0 + self.params.corridor_margin_m
+            if abs(da) > half:
+                continue
+            rear = sa - a.length / 2.0
+            gap = rear - front_s
+            if gap < -a.length / 2.0 or sa - obs.route_progress > 80.0:
+                continue
+            _, heading = interpolate_polyline(route.centerline, route.arclength, np.array([sa]))
+            v_along = a.v * float(np.cos(a.theta - heading[0]))
+            if best is None or gap < best[0]:
+                best = (max(gap, 0.0), max(v_along, 0.0))
+        return best
+
+    def _stop_target(self, obs: Observation) -> float | None:
+        """Gap (m, front bumper → stop point) to a line the ego must stop at, or None."""
+        if not self.params.obey_signals:
+            return None
+        p = self.params
+        v = obs.ego.v
+        for link in obs.links_ahead:
+            gap = link.distance - p.stop_line_margin_m
+            key = link.from_lane
+            st = link.state
+            if st in "ru":
+                return gap
+            if st in "yY":
+                if v * v / (2.0 * max(gap, 0.1)) <= p.yellow_stop_decel:
+                    return gap
+                continue
+            if st in "sw":
+                t0 = self._stopped_at.get(key)
+                if t0 is None and v < 0.1 and gap < 3.0:
+                    self._stopped_at[key] = obs.time
+                    t0 = obs.time
+                waited = t0 is not None and obs.time - t0 >= p.stop_sign_wait_s
+                if not waited or link.foes:
+                    return gap
+                continue
+            if st in "gm=o" and link.foes:
+                return gap
+        return None
+
+    def plan(self, observation: Observation) -> PlannerOutput:
+        obs = observation
+        p = self.params
+        route = obs.route
+        dt, n = PLAN_DT_S, PLAN_HORIZON_STEPS
+        v0 = max(obs.speed_limit, 1.0)
+        leader = self._leader(obs)
+        stop = self._stop_target(obs)
+        obstacles = []
+        if leader is not None:
+            obstacles.append(leader)
+        if stop is not None:
+            obstacles.append((max(stop, 0.0), 0.0))
+        s = obs.route_progress
+        v = obs.ego.v
+        a_prev = obs.ego.a
+        ss, vs, accs = [s], [v], [a_prev]
+        travelled = 0.0
+        for k in range(n):
+            acc = p.max_accel * (1.0 - (v / v0) ** p.exponent)
+            for gap0, v_lead in obstacles:
+                gap = gap0 + v_lead * k * dt - travelled
+                dv = v - v_lead
+                s_star = p.min_gap_m + max(0.0, v * p.time_headway_s + v * dv / (2.0 * np.sqrt(p.max_accel * p.comfort_decel)))
+                acc -= p.max_accel * (s_star / max(gap, 0.1)) ** 2
+            acc = float(np.clip(acc, -obs.vehicle.max_decel, p.max_accel))
+            v_next = max(v + acc * dt, 0.0)
+            acc = (v_next - v) / dt
+            travelled += (v + v_next) / 2.0 * dt
+            v = v_next
+            ss.append(s + travelled)
+            vs.append(v)
+            accs.append(acc)
+        ss, vs, accs = np.array(ss), np.array(vs), np.array(accs)
+        accs[0] = obs.ego.a
+        pts, heading = interpolate_polyline(route.centerline, route.arclength, ss)
+        # lateral offset of the ego now, brought back to zero smoothly
+        _, d0, _ = project_to_polyline(np.array([[obs.ego.x, obs.ego.y]]), route.centerline, route.arclength)
+        t = np.arange(n + 1) * dt
+        w = np.clip(t / p.lateral_settle_s, 0.0, 1.0)
+        blend = 1.0 - (10 * w**3 - 15 * w**4 + 6 * w**5)
+        nrm = np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
+        pts = pts + nrm * (float(d0[0]) * blend)[:, None]
+        states = np.zeros((n + 1, 7))
+        states[:, :2] = pts
+        states[0, :2] = [obs.ego.x, obs.ego.y]
+        diffs = np.diff(states[:, :2], axis=0)
+        moving = np.hypot(diffs[:, 0], diffs[:, 1]) > 1e-3
+        th = np.where(moving, np.arctan2(diffs[:, 1], diffs[:, 0]), heading[:-1])
+        states[:-1, 2] = th
+        states[-1, 2] = th[-1]
+        states[0, 2] = obs.ego.theta
+        states[:, 2] = np.unwrap(states[:, 2])
+        states[:, 3] = vs
+        states[:, 4] = accs
+        ds = np.maximum(np.hypot(*np.diff(states[:, :2], axis=0).T), 1e-3)
+        kap = np.diff(states[:, 2]) / ds
+        kap = np.where(moving, kap, 0.0)
+        states[:-1, 5] = kap
+        states[-1, 5] = kap[-1]
+        states[:-1, 6] = np.diff(accs) / dt
+        return PlannerOutput(Trajectory(obs.time, dt, states))

@@ -1,0 +1,62 @@
+"""The one registry of planners: name → factory. '<base>+fallback' wraps any non-expert base."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from sncosim.planners.base import Planner
+
+
+class UnknownPlannerError(ValueError):
+    """The user named a planner that does not exist."""
+
+
+def _expert(model: str | None) -> Planner:
+    from sncosim.planners.expert import ExpertPlanner
+
+    return ExpertPlanner()
+
+
+def _idm(model: str | None) -> Planner:
+    from sncosim.planners.idm import IDMPlanner
+
+    return IDMPlanner()
+
+
+def _idm_red_runner(model: str | None) -> Planner:
+    from sncosim.planners.idm import IDMParams, IDMPlanner
+
+    return IDMPlanner(IDMParams(obey_signals=False), name="idm-redlight")
+
+
+def _ml(model: str | None) -> Planner:
+    from sncosim.planners.ml import MLPlanner
+
+    return MLPlanner(model)
+
+
+PLANNERS: dict[str, Callable[[str | None], Planner]] = {
+    "expert": _expert,
+    "idm": _idm,
+    "idm-redlight": _idm_red_runner,
+    "ml": _ml,
+}
+FALLBACK_SUFFIX = "+fallback"
+
+
+def planner_names() -> list[str]:
+    names = list(PLANNERS)
+    return names + [n + FALLBACK_SUFFIX for n in names if n != "expert"]
+
+
+def make_planner(name: str, model: str | None = None) -> Planner:
+    """Build a planner by name (raises UnknownPlannerError with the list of known names)."""
+    base = name[: -len(FALLBACK_SUFFIX)] if name.endswith(FALLBACK_SUFFIX) else name
+    if base not in PLANNERS or (base == "expert" and base != name):
+        raise UnknownPlannerError(f"unknown planner '{name}' (known: {', '.join(planner_names())})")
+    planner = PLANNERS[base](model)
+    if base != name:
+        from sncosim.fallback.layer import FallbackPlanner
+
+        planner = FallbackPlanner(planner)
+    return planner

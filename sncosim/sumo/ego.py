@@ -1,0 +1,84 @@
+"""Inserting the ego into SUMO and moving it with moveToXY (recipe and traps: docs/sumo.md)."""
+
+from __future__ import annotations
+
+import math
+
+from sncosim.types import VehicleParams
+
+EGO_ID = "ego"
+EGO_TYPE = "sncosim_ego"
+EGO_ROUTE = "sncosim_ego_route"
+# SUMO clamps the speed it infers for a moved vehicle to lane limit x speedFactor: give the moved
+# ego a large factor so a commanded 20 m/s is read back as 20 m/s (docs/sumo.md).
+MOVED_SPEED_FACTOR = 2.0
+# The reference (expert) ego: a deliberate, smooth driver (IDM, 1.5 s headway, no dawdling) so
+# the log it produces is a sensible reference for passiveness and close calls (docs/sumo.md).
+REFERENCE_TAU_S = 1.5
+MOVE_KEEP_ROUTE = 2  # exact position incl. lateral offset (may be off-road)
+
+
+class EgoInsertionError(RuntimeError):
+    """The ego could not be put on the road (blocked insertion, impossible route)."""
+
+
+def add_ego(route_edges: tuple[str, ...], vehicle: VehicleParams) -> None:
+    """Add the ego with its full route, departing now (SUMO drives it until handover)."""
+    import libsumo as ls
+
+    if EGO_TYPE not in ls.vehicletype.getIDList():
+        ls.vehicletype.copy("DEFAULT_VEHTYPE", EGO_TYPE)
+        vt = ls.vehicletype
+        vt.setVehicleClass(EGO_TYPE, "passenger")
+        vt.setLength(EGO_TYPE, vehicle.length)
+        vt.setWidth(EGO_TYPE, vehicle.width)
+        vt.setMinGap(EGO_TYPE, 2.5)
+        vt.setTau(EGO_TYPE, REFERENCE_TAU_S)
+        vt.setImperfection(EGO_TYPE, 0.0)
+        vt.setSpeedDeviation(EGO_TYPE, 0.0)
+        vt.setSpeedFactor(EGO_TYPE, 1.0)
+        vt.setAccel(EGO_TYPE, 2.0)
+        vt.setDecel(EGO_TYPE, 3.0)
+        vt.setEmergencyDecel(EGO_TYPE, vehicle.max_decel)
+        vt.setMaxSpeed(EGO_TYPE, 50.0)
+        vt.setColor(EGO_TYPE, (255, 0, 0, 255))
+    try:
+        ls.route.add(EGO_ROUTE, list(route_edges))
+        ls.vehicle.add(EGO_ID, EGO_ROUTE, typeID=EGO_TYPE, depart="now", departLane="best", departSpeed="max")
+    except Exception as e:
+        raise EgoInsertionError(f"ego route rejected by SUMO: {e}") from None
+
+
+def ego_present() -> bool:
+    import libsumo as ls
+
+    return EGO_ID in ls.vehicle.getIDList()
+
+
+def hand_over() -> None:
+    """From now on the harness moves the ego: SUMO must not override speed or lane changes."""
+    import libsumo as ls
+
+    ls.vehicle.setSpeedMode(EGO_ID, 0)
+    ls.vehicle.setLaneChangeMode(EGO_ID, 0)
+    ls.vehicle.setSpeedFactor(EGO_ID, MOVED_SPEED_FACTOR)
+
+
+def move_ego(x: float, y: float, theta: float, vehicle: VehicleParams, lane_hint: str = "") -> None:
+    """Place the ego's rear axle at (x, y) with heading theta (rad); SUMO takes the front bumper."""
+    import libsumo as ls
+
+    fx = x + vehicle.front_from_rear_axle * math.cos(theta)
+    fy = y + vehicle.front_from_rear_axle * math.sin(theta)
+    edge, lane = "", -1
+    if lane_hint and not lane_hint.startswith(":"):
+        edge, _, idx = lane_hint.rpartition("_")
+        lane = int(idx) if idx.isdigit() else -1
+    ls.vehicle.moveToXY(EGO_ID, edge, lane, fx, fy, (90.0 - math.degrees(theta)) % 360.0, MOVE_KEEP_ROUTE)
+
+
+def ego_collisions() -> list[tuple[str, str]]:
+    """(collider, victim) pairs SUMO reported in the last step that involve the ego."""
+    import libsumo as ls
+
+    return [(c.collider, c.victim) for c in ls.simulation.getCollisions() if EGO_ID in (c.collider, c.victim)]

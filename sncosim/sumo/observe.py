@@ -1,0 +1,356 @@
+"""SUMO state → Observation, in two halves.
+
+1. ``read_frame`` (libsumo): a raw snapshot of every vehicle and person and every signal.
+2. ``build_observation`` (pure): the last few RawFrames + the RoadMap + a route → the Observation
+   of *any* vehicle. The closed loop and the recorded demonstrations both go through it, so
+   a planner sees identical inputs online and offline.
+
+Conventions: SUMO reports the front-bumper centre and navigational degrees; RawFrame stores box
+centres and theta in radians CCW from +x. The ego pose in the Observation is its rear axle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sncosim.geometry import polyline_arclength, project_to_polyline
+from sncosim.sumo.roadmap import RoadMap
+from sncosim.types import (
+    AgentKind,
+    AgentTrack,
+    Crosswalk,
+    EgoState,
+    JunctionFoe,
+    Lane,
+    LinkAhead,
+    Observation,
+    Route,
+    VehicleParams,
+)
+
+OBSERVATION_RADIUS_M = 60.0  # agents and map elements nearer than this are observed
+HISTORY_STEPS = 10  # frames of history (1 s at 0.1 s)
+LINK_LOOKAHEAD_M = 150.0  # upcoming connections reported this far ahead
+JUNCTION_FOE_RANGE_M = 60.0
+
+_VCLASS_KIND = {
+    "passenger": AgentKind.CAR, "private": AgentKind.CAR, "taxi": AgentKind.CAR, "evehicle": AgentKind.CAR,
+    "emergency": AgentKind.CAR, "authority": AgentKind.CAR, "army": AgentKind.CAR, "vip": AgentKind.CAR,
+    "bus": AgentKind.BUS, "coach": AgentKind.BUS, "tram": AgentKind.BUS,
+    "truck": AgentKind.TRUCK, "trailer": AgentKind.TRUCK, "delivery": AgentKind.TRUCK,
+    "bicycle": AgentKind.CYCLIST, "motorcycle": AgentKind.MOTORCYCLE, "moped": AgentKind.MOTORCYCLE,
+    "pedestrian": AgentKind.PEDESTRIAN,
+}
+
+
+def kind_of_vclass(vclass: str) -> AgentKind:
+    return _VCLASS_KIND.get(vclass, AgentKind.CAR)
+
+
+def nav_deg_to_theta(angle_deg: float) -> float:
+    """SUMO's navigational degrees (0 = north, clockwise) → radians CCW from +x."""
+    return math.radians(90.0 - angle_deg)
+
+
+def theta_to_nav_deg(theta: float) -> float:
+    return (90.0 - math.degrees(theta)) % 360.0
+
+
+@dataclass(frozen=True)
+class RawFrame:
+    """Everything SUMO knows at one instant, as columns (one entry per vehicle / person).
+
+    Poses are box centres (m), theta in radians; ``lane_pos`` is the front bumper's position
+    along ``lane`` (m); ``waiting_s`` is SUMO's waiting time (s at < 0.1 m/s).
+    """
+
+    time: float
+    ids: tuple[str, ...]
+    kinds: tuple[str, ...]
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    lanes: tuple[str, ...]
+    lane_pos: np.ndarray
+    waiting_s: np.ndarray
+    tls_states: dict[str, str]
+    junction_foes: dict[str, tuple[JunctionFoe, ...]] = field(default_factory=dict)
+
+    def index(self, vehicle_id: str) -> int:
+        """Row of ``vehicle_id`` (raises KeyError when absent)."""
+        try:
+            return self._index[vehicle_id]
+        except AttributeError:
+            object.__setattr__(self, "_index", {v: i for i, v in enumerate(self.ids)})
+            return self._index[vehicle_id]
+
+
+class FrameReader:
+    """Reads RawFrames from the running libsumo simulation (caches per-vehicle static data)."""
+
+    def __init__(self) -> None:
+        self._static: dict[str, tuple[str, float, float]] = {}  # id -> (kind, length, width)
+        self._tls_ids: tuple[str, ...] | None = None
+
+    def read(self, foes_for: tuple[str, ...] = ()) -> RawFrame:
+        import libsumo as ls
+
+        veh = ls.vehicle
+        ids = list(veh.getIDList())
+        n_v = len(ids)
+        per_ids = list(ls.person.getIDList())
+        all_ids = ids + per_ids
+        n = len(all_ids)
+        x = np.empty(n)
+        y = np.empty(n)
+        th = np.empty(n)
+        v = np.empty(n)
+        a = np.zeros(n)
+        ln = np.empty(n)
+        wd = np.empty(n)
+        lp = np.empty(n)
+        wt = np.empty(n)
+        lanes = []
+        kinds = []
+        static = self._static
+        for i, vid in enumerate(ids):
+            st = static.get(vid)
+            if st is None:
+                st = (kind_of_vclass(veh.getVehicleClass(vid)).value, veh.getLength(vid), veh.getWidth(vid))
+                static[vid] = st
+            kinds.append(st[0])
+            ln[i] = st[1]
+            wd[i] = st[2]
+            px, py = veh.getPosition(vid)
+            t = math.radians(90.0 - veh.getAngle(vid))
+            half = st[1] / 2.0
+            x[i] = px - half * math.cos(t)
+            y[i] = py - half * math.sin(t)
+            th[i] = t
+            v[i] = veh.getSpeed(vid)
+            a[i] = veh.getAcceleration(vid)
+            lanes.append(veh.getLaneID(vid))
+            lp[i] = veh.getLanePosition(vid)
+            wt[i] = veh.getWaitingTime(vid)
+        per = ls.person
+        for j, pid in enumerate(per_ids):
+            i = n_v + j
+            st = static.get(pid)
+            if st is None:
+                st = (AgentKind.PEDESTRIAN.value, per.getLength(pid), per.getWidth(pid))
+                static[pid] = st
+            kinds.append(st[0])
+            ln[i] = st[1]
+            wd[i] = st[2]
+            px, py = per.getPosition(pid)
+            t = math.radians(90.0 - per.getAngle(pid))
+            x[i] = px - st[1] / 2.0 * math.cos(t)
+            y[i] = py - st[1] / 2.0 * math.sin(t)
+            th[i] = t
+            v[i] = per.getSpeed(pid)
+            lanes.append(per.getLaneID(pid))
+            lp[i] = per.getLanePosition(pid)
+            wt[i] = per.getWaitingTime(pid)
+        if self._tls_ids is None:
+            self._tls_ids = tuple(ls.trafficlight.getIDList())
+        tls = {t: ls.trafficlight.getRedYellowGreenState(t) for t in self._tls_ids}
+        foes = {}
+        for vid in foes_for:
+            if vid in static and vid in ids:
+                foes[vid] = tuple(
+                    JunctionFoe(
+                        foe_id=f[0], ego_distance=f[1], foe_distance=f[2], ego_exit_distance=f[3],
+                        foe_exit_distance=f[4], ego_must_yield=bool(f[7]),
+                    )
+                    for f in veh.getJunctionFoes(vid, JUNCTION_FOE_RANGE_M)
+                )
+        return RawFrame(
+            time=float(ls.simulation.getTime()), ids=tuple(all_ids), kinds=tuple(kinds), x=x, y=y, theta=th, v=v,
+            a=a, length=ln, width=wd, lanes=tuple(lanes), lane_pos=lp, waiting_s=wt, tls_states=tls,
+            junction_foes=foes,
+        )
+
+
+# ---------------------------------------------------------------- pure part
+
+
+def rear_axle_state(frame: RawFrame, i: int, vehicle: VehicleParams) -> tuple[float, float, float]:
+    """Rear-axle (x, y, theta) of row ``i``: the box centre moved back by the centre offset."""
+    off = vehicle.center_from_rear_axle
+    t = frame.theta[i]
+    return frame.x[i] - off * math.cos(t), frame.y[i] - off * math.sin(t), t
+
+
+def _history(frames: list[RawFrame], vid: str) -> np.ndarray:
+    rows = []
+    for f in frames[-HISTORY_STEPS - 1 :]:
+        try:
+            i = f.index(vid)
+        except KeyError:
+            continue
+        rows.append((f.time, f.x[i], f.y[i], f.theta[i], f.v[i]))
+    return np.asarray(rows, dtype=float).reshape(-1, 5)
+
+
+def build_observation(
+    frames: list[RawFrame],
+    roadmap: RoadMap,
+    vehicle_id: str,
+    route: Route,
+    vehicle: VehicleParams,
+    radius: float = OBSERVATION_RADIUS_M,
+) -> Observation:
+    """The Observation of ``vehicle_id`` at the last frame (pure: frames + map + route).
+
+    ``vehicle`` supplies the ego's geometry (rear-axle offset). Raises KeyError if the vehicle is
+    not in the last frame.
+    """
+    cur = frames[-1]
+    i = cur.index(vehicle_id)
+    ex, ey, eth = rear_axle_state(cur, i, vehicle)
+    prev_a = 0.0
+    jerk = 0.0
+    kappa = 0.0
+    if len(frames) >= 2:
+        try:
+            p = frames[-2]
+            k = p.index(vehicle_id)
+            dt = max(cur.time - p.time, 1e-6)
+            prev_a = p.a[k]
+            jerk = (cur.a[i] - prev_a) / dt
+            ds = cur.v[i] * dt
+            kappa = float(np.arctan2(np.sin(eth - p.theta[k]), np.cos(eth - p.theta[k])) / ds) if ds > 1e-3 else 0.0
+        except KeyError:
+            pass
+    ego = EgoState(time=cur.time, x=ex, y=ey, theta=eth, v=float(cur.v[i]), a=float(cur.a[i]), kappa=kappa, jerk=jerk)
+    hist = _history(frames, vehicle_id)
+    off = vehicle.center_from_rear_axle
+    hist[:, 1] -= off * np.cos(hist[:, 3])
+    hist[:, 2] -= off * np.sin(hist[:, 3])
+
+    # agents in range (box centres), with history
+    d2 = (cur.x - cur.x[i]) ** 2 + (cur.y - cur.y[i]) ** 2
+    near = np.nonzero(d2 < radius * radius)[0]
+    agents = []
+    for k in near[np.argsort(d2[near])]:
+        if k == i:
+            continue
+        aid = cur.ids[k]
+        agents.append(
+            AgentTrack(
+                id=aid, kind=AgentKind(cur.kinds[k]), x=float(cur.x[k]), y=float(cur.y[k]), theta=float(cur.theta[k]),
+                v=float(cur.v[k]), a=float(cur.a[k]), length=float(cur.length[k]), width=float(cur.width[k]),
+                lane_id=cur.lanes[k], history=_history(frames, aid)[:, 1:], stopped_for_s=float(cur.waiting_s[k]),
+            )
+        )
+    route_lanes = set(route.lane_ids)
+    route_edges = set(route.edges)
+    lanes = []
+    for lid in roadmap.lanes_near(ex, ey, radius):
+        lg = roadmap.lanes[lid]
+        lanes.append(
+            Lane(
+                id=lid, edge_id=lg.edge_id, centerline=lg.shape, width=lg.width, speed_limit=lg.speed_limit,
+                on_route=lid in route_lanes or lg.edge_id in route_edges, is_internal=lg.is_internal,
+            )
+        )
+    ped_on = {}
+    for k in near:
+        if cur.kinds[k] == AgentKind.PEDESTRIAN.value and cur.lanes[k] in roadmap.crosswalks:
+            ped_on.setdefault(cur.lanes[k], []).append(cur.ids[k])
+    crosswalks = []
+    for cid, poly in roadmap.crosswalks.items():
+        c = poly.mean(axis=0)
+        if (c[0] - ex) ** 2 + (c[1] - ey) ** 2 < radius * radius:
+            crosswalks.append(Crosswalk(id=cid, polygon=poly, pedestrians=tuple(ped_on.get(cid, ()))))
+    ego_lane = cur.lanes[i]
+    links = links_along_route(roadmap, route, ego_lane, float(cur.lane_pos[i]), cur.tls_states)
+    progress = float(project_to_polyline(np.array([[ex, ey]]), route.centerline, route.arclength)[0][0])
+    speed_limit = roadmap.lanes[ego_lane].speed_limit if ego_lane in roadmap.lanes else 13.89
+    foes = cur.junction_foes.get(vehicle_id, ())
+    if foes:
+        links = tuple(
+            LinkAhead(**{**lk.__dict__, "foes": tuple(f.foe_id for f in foes if f.ego_must_yield)}) if n == 0 else lk
+            for n, lk in enumerate(links)
+        )
+    return Observation(
+        time=cur.time, ego=ego, ego_history=hist, agents=tuple(agents), lanes=tuple(lanes),
+        crosswalks=tuple(crosswalks), links_ahead=links, junction_foes=foes, route=route, route_progress=progress,
+        ego_lane_id=ego_lane, speed_limit=speed_limit, vehicle=vehicle,
+    )
+
+
+def _stop_line(lane_shape: np.ndarray, width: float) -> np.ndarray:
+    end = lane_shape[-1]
+    d = lane_shape[-1] - lane_shape[-2]
+    d = d / max(np.hypot(*d), 1e-9)
+    nrm = np.array([-d[1], d[0]]) * width / 2.0
+    return np.stack([end - nrm, end + nrm])
+
+
+def links_along_route(
+    roadmap: RoadMap, route: Route, lane_id: str, lane_pos: float, tls_states: dict[str, str]
+) -> tuple[LinkAhead, ...]:
+    """Connections on the route ahead of a vehicle on ``lane_id`` at ``lane_pos`` (front bumper, m),
+    with their live state (signal letter from ``tls_states`` or the static junction letter)."""
+    seq = route.lane_ids
+    if lane_id not in roadmap.lanes:
+        return ()
+    here = roadmap.lanes[lane_id]
+    # index in the route's lane sequence: the lane itself, or the last route lane on the same edge
+    start = None
+    for n in range(len(seq) - 1, -1, -1):
+        if seq[n] == lane_id:
+            start = n
+            break
+    if start is None:
+        for n in range(len(seq) - 1, -1, -1):
+            if roadmap.lanes[seq[n]].edge_id == here.edge_id:
+                start = n
+                break
+    if start is None:
+        return ()
+    out = []
+    dist = roadmap.lanes[seq[start]].length - lane_pos
+    n = start
+    while n < len(seq) - 1 and dist < LINK_LOOKAHEAD_M:
+        a, b = seq[n], seq[n + 1]
+        la, lb = roadmap.lanes[a], roadmap.lanes[b]
+        if la.edge_id == lb.edge_id:  # lane change inside the edge: no connection
+            n += 1
+            continue
+        if not la.is_internal:
+            conn = next((c for c in roadmap.connections.get(a, ()) if (c.via or c.to_lane) == b), None)
+            if conn is not None:
+                if conn.tls_id and conn.tls_id in tls_states and 0 <= conn.link_index < len(tls_states[conn.tls_id]):
+                    state = tls_states[conn.tls_id][conn.link_index]
+                else:
+                    state = conn.state
+                out.append(
+                    LinkAhead(
+                        from_lane=a, to_lane=conn.to_lane, via_lane=conn.via, state=state, distance=float(dist),
+                        has_priority=state in "GMO", tls_id=conn.tls_id, stop_line=_stop_line(la.shape, la.width),
+                        junction_id=roadmap.edge_to_node.get(la.edge_id, ""),
+                    )
+                )
+        dist += lb.length
+        n += 1
+    return tuple(out)
+
+
+def route_arclength_of(route: Route, xy: np.ndarray) -> np.ndarray:
+    """Arc length along the route centre line of points (M, 2)."""
+    return project_to_polyline(xy, route.centerline, route.arclength)[0]
+
+
+__all__ = [
+    "FrameReader", "RawFrame", "build_observation", "links_along_route", "nav_deg_to_theta", "theta_to_nav_deg",
+    "rear_axle_state", "polyline_arclength",
+]

@@ -1,0 +1,267 @@
+"""A SUMO network read with sumolib, as pure data: lanes, lane graph, drivable area, crosswalks.
+
+The RoadMap is built once per network (cached per path and process) and handed to planners
+and the fallback. It holds no libsumo state.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon
+from shapely.ops import unary_union
+
+from sncosim.geometry import polyline_arclength, project_to_polyline
+from sncosim.types import Route
+
+CAR_CLASS = "passenger"
+LANE_CHANGE_LENGTH_M = 30.0  # m over which a route's centre line blends into the next lane
+
+
+class RouteError(ValueError):
+    """The requested ego route cannot be driven on this network."""
+
+
+@dataclass(frozen=True)
+class LaneGeom:
+    """One lane of the network. ``shape`` (N, 2) m; width m; speed limit m/s."""
+
+    id: str
+    edge_id: str
+    index: int
+    shape: np.ndarray
+    width: float
+    speed_limit: float
+    allows_car: bool
+    is_internal: bool
+    length: float
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A link from ``from_lane`` to ``to_lane`` through the internal lane ``via`` ('' if none)."""
+
+    from_lane: str
+    to_lane: str
+    via: str
+    tls_id: str
+    link_index: int
+    direction: str  # s, l, r, t (turnaround), L, R
+    state: str  # static link state letter of the network file (M m = s w ... or o for tls)
+
+
+@dataclass(frozen=True)
+class RoadMap:
+    """Network geometry for planners and metrics (all in SUMO's x/y metres)."""
+
+    path: str
+    lanes: dict[str, LaneGeom]
+    connections: dict[str, tuple[Connection, ...]]  # by from_lane
+    successors: dict[str, tuple[str, ...]]  # lane -> next lanes (internal lanes included)
+    drivable_area: object  # shapely geometry: car lanes (internal too) + junction shapes
+    crosswalks: dict[str, np.ndarray]  # crossing lane id -> polygon (N, 2)
+    junction_shapes: dict[str, np.ndarray]  # junction id -> polygon (N, 2)
+    edge_lanes: dict[str, tuple[str, ...]]  # edge id -> lane ids, index 0 = rightmost
+    edge_to_node: dict[str, str]  # edge id -> id of the junction it ends at
+    edge_from_node: dict[str, str]
+    lane_tree: object  # shapely STRtree over car lane centre lines
+    lane_tree_ids: tuple[str, ...]
+
+    def lanes_near(self, x: float, y: float, radius: float) -> list[str]:
+        """Ids of car lanes whose centre line passes within ``radius`` m of (x, y)."""
+        idx = self.lane_tree.query(shapely.Point(x, y).buffer(radius))
+        return [self.lane_tree_ids[i] for i in sorted(idx)]
+
+    def route(self, edges: tuple[str, ...] | list[str]) -> Route:
+        """The centre line of a drivable lane sequence along ``edges`` (raises RouteError)."""
+        return build_route(self, tuple(edges))
+
+
+def _shape(obj) -> np.ndarray:
+    return np.asarray([p[:2] for p in obj.getShape()], dtype=float)
+
+
+@functools.lru_cache(maxsize=8)
+def load_roadmap(net_path: str) -> RoadMap:
+    """Read a .net.xml into a RoadMap (cached per path within a process)."""
+    import sumolib  # only sumo/ imports sumolib
+
+    path = Path(net_path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{net_path}: network file not found")
+    net = sumolib.net.readNet(str(path), withInternal=True, withPedestrianConnections=True)
+    lanes: dict[str, LaneGeom] = {}
+    conns: dict[str, list[Connection]] = {}
+    edge_lanes: dict[str, tuple[str, ...]] = {}
+    crosswalks: dict[str, np.ndarray] = {}
+    edge_to_node: dict[str, str] = {}
+    edge_from_node: dict[str, str] = {}
+    car_polys = []
+    for edge in net.getEdges(withInternal=True):
+        fn = edge.getFunction()
+        if fn == "crossing":
+            for lane in edge.getLanes():
+                crosswalks[lane.getID()] = np.asarray(
+                    LineString(_shape(lane)).buffer(lane.getWidth() / 2, cap_style="flat").exterior.coords
+                )
+            continue
+        if fn == "walkingarea":
+            continue
+        edge_lanes[edge.getID()] = tuple(lane.getID() for lane in edge.getLanes())
+        if fn != "internal":
+            edge_to_node[edge.getID()] = edge.getToNode().getID()
+            edge_from_node[edge.getID()] = edge.getFromNode().getID()
+        for lane in edge.getLanes():
+            shape = _shape(lane)
+            allows = lane.allows(CAR_CLASS)
+            lanes[lane.getID()] = LaneGeom(
+                id=lane.getID(),
+                edge_id=edge.getID(),
+                index=lane.getIndex(),
+                shape=shape,
+                width=float(lane.getWidth()),
+                speed_limit=float(lane.getSpeed()),
+                allows_car=allows,
+                is_internal=fn == "internal",
+                length=float(lane.getLength()),
+            )
+            if allows and len(shape) >= 2:
+                car_polys.append(LineString(shape).buffer(lane.getWidth() / 2, cap_style="flat"))
+            for c in lane.getOutgoing():
+                conns.setdefault(lane.getID(), []).append(
+                    Connection(
+                        from_lane=lane.getID(),
+                        to_lane=c.getToLane().getID(),
+                        via=c.getViaLaneID() or "",
+                        tls_id=c.getTLSID() or "",
+                        link_index=int(c.getTLLinkIndex()),
+                        direction=c.getDirection(),
+                        state=c.getState(),
+                    )
+                )
+    junctions = {}
+    for node in net.getNodes():
+        shape = node.getShape()
+        if len(shape) >= 3:
+            junctions[node.getID()] = np.asarray([p[:2] for p in shape])
+            if node.getType() not in ("dead_end",):
+                poly = Polygon(junctions[node.getID()])
+                if poly.is_valid and poly.area > 0:
+                    car_polys.append(poly)
+    drivable = unary_union(car_polys)
+    shapely.prepare(drivable)
+    successors: dict[str, tuple[str, ...]] = {}
+    for lane_id, cs in conns.items():
+        successors[lane_id] = tuple(dict.fromkeys(c.via or c.to_lane for c in cs))
+    tree_ids = tuple(lid for lid, lg in lanes.items() if lg.allows_car and len(lg.shape) >= 2)
+    tree = shapely.STRtree([LineString(lanes[i].shape) for i in tree_ids])
+    return RoadMap(
+        path=str(path),
+        lanes=lanes,
+        connections={k: tuple(v) for k, v in conns.items()},
+        successors=successors,
+        drivable_area=drivable,
+        crosswalks=crosswalks,
+        junction_shapes=junctions,
+        edge_lanes=edge_lanes,
+        edge_to_node=edge_to_node,
+        edge_from_node=edge_from_node,
+        lane_tree=tree,
+        lane_tree_ids=tree_ids,
+    )
+
+
+def _car_connections(roadmap: RoadMap, edge: str, next_edge: str) -> list[Connection]:
+    out = []
+    for lane_id in roadmap.edge_lanes.get(edge, ()):
+        if not roadmap.lanes[lane_id].allows_car:
+            continue
+        for c in roadmap.connections.get(lane_id, ()):
+            if roadmap.lanes[c.to_lane].edge_id == next_edge and roadmap.lanes[c.to_lane].allows_car:
+                out.append(c)
+    return out
+
+
+def route_lane_sequence(roadmap: RoadMap, edges: tuple[str, ...]) -> list[str]:
+    """Choose one car lane per route edge plus the internal lanes between them.
+
+    Prefers keeping the lane index; changes lane only where the next connection demands it.
+    """
+    if not edges:
+        raise RouteError("route is empty")
+    for e in edges:
+        if e not in roadmap.edge_lanes or roadmap.lanes[roadmap.edge_lanes[e][0]].is_internal:
+            raise RouteError(f"route edge '{e}' is not in the network")
+    # backward pass: lanes of each edge from which the rest of the route is drivable
+    good: list[set[str]] = [set() for _ in edges]
+    good[-1] = {lid for lid in roadmap.edge_lanes[edges[-1]] if roadmap.lanes[lid].allows_car}
+    if not good[-1]:
+        raise RouteError(f"route edge '{edges[-1]}' has no lane for cars")
+    for i in range(len(edges) - 2, -1, -1):
+        cs = [c for c in _car_connections(roadmap, edges[i], edges[i + 1]) if c.to_lane in good[i + 1]]
+        if not cs:
+            raise RouteError(f"route edges '{edges[i]}' -> '{edges[i + 1]}' are not connected for cars")
+        good[i] = {lid for lid in roadmap.edge_lanes[edges[i]] if roadmap.lanes[lid].allows_car}
+    seq: list[str] = []
+    current = None
+    for i, e in enumerate(edges):
+        if i == len(edges) - 1:
+            lane = current if current in good[i] else sorted(good[i])[0]
+            seq.append(lane)
+            break
+        cs = [c for c in _car_connections(roadmap, e, edges[i + 1]) if c.to_lane in good[i + 1]]
+        # prefer a connection from the lane we are on, then straight-through index keeping
+        cs.sort(key=lambda c: (c.from_lane != current, roadmap.lanes[c.from_lane].index))
+        c = cs[0]
+        if current is not None and current != c.from_lane:
+            seq.append(current)  # lane change on this edge: keep both, blended later
+        seq.append(c.from_lane)
+        if c.via:
+            seq.append(c.via)
+            # internal lanes may be split at junction-internal stops: follow the chain
+            nxt = roadmap.successors.get(c.via, ())
+            while nxt and roadmap.lanes[nxt[0]].is_internal:
+                seq.append(nxt[0])
+                nxt = roadmap.successors.get(nxt[0], ())
+        current = c.to_lane
+    return seq
+
+
+def build_route(roadmap: RoadMap, edges: tuple[str, ...]) -> Route:
+    """Route centre line: lane shapes joined; a lane change blends over LANE_CHANGE_LENGTH_M."""
+    seq = route_lane_sequence(roadmap, edges)
+    pts: list[np.ndarray] = []
+    i = 0
+    while i < len(seq):
+        lane = roadmap.lanes[seq[i]]
+        if i + 1 < len(seq) and roadmap.lanes[seq[i + 1]].edge_id == lane.edge_id:  # lane change
+            target = roadmap.lanes[seq[i + 1]]
+            pts.append(_blend(lane.shape, target.shape))
+            i += 2
+            continue
+        pts.append(lane.shape)
+        i += 1
+    line = np.concatenate(pts)
+    keep = np.concatenate([[True], np.hypot(*np.diff(line, axis=0).T) > 1e-3])
+    line = line[keep]
+    return Route(edges=tuple(edges), centerline=line, arclength=polyline_arclength(line), lane_ids=tuple(seq))
+
+
+def _blend(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A path that follows lane ``a`` then moves over to the parallel lane ``b`` near its end."""
+    sa = polyline_arclength(a)
+    length = sa[-1]
+    n = max(int(length / 2.0), 4)
+    s = np.linspace(0, length, n)
+    pa = np.stack([np.interp(s, sa, a[:, 0]), np.interp(s, sa, a[:, 1])], -1)
+    sb, _, _ = project_to_polyline(pa, b)
+    sbl = polyline_arclength(b)
+    pb = np.stack([np.interp(sb, sbl, b[:, 0]), np.interp(sb, sbl, b[:, 1])], -1)
+    start = max(length - LANE_CHANGE_LENGTH_M - 5.0, length * 0.3)
+    w = np.clip((s - start) / max(LANE_CHANGE_LENGTH_M, 1e-6), 0.0, 1.0)
+    w = 3 * w**2 - 2 * w**3
+    return pa * (1 - w[:, None]) + pb * w[:, None]

@@ -1,0 +1,111 @@
+"""One SUMO simulation per process, driven through libsumo.
+
+The only module that starts or stops SUMO. SUMO_HOME is taken from the `sumo` wheel at start
+time (never at import time), and the safe options of docs/sumo.md are always set.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from sncosim.scenario import Scene
+
+# Defaults are traps (docs/sumo.md): collisions teleport, mingap counts as contact, a stopped ego
+# is teleported after 300 s. These options make SUMO report, not repair.
+SAFE_OPTIONS = (
+    "--collision.action", "warn",
+    "--collision.check-junctions", "true",
+    "--collision.mingap-factor", "0",
+    "--time-to-teleport", "-1",
+    "--no-step-log", "true",
+    "--no-warnings", "true",
+    "--duration-log.disable", "true",
+)
+
+
+class SumoError(RuntimeError):
+    """SUMO refused to start or failed while stepping."""
+
+
+def sumo_home() -> Path:
+    """SUMO's install folder inside the eclipse-sumo wheel (sets SUMO_HOME for child tools)."""
+    import sumo
+
+    home = Path(sumo.SUMO_HOME)
+    os.environ.setdefault("SUMO_HOME", str(home))
+    return home
+
+
+def sumo_binary(name: str = "sumo") -> Path:
+    return sumo_home() / "bin" / name
+
+
+@dataclass
+class SumoSession:
+    """A running libsumo simulation for one scene. Use as a context manager."""
+
+    scene: Scene
+    ssm_vehicle: str = ""  # when set, SUMO's SSM device is attached to this vehicle id
+    ssm_file: str = ""
+    _running: bool = False
+
+    def __enter__(self) -> SumoSession:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def command(self) -> list[str]:
+        s = self.scene
+        cmd = [
+            str(sumo_binary()),
+            "-n", str(s.network),
+            "--step-length", f"{s.step_s}",
+            "--begin", f"{s.begin_s}",
+            "--seed", str(s.seed),
+            *SAFE_OPTIONS,
+        ]
+        if s.route_files:
+            cmd += ["-r", ",".join(str(p) for p in s.route_files)]
+        if s.additional_files:
+            cmd += ["-a", ",".join(str(p) for p in s.additional_files)]
+        if self.ssm_vehicle:
+            cmd += [
+                "--device.ssm.explicit", self.ssm_vehicle,
+                "--device.ssm.measures", "TTC SGAP TGAP",
+                "--device.ssm.trajectories", "true",
+                "--device.ssm.range", "60",
+                "--device.ssm.file", self.ssm_file or os.devnull,
+            ]
+        return cmd
+
+    def start(self) -> None:
+        import libsumo
+
+        sumo_home()
+        try:
+            libsumo.start(self.command())
+        except Exception as e:  # libsumo raises its own TraCIException / FatalTraCIError
+            raise SumoError(f"SUMO could not start scene {self.scene.scene_id}: {e}") from None
+        self._running = True
+
+    def step(self) -> None:
+        import libsumo
+
+        libsumo.simulationStep()
+
+    @property
+    def time(self) -> float:
+        import libsumo
+
+        return float(libsumo.simulation.getTime())
+
+    def close(self) -> None:
+        if self._running:
+            import libsumo
+
+            libsumo.close()
+            self._running = False
