@@ -4,8 +4,8 @@ The planner's trajectory is a wish; the executed motion comes from this vehicle 
 physically plausible (no teleport to the planned pose). Reference point: the rear axle.
 - Longitudinal: acceleration command = planned acceleration + speed-error feedback; the
   actuator follows with a first-order lag (nuPlan: 0.2 s), within the accel/decel limits.
-- Lateral: curvature feed-forward from the plan + feedback on lateral and heading error
-  (critically damped over a preview distance); steering angle = atan(kappa * wheelbase), with
+- Lateral: pure pursuit on the planned path (preview distance grows with speed); steering
+  angle = atan(kappa * wheelbase), with
   a first-order lag (nuPlan: 0.05 s) and the steering limit.
 """
 
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sncosim.geometry import project_to_polyline, wrap_angle
+from sncosim.geometry import interpolate_polyline, polyline_arclength, project_to_polyline, wrap_angle
 from sncosim.types import EgoState, Trajectory, VehicleParams
 
 SPEED_GAIN = 1.0  # 1/s: acceleration per m/s of speed error
@@ -55,16 +55,27 @@ def track(state: VehicleState, plan: Trajectory, vehicle: VehicleParams) -> Comm
     """Acceleration and steering commands that follow ``plan`` from ``state`` (pure)."""
     s = plan.states
     # where on the plan are we, and what does it want one step ahead?
-    sx, d, k = project_to_polyline(np.array([[state.x, state.y]]), s[:, :2])
+    sx, _, k = project_to_polyline(np.array([[state.x, state.y]]), s[:, :2])
     seg = int(k[0])
     t_ahead = min(seg + 1, len(s) - 1)
+    t_lag = min(seg + 1 + int(round(vehicle.accel_lag / max(plan.dt, 1e-6))), len(s) - 1)
     v_ref = s[t_ahead, 3]
-    a_ref = s[t_ahead, 4]
+    a_ref = s[t_lag, 4]  # look ahead by the actuator lag so the executed acceleration is on time
     accel = a_ref + SPEED_GAIN * (v_ref - state.v)
-    # lateral: d > 0 means we are left of the plan
-    heading_err = float(wrap_angle(state.theta - s[seg, 2]))
+    # lateral: pure pursuit on the planned path (rear-axle reference), preview grows with speed
     preview = max(PREVIEW_MIN_M, PREVIEW_TIME_S * state.v)
-    kappa = s[t_ahead, 5] - (1.0 / preview**2) * float(d[0]) - (2.0 / preview) * heading_err
+    path = s[:, :2]
+    arc = polyline_arclength(path)
+    target_s = min(float(sx[0]) + preview, float(arc[-1]))
+    if arc[-1] < 0.5:  # (nearly) standing plan: hold the wheel
+        kappa = 0.0
+    else:
+        pt, _ = interpolate_polyline(path, arc, np.array([target_s]))
+        tx, ty = pt[0]
+        dx, dy = tx - state.x, ty - state.y
+        dist2 = max(dx * dx + dy * dy, 1e-6)
+        lat = -math.sin(state.theta) * dx + math.cos(state.theta) * dy
+        kappa = 2.0 * lat / dist2
     steer = math.atan(kappa * vehicle.wheelbase)
     return Command(accel=float(accel), steer=float(steer))
 

@@ -8,9 +8,10 @@ on its route and is driven by the planner for ``duration_s`` seconds at ``step_s
 from __future__ import annotations
 
 import random
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+
+import tomllib
 
 
 class ConfigError(ValueError):

@@ -31,6 +31,8 @@ class IDMParams:
     corridor_margin_m: float = 0.3  # m added to half widths when looking for a leader
     lateral_settle_s: float = 2.0  # s to bring a lateral offset back to the centre line
     obey_signals: bool = True  # False: an 'idm' that ignores red lights (fallback stress test)
+    comfort_jerk: float = 2.5  # m/s^3: acceleration changes at most this fast in ordinary driving
+    critical_decel: float = 4.0  # m/s^2: IDM braking beyond this is an emergency (jerk limit lifted)
 
 
 class IDMPlanner:
@@ -127,8 +129,12 @@ class IDMPlanner:
                 s_star = p.min_gap_m + max(0.0, v * p.time_headway_s + v * dv / (2.0 * np.sqrt(p.max_accel * p.comfort_decel)))
                 acc -= p.max_accel * (s_star / max(gap, 0.1)) ** 2
             acc = float(np.clip(acc, -obs.vehicle.max_decel, p.max_accel))
+            if acc > -p.critical_decel:  # comfortable: limit the jerk; emergencies brake at once
+                step = p.comfort_jerk * dt
+                acc = float(np.clip(acc, a_prev - step, a_prev + step))
             v_next = max(v + acc * dt, 0.0)
             acc = (v_next - v) / dt
+            a_prev = acc
             travelled += (v + v_next) / 2.0 * dt
             v = v_next
             ss.append(s + travelled)

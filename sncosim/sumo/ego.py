@@ -7,14 +7,11 @@ import math
 from sncosim.types import VehicleParams
 
 EGO_ID = "ego"
-EGO_TYPE = "sncosim_ego"
+EGO_TYPE = "sncosim_ego"  # defined in sncosim/data/ego_vtype.add.xml
 EGO_ROUTE = "sncosim_ego_route"
 # SUMO clamps the speed it infers for a moved vehicle to lane limit x speedFactor: give the moved
 # ego a large factor so a commanded 20 m/s is read back as 20 m/s (docs/sumo.md).
 MOVED_SPEED_FACTOR = 2.0
-# The reference (expert) ego: a deliberate, smooth driver (IDM, 1.5 s headway, no dawdling) so
-# the log it produces is a sensible reference for passiveness and close calls (docs/sumo.md).
-REFERENCE_TAU_S = 1.5
 MOVE_KEEP_ROUTE = 2  # exact position incl. lateral offset (may be off-road)
 
 
@@ -26,22 +23,6 @@ def add_ego(route_edges: tuple[str, ...], vehicle: VehicleParams) -> None:
     """Add the ego with its full route, departing now (SUMO drives it until handover)."""
     import libsumo as ls
 
-    if EGO_TYPE not in ls.vehicletype.getIDList():
-        ls.vehicletype.copy("DEFAULT_VEHTYPE", EGO_TYPE)
-        vt = ls.vehicletype
-        vt.setVehicleClass(EGO_TYPE, "passenger")
-        vt.setLength(EGO_TYPE, vehicle.length)
-        vt.setWidth(EGO_TYPE, vehicle.width)
-        vt.setMinGap(EGO_TYPE, 2.5)
-        vt.setTau(EGO_TYPE, REFERENCE_TAU_S)
-        vt.setImperfection(EGO_TYPE, 0.0)
-        vt.setSpeedDeviation(EGO_TYPE, 0.0)
-        vt.setSpeedFactor(EGO_TYPE, 1.0)
-        vt.setAccel(EGO_TYPE, 2.0)
-        vt.setDecel(EGO_TYPE, 3.0)
-        vt.setEmergencyDecel(EGO_TYPE, vehicle.max_decel)
-        vt.setMaxSpeed(EGO_TYPE, 50.0)
-        vt.setColor(EGO_TYPE, (255, 0, 0, 255))
     try:
         ls.route.add(EGO_ROUTE, list(route_edges))
         ls.vehicle.add(EGO_ID, EGO_ROUTE, typeID=EGO_TYPE, depart="now", departLane="best", departSpeed="max")

@@ -25,6 +25,9 @@ SAFE_OPTIONS = (
 )
 
 
+EGO_VTYPE_FILE = Path(__file__).resolve().parent.parent / "data" / "ego_vtype.add.xml"
+
+
 class SumoError(RuntimeError):
     """SUMO refused to start or failed while stepping."""
 
@@ -70,8 +73,7 @@ class SumoSession:
         ]
         if s.route_files:
             cmd += ["-r", ",".join(str(p) for p in s.route_files)]
-        if s.additional_files:
-            cmd += ["-a", ",".join(str(p) for p in s.additional_files)]
+        cmd += ["-a", ",".join([str(EGO_VTYPE_FILE), *(str(p) for p in s.additional_files)])]
         if self.ssm_vehicle:
             cmd += [
                 "--device.ssm.explicit", self.ssm_vehicle,

@@ -1,0 +1,176 @@
+"""`sncosim` command line: thin over the modules. User errors → one line on stderr, exit code 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+EXIT_USER_ERROR = 2
+
+
+class UserError(Exception):
+    """Anything the user can fix (bad file, unknown name); printed as one line, exit code 2."""
+
+
+def _user_error_types() -> tuple[type[BaseException], ...]:
+    from sncosim.planners.registry import UnknownPlannerError
+    from sncosim.scenario import ConfigError
+    from sncosim.sumo.roadmap import RouteError
+
+    types: list[type[BaseException]] = [UserError, ConfigError, UnknownPlannerError, RouteError, FileNotFoundError]
+    try:
+        from sncosim.ml.checkpoint import CheckpointError
+
+        types.append(CheckpointError)
+    except ImportError:
+        pass
+    return tuple(types)
+
+
+# ------------------------------------------------------------------ run
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from sncosim.planners.registry import make_planner
+    from sncosim.runner.cell import RESULT_COLUMNS, atomic_write_parquet, run_cell
+    from sncosim.scenario import load_scenes
+
+    make_planner(args.planner, args.model)  # fail fast on an unknown planner or a bad model
+    scenes = []
+    for path in args.scenario:
+        scenes += load_scenes(path)
+    if args.scene is not None:
+        scenes = [s for s in scenes if s.index in args.scene]
+        if not scenes:
+            raise UserError(f"--scene {args.scene}: no such scene (scenario has indices 0..)")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    t0 = time.perf_counter()
+    for i, scene in enumerate(scenes):
+        row = run_cell(scene, args.planner, out, args.model)
+        rows.append(row)
+        status = "ok" if row["status"] == "ok" else f"ERROR {row['error']}"
+        events = " ".join(e for e in ("collision", "close_call", "discomfort_braking", "passiveness", "off_route")
+                          if row.get(e) is True)
+        print(f"[{i + 1}/{len(scenes)}] {scene.scene_id} {args.planner}: {status} "
+              f"{row.get('miles', 0) * 1609.344:.0f} m {events or 'no events'} ({time.perf_counter() - t0:.0f} s)",
+              file=sys.stderr, flush=True)
+        # keep what finished so far on disk at every scene
+        df = pd.DataFrame(rows)
+        cols = [c for c in RESULT_COLUMNS if c in df] + [c for c in df if c not in RESULT_COLUMNS]
+        atomic_write_parquet(df[cols], out / "results.parquet")
+    print_summary(pd.DataFrame(rows))
+    print(f"results: {out / 'results.parquet'}")
+    return 0 if all(r["status"] == "ok" for r in rows) else 1
+
+
+def print_summary(df) -> None:
+    """Event counts and rates per 1,000 miles by planner."""
+    from sncosim.metrics.events import EVENT_NAMES
+    from sncosim.metrics.rates import event_rates
+
+    ok = df[df["status"] == "ok"]
+    if ok.empty:
+        print("no successful scenes")
+        return
+    rates = event_rates(ok, by=("planner",))
+    header = f"{'planner':<18}{'scenes':>7}{'miles':>8}" + "".join(f"{e:>20}" for e in EVENT_NAMES)
+    print(header)
+    for planner, g in ok.groupby("planner"):
+        cells = []
+        for e in EVENT_NAMES:
+            r = rates[(rates["planner"] == planner) & (rates["event"] == e)].iloc[0]
+            cells.append(f"{int(r['count']):>4} ({r['rate']:>9.1f}/1k)")
+        print(f"{planner:<18}{len(g):>7}{g['miles'].sum():>8.2f}" + "".join(f"{c:>20}" for c in cells))
+
+
+# ------------------------------------------------------------------ networks
+
+
+def cmd_networks_build(args: argparse.Namespace) -> int:
+    from sncosim.networks import build_all
+
+    t0 = time.perf_counter()
+    paths = build_all(Path(args.out) if args.out else None, args.names or None)
+    for p in paths:
+        print(p)
+    print(f"built {len(paths)} networks in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return 0
+
+
+def cmd_planners(args: argparse.Namespace) -> int:
+    from sncosim.planners.registry import planner_names
+
+    print("\n".join(planner_names()))
+    return 0
+
+
+# ------------------------------------------------------------------ main
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sncosim", description="SafetyNet closed-loop co-simulation with SUMO")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run scenes closed-loop with one planner")
+    r.add_argument("scenario", nargs="+", help="scenario TOML file(s)")
+    r.add_argument("--planner", required=True, help="planner name (see `sncosim planners`)")
+    r.add_argument("--model", default=None, help="checkpoint for the ml planner (default: the shipped one)")
+    r.add_argument("--scene", type=int, action="append", help="only this scene index (repeatable)")
+    r.add_argument("--out", required=True, help="output folder")
+    r.set_defaults(func=cmd_run)
+
+    n = sub.add_parser("networks", help="SUMO networks shipped with sncosim")
+    nsub = n.add_subparsers(dest="networks_command", required=True)
+    nb = nsub.add_parser("build", help="rebuild the networks from their sources")
+    nb.add_argument("names", nargs="*", help="only these networks")
+    nb.add_argument("--out", default=None, help="output folder (default: networks/ in place)")
+    nb.set_defaults(func=cmd_networks_build)
+
+    pl = sub.add_parser("planners", help="list planner names")
+    pl.set_defaults(func=cmd_planners)
+
+    for register in _registrars():
+        register(sub)
+    return p
+
+
+def _registrars():
+    """Subcommands that live beside their modules (ml: record/train/eval-open-loop; matrix/report/demo)."""
+    out = []
+    try:
+        from sncosim.ml.cli import register as ml_register
+
+        out.append(ml_register)
+    except ImportError:
+        pass
+    try:
+        from sncosim.runner.matrix_cli import register as matrix_register
+
+        out.append(matrix_register)
+    except ImportError:
+        pass
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except _user_error_types() as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        print(f"sncosim: error: {msg}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print("sncosim: interrupted; finished results are kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

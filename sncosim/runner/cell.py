@@ -1,0 +1,159 @@
+"""One result row: run a scene with a planner, score it, write its trace.
+
+Layout under an output folder (all paths relative, so results folders can be moved):
+  traces/<scenario>/<scene index>__<planner>.parquet   per-step trace (schema: docs/results.md)
+  reference/<scenario>/<scene index>.parquet           the logged (expert) ego of the scene
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import traceback
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sncosim.metrics.events import EVENT_NAMES, evaluate_all, miles
+from sncosim.planners.registry import make_planner
+from sncosim.runner.episode import Episode, decisions_summary, run_episode
+from sncosim.scenario import Scene
+from sncosim.types import STATE_COLUMNS, EpisodeLog
+
+RESULT_COLUMNS = (
+    "scenario", "scene", "scene_id", "planner", "model", "seed", "status", "error", "miles", "duration_s",
+    *EVENT_NAMES, "fallback_fraction", "route_completion", "end_reason", "sumo_collision", "wall_s", "trace",
+)
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_+." else "_" for c in name)
+
+
+def trace_path(scene: Scene, planner: str) -> Path:
+    return Path("traces") / _safe(scene.scenario) / f"{scene.index:03d}__{_safe(planner)}.parquet"
+
+
+def reference_path(scene: Scene) -> Path:
+    return Path("reference") / _safe(scene.scenario) / f"{scene.index:03d}.parquet"
+
+
+def atomic_write_parquet(df: pd.DataFrame, path: Path) -> None:
+    """Write to a temporary file, then rename: a crash never leaves a half-written file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+
+
+def reference_ego(scene: Scene, out_dir: Path | None) -> np.ndarray:
+    """The logged (expert) ego of ``scene`` as (N, 8): time + STATE_COLUMNS; cached under out_dir."""
+    path = out_dir / reference_path(scene) if out_dir else None
+    if path is not None and path.is_file():
+        return pd.read_parquet(path).to_numpy()
+    ep = run_episode(scene, make_planner("expert"))
+    ref = np.column_stack([ep.log.times, ep.log.ego])
+    if path is not None:
+        atomic_write_parquet(pd.DataFrame(ref, columns=["time", *STATE_COLUMNS]), path)
+    return ref
+
+
+def align_reference(log: EpisodeLog, ref: np.ndarray) -> np.ndarray:
+    """Reference ego states at the log's times (N, 7); NaN where the reference had ended."""
+    out = np.full((len(log.times), 7), np.nan)
+    index = {round(t, 3): i for i, t in enumerate(ref[:, 0])}
+    for k, t in enumerate(log.times):
+        i = index.get(round(float(t), 3))
+        if i is not None:
+            out[k] = ref[i, 1:]
+    return out
+
+
+def trace_frame(ep: Episode) -> pd.DataFrame:
+    """Per-step trace: one row per (step, object); the ego's rows have kind 'ego'.
+
+    Poses are box centres for every object (ego included) so anyone can rebuild the boxes;
+    ego rows also carry the rear-axle pose and the fallback decision of that step.
+    """
+    log = ep.log
+    v = log.vehicle
+    e = log.ego
+    off = v.center_from_rear_axle
+    n = len(log.times)
+    dec = list(log.decisions) + [None] * (n - len(log.decisions))
+    ego = pd.DataFrame(
+        {
+            "step": np.arange(n), "time": log.times, "id": "ego", "kind": "ego",
+            "x": e[:, 0] + off * np.cos(e[:, 2]), "y": e[:, 1] + off * np.sin(e[:, 2]), "heading": e[:, 2],
+            "speed": e[:, 3], "accel": e[:, 4], "length": v.length, "width": v.width,
+            "rear_x": e[:, 0], "rear_y": e[:, 1], "curvature": e[:, 5], "jerk": e[:, 6],
+            "decision": [d.label if d else "" for d in dec],
+            "failed_checks": [",".join(d.failed_checks) if d else "" for d in dec],
+            "candidate": [d.candidate_family if d else "" for d in dec],
+        }
+    )
+    a = log.agents
+    agents = pd.DataFrame(
+        {
+            "step": a.step, "time": log.times[a.step] if len(a.step) else np.zeros(0), "id": a.id.astype(str),
+            "kind": a.kind.astype(str), "x": a.x, "y": a.y, "heading": a.theta, "speed": a.v, "accel": np.nan,
+            "length": a.length, "width": a.width,
+        }
+    )
+    return pd.concat([ego, agents], ignore_index=True).sort_values(["step", "kind"], kind="stable")
+
+
+def score(ep: Episode, ref: np.ndarray | None) -> dict:
+    """Events and bookkeeping of an episode (a results row without the scene identity)."""
+    log = ep.log
+    if ref is not None:
+        log = replace(log, reference_ego=align_reference(log, ref))
+    events = evaluate_all(log)
+    fb_fraction, causes = decisions_summary(log.decisions)
+    row = {
+        "miles": miles(log),
+        "duration_s": float(len(log.times) * log.dt),
+        **{name: bool(events[name].fired) for name in EVENT_NAMES},
+        "fallback_fraction": fb_fraction,
+        "route_completion": min(ep.route_progress_m / max(ep.route_length_m, 1e-9), 1.0),
+        "end_reason": ep.end_reason,
+        "sumo_collision": bool(log.sumo_collisions),
+        "wall_s": ep.wall_s,
+    }
+    for name in EVENT_NAMES:
+        row[f"{name}_time"] = events[name].first_time if events[name].first_time is not None else math.nan
+        row[f"{name}_detail"] = events[name].detail
+    for cause, count in sorted(causes.items()):
+        row[f"cause_{cause}"] = count
+    return row
+
+
+def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None = None) -> dict:
+    """Run one (scene, planner) cell, write its trace, return its results row (never raises
+    for a failing scene: the row gets status 'error' and the message)."""
+    out_dir = Path(out_dir)
+    row = {
+        "scenario": scene.scenario, "scene": scene.index, "scene_id": scene.scene_id, "planner": planner_name,
+        "model": model or "", "seed": scene.seed, "status": "ok", "error": "",
+    }
+    try:
+        planner = make_planner(planner_name, model)
+        ep = run_episode(scene, planner)
+        if planner.sumo_drives_ego:
+            ref = np.column_stack([ep.log.times, ep.log.ego])
+        else:
+            ref = reference_ego(scene, out_dir)
+        row.update(score(ep, ref))
+        rel = trace_path(scene, planner_name)
+        atomic_write_parquet(trace_frame(ep), out_dir / rel)
+        row["trace"] = str(rel)
+    except Exception as e:  # a failing scene becomes a row; the matrix goes on
+        msg = f"{type(e).__name__}: {e}".splitlines()[0]
+        row.update(status="error", error=msg[:500])
+        if os.environ.get("SNCOSIM_DEBUG"):
+            traceback.print_exc()
+    for col in RESULT_COLUMNS:
+        row.setdefault(col, math.nan if col not in ("trace", "end_reason") else "")
+    return row

@@ -1,0 +1,423 @@
+"""The paper's five closed-loop events on hand-built straight-line episodes (no SUMO)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+
+from sncosim.metrics import events as ev
+from sncosim.metrics import registry
+from sncosim.types import JERK, AgentTable, EpisodeLog, VehicleParams
+
+VEH = VehicleParams()  # length 4.8, width 1.9, rear overhang 1.0 -> front bumper 3.8 m ahead of the axle
+DT = 0.1
+HALF_W = VEH.width / 2.0  # 0.95
+AG_L, AG_W = 4.5, 1.8
+
+
+# ------------------------------------------------------------------------------------ helpers
+def straight(n: int = 51, v: float = 10.0, x0: float = 0.0, y0: float = 0.0, theta: float = 0.0) -> np.ndarray:
+    """(n, 7) rear-axle states moving at constant speed v along heading theta."""
+    t = DT * np.arange(n)
+    s = np.zeros((n, 7))
+    s[:, 0] = x0 + v * t * math.cos(theta)
+    s[:, 1] = y0 + v * t * math.sin(theta)
+    s[:, 2] = theta
+    s[:, 3] = v
+    return s
+
+
+def agent(aid, n=51, x0=0.0, y0=0.0, theta=0.0, v=0.0, length=AG_L, width=AG_W, kind="car") -> dict:
+    """One agent (box centre) moving straight at constant speed, one row per step."""
+    st = straight(n, v, x0, y0, theta)
+    return dict(
+        step=np.arange(n),
+        id=np.full(n, aid, dtype=object),
+        kind=np.full(n, kind, dtype=object),
+        x=st[:, 0],
+        y=st[:, 1],
+        theta=st[:, 2],
+        length=np.full(n, length),
+        width=np.full(n, width),
+        v=st[:, 3],
+    )
+
+
+def table(*agents: dict) -> AgentTable:
+    if not agents:
+        return AgentTable.empty()
+    cols = {k: np.concatenate([a[k] for a in agents]) for k in agents[0]}
+    return AgentTable(**cols)
+
+
+ROUTE = np.array([[-100.0, 0.0], [500.0, 0.0]])
+
+
+def lane_area(y_lo: float = -1.6, y_hi: float = 1.6):
+    """A straight 3.2 m lane (x from -100 to 500) as the drivable area."""
+    return shapely.box(-100.0, y_lo, 500.0, y_hi)
+
+
+def make_log(ego, agents=(), reference="same", drivable=None, route=ROUTE) -> EpisodeLog:
+    ego = np.asarray(ego, dtype=float)
+    n = len(ego)
+    ref = ego.copy() if isinstance(reference, str) and reference == "same" else reference
+    return EpisodeLog(
+        scene_id="test",
+        planner="unit",
+        seed=0,
+        dt=DT,
+        times=DT * np.arange(n),
+        ego=ego,
+        vehicle=VEH,
+        agents=table(*agents),
+        route_centerline=route,
+        reference_ego=ref,
+        drivable_area=drivable,
+    )
+
+
+def lead_x(gap: float, ego_x: float = 0.0) -> float:
+    """Box-centre x of an aligned agent whose rear edge is ``gap`` ahead of the ego's front bumper."""
+    return ego_x + VEH.front_from_rear_axle + gap + AG_L / 2.0
+
+
+# ------------------------------------------------------------------------------------ clean
+def test_clean_episode_fires_nothing():
+    ego = straight()
+    log = make_log(ego, [agent("lead", x0=lead_x(25.0), v=10.0)], drivable=lane_area())
+    res = ev.evaluate_all(log)
+    assert tuple(res) == ev.EVENT_NAMES
+    assert not any(r.fired for r in res.values()), {k: r.detail for k, r in res.items()}
+    assert all(r.first_time is None for r in res.values())
+
+
+def test_event_result_is_frozen():
+    r = ev.EventResult(False, None, 1.0, "x")
+    with pytest.raises(AttributeError):
+        r.fired = True  # type: ignore[misc]
+
+
+# ------------------------------------------------------------------------------------ collision
+def test_collision_rear_end_with_static_obstacle():
+    # parked car 20 m ahead; ego drives at 10 m/s for 5 s and hits it after ~2 s
+    log = make_log(straight(), [agent("parked", x0=lead_x(20.0), v=0.0)])
+    r = ev.collision(log)
+    assert r.fired and r.other == "parked"
+    assert r.value == 0.0
+    assert r.first_time == pytest.approx(2.0)  # gap 20 - 10 t < 0.05 m first at the t = 2.0 s step
+
+
+def test_collision_lane_straddling_overlaps_neighbour_lane():
+    # ego straddles the lane line at y = 1.6; a car drives alongside in the lane centred at y = 3.2
+    ego = straight(y0=1.6)
+    nb = agent("nb", x0=VEH.center_from_rear_axle, y0=3.2, v=10.0)
+    r = ev.collision(make_log(ego, [nb]))
+    assert r.fired and r.other == "nb" and r.first_time == 0.0
+    assert not ev.close_call(make_log(ego, [nb])).fired  # suppressed: the episode has a collision
+
+
+@pytest.mark.parametrize(
+    "lateral_gap, collides, close", [(0.02, True, False), (0.20, False, True), (0.30, False, False)]
+)
+def test_side_by_side_lateral_gaps(lateral_gap, collides, close):
+    y = HALF_W + AG_W / 2.0 + lateral_gap
+    log = make_log(straight(), [agent("side", x0=VEH.center_from_rear_axle, y0=y, v=10.0)])
+    c, cc = ev.collision(log), ev.close_call(log)
+    assert c.fired is collides
+    assert cc.fired is close
+    assert c.value == pytest.approx(lateral_gap, abs=1e-9)
+    if close:
+        assert cc.other == "side" and "distance" in cc.detail
+    # a side-by-side car is not ahead: no leader, no TTC / headway
+    ttc, hw, leader = ev.ttc_and_headway(log)
+    assert np.isinf(ttc).all() and np.isinf(hw).all() and (leader == "").all()
+
+
+def test_collision_includes_pedestrians():
+    ped = agent("ped", x0=10.0, y0=0.0, v=0.0, length=0.5, width=0.5, kind="pedestrian")
+    assert ev.collision(make_log(straight(), [ped])).other == "ped"
+
+
+def test_road_boundary_inside_lane_is_clean():
+    r = ev.collision(make_log(straight(), drivable=lane_area()))
+    assert not r.fired
+    # kerb at 1.6 + 0.5 m, footprint edge at 0.95 m
+    assert r.value == pytest.approx(1.6 + ev.CURB_TOLERANCE_M - HALF_W, abs=1e-6)
+
+
+def test_road_boundary_touching_lane_edge_is_clean_thanks_to_curb():
+    # SUMO's own cars touch (or slightly cross) the lane union in junction turns: 35 cm over the
+    # lane edge is still 15 cm inside the kerb line
+    log = make_log(straight(y0=1.6 - HALF_W + 0.35), drivable=lane_area())
+    assert not ev.collision(log).fired
+
+
+def test_road_boundary_within_5cm_of_kerb_fires():
+    # footprint edge 3 cm inside the kerb: "< 5 cm from the road boundary"
+    log = make_log(straight(y0=1.6 + ev.CURB_TOLERANCE_M - 0.03 - HALF_W), drivable=lane_area())
+    r = ev.collision(log)
+    assert r.fired and r.other == "road_boundary"
+    assert r.value == pytest.approx(0.03, abs=1e-6)
+
+
+def test_road_boundary_one_metre_outside_kerb_fires():
+    kerb = 1.6 + ev.CURB_TOLERANCE_M
+    log = make_log(straight(y0=kerb + 1.0 + HALF_W), drivable=lane_area())
+    r = ev.collision(log)
+    assert r.fired and r.other == "road_boundary" and r.first_time == 0.0
+    assert r.value == pytest.approx(-(1.0 + VEH.width), abs=1e-6)  # farthest corner beyond the kerb
+
+
+def test_road_boundary_cutting_a_corner_fires():
+    # an L-shaped road: east along y in [-1.6, 1.6] to x = 50, then north along x in [46.8, 50]
+    area = shapely.union(shapely.box(-100, -1.6, 50, 1.6), shapely.box(46.8, -1.6, 50, 200))
+    diag = np.arctan2(30.0, 30.0)
+    ego = straight(n=41, v=10.0, x0=20.0, y0=0.0, theta=diag)  # cuts across the inside corner
+    r = ev.collision(make_log(ego, drivable=area))
+    assert r.fired and r.other == "road_boundary"
+
+
+def test_road_boundary_skipped_without_drivable_area():
+    log = make_log(straight(y0=30.0), drivable=None, route=np.array([[-100.0, 30.0], [500.0, 30.0]]))
+    assert ev.road_boundary_clearance(log) is None
+    assert not ev.collision(log).fired
+
+
+def test_road_boundary_with_a_median_hole():
+    # the road surface has a hole (median island) the ego drives into
+    area = shapely.Polygon(
+        [(-100, -10), (500, -10), (500, 10), (-100, 10)], holes=[[(20, -3), (60, -3), (60, 3), (20, 3)]]
+    )
+    r = ev.collision(make_log(straight(), drivable=area))
+    assert r.fired and r.other == "road_boundary"
+    assert 0.0 < r.first_time < 2.0
+
+
+# ------------------------------------------------------------------------------------ close call
+def one_step(gap: float, ego_v: float = 10.0, lead_v: float = 0.0, lead_theta: float = 0.0, lead_y: float = 0.0):
+    lead = agent("lead", n=1, x0=lead_x(gap), y0=lead_y, theta=lead_theta, v=lead_v)
+    return make_log(straight(n=1, v=ego_v), [lead])
+
+
+def test_ttc_just_under_and_over_threshold():
+    # stopped car ahead, ego at 10 m/s: TTC = gap / 10; headway = gap / 10 as well (> 1 s here)
+    under, over = one_step(14.8), one_step(15.2)
+    ttc, hw, leader = ev.ttc_and_headway(under)
+    assert ttc[0] == pytest.approx(1.48) and hw[0] == pytest.approx(1.48) and leader[0] == "lead"
+    r = ev.close_call(under)
+    assert r.fired and r.detail.startswith("ttc") and r.other == "lead" and r.value == pytest.approx(1.48)
+    assert not ev.close_call(over).fired
+    assert ev.ttc_and_headway(over)[0][0] == pytest.approx(1.52)
+
+
+def test_ttc_uses_closing_speed_along_ego_heading():
+    ttc, _, _ = ev.ttc_and_headway(one_step(10.0, ego_v=10.0, lead_v=6.0))
+    assert ttc[0] == pytest.approx(10.0 / 4.0)
+    # leader faster than the ego: not closing, TTC undefined
+    ttc, hw, _ = ev.ttc_and_headway(one_step(10.0, ego_v=10.0, lead_v=12.0))
+    assert np.isinf(ttc[0]) and hw[0] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("gap, fires", [(9.5, True), (10.5, False)])
+def test_headway_under_and_over_one_second(gap, fires):
+    # leader at the ego's speed: gap constant, TTC undefined, headway = gap / v
+    log = make_log(straight(), [agent("lead", x0=lead_x(gap), v=10.0)])
+    ttc, hw, leader = ev.ttc_and_headway(log)
+    assert np.isinf(ttc).all()
+    np.testing.assert_allclose(hw, gap / 10.0)
+    assert (leader == "lead").all()
+    r = ev.close_call(log)
+    assert r.fired is fires
+    if fires:
+        assert r.detail.startswith("headway") and r.other == "lead" and r.first_time == 0.0
+
+
+def test_headway_undefined_at_low_ego_speed():
+    _, hw, leader = ev.ttc_and_headway(one_step(2.0, ego_v=ev.HEADWAY_MIN_SPEED_MPS * 0.9, lead_v=0.45))
+    assert np.isinf(hw[0]) and leader[0] == "lead"
+
+
+def test_closing_on_slower_leader_first_time():
+    # ego 15 m/s, leader 5 m/s, gap 30.5 m: TTC = 3.05 - t, headway = (30.5 - 10 t) / 15 (2 s, no contact)
+    log = make_log(straight(n=21, v=15.0), [agent("slow", n=21, x0=lead_x(30.5), v=5.0)])
+    ttc, hw, _ = ev.ttc_and_headway(log)
+    np.testing.assert_allclose(ttc, 3.05 - log.times, atol=1e-9)
+    np.testing.assert_allclose(hw, (30.5 - 10.0 * log.times) / 15.0, atol=1e-9)
+    r = ev.close_call(log)
+    assert r.fired and r.first_time == pytest.approx(1.6, abs=1e-9)  # first step with TTC < 1.5 (and hw < 1)
+
+
+def test_oncoming_in_other_lane_is_not_a_leader():
+    ego = straight(n=51, v=10.0)
+    onc = agent("onc", n=51, x0=60.0, y0=3.2, theta=math.pi, v=10.0)  # passes the ego at t ~ 3 s
+    log = make_log(ego, [onc])
+    ttc, hw, leader = ev.ttc_and_headway(log)
+    assert np.isinf(ttc).all() and np.isinf(hw).all() and (leader == "").all()
+    assert not ev.close_call(log).fired
+    assert not ev.collision(log).fired
+
+
+def test_oncoming_head_on_counts_for_ttc_but_is_no_leader():
+    log = one_step(30.0, ego_v=10.0, lead_v=10.0, lead_theta=math.pi)
+    ttc, hw, leader = ev.ttc_and_headway(log)
+    assert ttc[0] == pytest.approx(30.0 / 20.0) and np.isinf(hw[0]) and leader[0] == ""
+    r = ev.close_call(one_step(28.0, ego_v=10.0, lead_v=10.0, lead_theta=math.pi))
+    assert r.fired and r.other == "lead"
+
+
+def test_leader_in_neighbour_lane_ahead_is_not_in_path():
+    # car ahead, 30 cm lateral clearance from the ego's side (beyond the 20 cm path margin)
+    y = HALF_W + AG_W / 2.0 + 0.30
+    log = one_step(5.0, lead_y=y)
+    ttc, hw, leader = ev.ttc_and_headway(log)
+    assert np.isinf(ttc[0]) and np.isinf(hw[0]) and leader[0] == ""
+    # 10 cm lateral clearance: inside the margin, it is the leader
+    y = HALF_W + AG_W / 2.0 + 0.10
+    assert ev.ttc_and_headway(one_step(5.0, lead_y=y))[2][0] == "lead"
+
+
+def test_nearest_leader_is_chosen():
+    near = agent("near", x0=lead_x(20.0), v=10.0)
+    far = agent("far", x0=lead_x(40.0), v=10.0)
+    _, hw, leader = ev.ttc_and_headway(make_log(straight(), [far, near]))
+    assert (leader == "near").all()
+    np.testing.assert_allclose(hw, 2.0)
+
+
+def test_following_at_safe_gap_is_clean():
+    log = make_log(straight(), [agent("lead", x0=lead_x(25.0), v=10.0)])
+    r = ev.close_call(log)
+    assert not r.fired
+    _, hw, _ = ev.ttc_and_headway(log)
+    np.testing.assert_allclose(hw, 2.5)
+
+
+def test_ttc_in_rotated_frame():
+    # the same following situation rotated by 2 rad: identical TTC / headway
+    th = 2.0
+    ego = straight(n=1, v=10.0, theta=th)
+    d = lead_x(14.0)
+    lead = agent("lead", n=1, x0=d * math.cos(th), y0=d * math.sin(th), theta=th, v=0.0)
+    ttc, hw, leader = ev.ttc_and_headway(make_log(ego, [lead]))
+    assert ttc[0] == pytest.approx(1.4) and hw[0] == pytest.approx(1.4) and leader[0] == "lead"
+
+
+# ------------------------------------------------------------------------------------ discomfort
+@pytest.mark.parametrize("jerk, fires", [(-5.5, True), (-5.0, False), (-4.9, False)])
+def test_discomfort_braking_threshold(jerk, fires):
+    ego = straight()
+    ego[20, JERK] = jerk
+    r = ev.discomfort_braking(make_log(ego))
+    assert r.fired is fires
+    assert r.value == pytest.approx(jerk)
+    if fires:
+        assert r.first_time == pytest.approx(2.0)
+
+
+def test_discomfort_braking_ignores_nan_jerk():
+    ego = straight()
+    ego[:, JERK] = np.nan
+    r = ev.discomfort_braking(make_log(ego))
+    assert not r.fired and math.isnan(r.value)
+
+
+# ------------------------------------------------------------------------------------ passiveness
+def test_passiveness_fires_when_slower_and_behind():
+    ref = straight(v=15.0)
+    r = ev.passiveness(make_log(straight(v=9.0), reference=ref))
+    assert r.fired and r.first_time == pytest.approx(DT)  # at t = 0 both are at the same place
+    assert r.value == pytest.approx(6.0)
+
+
+def test_passiveness_not_fired_when_only_4ms_slower():
+    r = ev.passiveness(make_log(straight(v=11.0), reference=straight(v=15.0)))
+    assert not r.fired and r.value == pytest.approx(4.0)
+
+
+def test_passiveness_not_fired_when_slower_but_ahead():
+    # ego starts 50 m ahead: after 5 s at 9 vs 15 m/s it is still 20 m ahead
+    r = ev.passiveness(make_log(straight(v=9.0, x0=50.0), reference=straight(v=15.0)))
+    assert not r.fired and math.isnan(r.value)
+
+
+def test_passiveness_ignores_nan_reference_rows():
+    ref = straight(v=10.0)
+    ref[10:] = np.nan  # the log ended after 1 s
+    ego = straight(v=10.0)
+    ego[10:, 3] = 0.0  # the ego then stops (its position is irrelevant here)
+    assert not ev.passiveness(make_log(ego, reference=ref)).fired
+
+
+def test_passiveness_without_reference():
+    r = ev.passiveness(make_log(straight(), reference=None))
+    assert r == ev.EventResult(False, None, r.value, "no reference") and math.isnan(r.value)
+
+
+# ------------------------------------------------------------------------------------ off-route
+@pytest.mark.parametrize("offset, fires", [(9.9, False), (10.1, True), (-10.1, True)])
+def test_off_route_threshold(offset, fires):
+    r = ev.off_route(make_log(straight(y0=offset)))
+    assert r.fired is fires
+    assert r.value == pytest.approx(abs(offset))
+
+
+def test_off_route_drift_first_time():
+    ego = straight(n=51, v=10.0)
+    ego[:, 1] = 4.0 * ego[:, 0] / 10.0  # 4 m of lateral drift per 10 m travelled (y = 10 at t = 2.5 s)
+    r = ev.off_route(make_log(ego))
+    assert r.fired and r.first_time == pytest.approx(2.6)
+
+
+# ------------------------------------------------------------------------------------ distance
+def test_distance_and_miles():
+    log = make_log(straight(n=51, v=10.0))
+    assert ev.ego_distance_m(log) == pytest.approx(50.0)
+    assert ev.miles(log) == pytest.approx(50.0 / 1609.344)
+    assert ev.ego_distance_m(make_log(straight(n=1))) == 0.0
+
+
+def test_summary_row():
+    log = make_log(straight(), [agent("lead", x0=lead_x(9.0), v=10.0)])
+    row = ev.summary_row(log)
+    assert row["planner"] == "unit" and row["close_call"] is True and row["collision"] is False
+    assert row["close_call_other"] == "lead" and row["close_call_time"] == 0.0
+    assert math.isnan(row["collision_time"])
+    assert row["miles"] == pytest.approx(50.0 / 1609.344)
+
+
+# ------------------------------------------------------------------------------------ registry
+def test_registry_lists_the_paper_events():
+    assert registry.registered_names() == ev.EVENT_NAMES
+    assert registry.get_event("collision") is ev.collision
+    with pytest.raises(KeyError):
+        registry.get_event("nope")
+    log = make_log(straight())
+    assert registry.evaluate(log) == ev.evaluate_all(log)
+
+
+def test_registry_register_extra_event():
+    def always(log):
+        return ev.EventResult(True, 0.0, 1.0, "always")
+
+    registry.register_event("always", always)
+    try:
+        assert registry.registered_names() == (*ev.EVENT_NAMES, "always")
+        with pytest.raises(KeyError):
+            registry.register_event("always", always)
+        assert registry.evaluate(make_log(straight()), ["always"])["always"].fired
+    finally:
+        registry.unregister_event("always")
+    assert registry.registered_names() == ev.EVENT_NAMES
+    with pytest.raises(KeyError):
+        registry.unregister_event("collision")
+
+
+def test_empty_agent_table():
+    log = make_log(straight())
+    d, who = ev.min_agent_distance(log)
+    assert np.isinf(d).all() and (who == "").all()
+    assert not ev.collision(log).fired and not ev.close_call(log).fired
