@@ -2,6 +2,7 @@
 
 Layout under an output folder (all paths relative, so results folders can be moved):
   traces/<scenario>/<scene index>__<planner>.parquet   per-step trace (schema: docs/results.md)
+  plans/<scenario>/<scene index>__<planner>.parquet    executed and proposed plans every 0.5 s
   reference/<scenario>/<scene index>.parquet           the logged (expert) ego of the scene
 """
 
@@ -24,7 +25,7 @@ from sncosim.types import STATE_COLUMNS, EpisodeLog
 
 RESULT_COLUMNS = (
     "scenario", "scene", "scene_id", "planner", "model", "seed", "status", "error", "miles", "duration_s",
-    *EVENT_NAMES, "fallback_fraction", "route_completion", "end_reason", "sumo_collision", "wall_s", "trace",
+    *EVENT_NAMES, "fallback_fraction", "route_completion", "end_reason", "sumo_collision", "wall_s", "trace", "plans",
 )
 
 
@@ -34,6 +35,27 @@ def _safe(name: str) -> str:
 
 def trace_path(scene: Scene, planner: str) -> Path:
     return Path("traces") / _safe(scene.scenario) / f"{scene.index:03d}__{_safe(planner)}.parquet"
+
+
+def plans_path(scene: Scene, planner: str) -> Path:
+    return Path("plans") / _safe(scene.scenario) / f"{scene.index:03d}__{_safe(planner)}.parquet"
+
+
+PLAN_LOG_EVERY = 5  # steps between logged plans (0.5 s at 0.1 s): enough to draw them in a report
+
+
+def plans_frame(ep: Episode) -> pd.DataFrame:
+    """Planned x/y of the executed trajectory and of the planner's own proposal, every
+    PLAN_LOG_EVERY steps: columns step, which ('executed' | 'proposal'), k (state index), x, y."""
+    parts = []
+    for step in range(0, len(ep.proposals), PLAN_LOG_EVERY):
+        executed, proposal = ep.proposals[step]
+        for which, arr in (("executed", executed), ("proposal", proposal)):
+            parts.append(pd.DataFrame({"step": step, "which": which, "k": np.arange(len(arr)), "x": arr[:, 0],
+                                       "y": arr[:, 1]}))
+    if not parts:
+        return pd.DataFrame({"step": [], "which": [], "k": [], "x": [], "y": []})
+    return pd.concat(parts, ignore_index=True)
 
 
 def reference_path(scene: Scene) -> Path:
@@ -140,7 +162,7 @@ def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None =
     }
     try:
         planner = make_planner(planner_name, model)
-        ep = run_episode(scene, planner)
+        ep = run_episode(scene, planner, keep_plans=not planner.sumo_drives_ego)
         if planner.sumo_drives_ego:
             ref = np.column_stack([ep.log.times, ep.log.ego])
         else:
@@ -149,11 +171,14 @@ def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None =
         rel = trace_path(scene, planner_name)
         atomic_write_parquet(trace_frame(ep), out_dir / rel)
         row["trace"] = str(rel)
+        if ep.proposals:
+            atomic_write_parquet(plans_frame(ep), out_dir / plans_path(scene, planner_name))
+            row["plans"] = str(plans_path(scene, planner_name))
     except Exception as e:  # a failing scene becomes a row; the matrix goes on
         msg = f"{type(e).__name__}: {e}".splitlines()[0]
         row.update(status="error", error=msg[:500])
         if os.environ.get("SNCOSIM_DEBUG"):
             traceback.print_exc()
     for col in RESULT_COLUMNS:
-        row.setdefault(col, math.nan if col not in ("trace", "end_reason") else "")
+        row.setdefault(col, math.nan if col not in ("trace", "plans", "end_reason") else "")
     return row
