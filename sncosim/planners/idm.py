@@ -33,6 +33,8 @@ class IDMParams:
     obey_signals: bool = True  # False: an 'idm' that ignores red lights (fallback stress test)
     comfort_jerk: float = 2.5  # m/s^3: acceleration changes at most this fast in ordinary driving
     critical_decel: float = 4.0  # m/s^2: IDM braking beyond this is an emergency (jerk limit lifted)
+    max_lateral_accel: float = 2.0  # m/s^2 in curves (comfortable; nuPlan comfort bound is 4.89)
+    curve_decel: float = 1.5  # m/s^2 used to slow down ahead of a curve
 
 
 class IDMPlanner:
@@ -48,6 +50,10 @@ class IDMPlanner:
         self._route = init.route
         self._vehicle = init.vehicle
         self._stopped_at: dict[str, float] = {}  # stop line id -> time the ego came to rest there
+        self._committed: set[str] = set()  # links entered on yellow that could not be stopped for
+        self._curve_s, self._curve_v = curve_speed_envelope(
+            init.route.centerline, init.route.arclength, self.params.max_lateral_accel, self.params.curve_decel
+        )
 
     # -- obstacles ahead, as (gap from front bumper along the route (m), speed (m/s))
     def _leader(self, obs: Observation) -> tuple[float, float] | None:
@@ -85,10 +91,13 @@ class IDMPlanner:
             key = link.from_lane
             st = link.state
             if st in "ru":
+                if key in self._committed and v * v / (2.0 * max(gap, 0.1)) > p.critical_decel:
+                    continue  # went on yellow and can no longer stop: clear the junction
                 return gap
             if st in "yY":
                 if v * v / (2.0 * max(gap, 0.1)) <= p.yellow_stop_decel:
                     return gap
+                self._committed.add(key)
                 continue
             if st in "sw":
                 t0 = self._stopped_at.get(key)
@@ -122,7 +131,8 @@ class IDMPlanner:
         ss, vs, accs = [s], [v], [a_prev]
         travelled = 0.0
         for k in range(n):
-            acc = p.max_accel * (1.0 - (v / v0) ** p.exponent)
+            v_des = min(v0, float(np.interp(s + travelled, self._curve_s, self._curve_v)))
+            acc = p.max_accel * (1.0 - (v / max(v_des, 0.5)) ** p.exponent)
             for gap0, v_lead in obstacles:
                 gap = gap0 + v_lead * k * dt - travelled
                 dv = v - v_lead
@@ -169,3 +179,25 @@ class IDMPlanner:
         states[-1, 5] = kap[-1]
         states[:-1, 6] = np.diff(accs) / dt
         return PlannerOutput(Trajectory(obs.time, dt, states))
+
+
+CURVE_GRID_M = 1.0  # m between samples of the route's curvature
+CURVE_SMOOTH_M = 7  # samples averaged when estimating curvature
+
+
+def curve_speed_envelope(line: np.ndarray, arclength: np.ndarray, lat_accel: float, decel: float):
+    """Highest speed (m/s) at each metre of the route so that v^2 |kappa| <= lat_accel in every
+    curve and curves are approached braking at most ``decel``. Returns (s grid (M,), v (M,))."""
+    length = float(arclength[-1])
+    grid = np.arange(0.0, length + CURVE_GRID_M, CURVE_GRID_M)
+    if len(grid) < 3:
+        return grid, np.full(len(grid), 1e3)
+    pts, _ = interpolate_polyline(line, arclength, grid)
+    heading = np.unwrap(np.arctan2(*np.gradient(pts, axis=0).T[::-1]))
+    kappa = np.abs(np.gradient(heading, CURVE_GRID_M))
+    kernel = np.ones(CURVE_SMOOTH_M) / CURVE_SMOOTH_M
+    kappa = np.convolve(kappa, kernel, mode="same")
+    v = np.sqrt(lat_accel / np.maximum(kappa, 1e-4))
+    for i in range(len(v) - 2, -1, -1):  # braking envelope ahead of each curve
+        v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2.0 * decel * CURVE_GRID_M))
+    return grid, v

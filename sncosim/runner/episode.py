@@ -29,6 +29,10 @@ from sncosim.types import AgentTable, Decision, EpisodeLog, VehicleParams
 INSERTION_TIMEOUT_S = 60.0  # s the ego may wait for a free insertion spot
 ROUTE_END_MARGIN_M = 3.0  # m before the route's end where the episode counts as completed
 LOG_RADIUS_M = 60.0  # agents logged within this distance of the ego
+# SUMO drives the freshly inserted ego this long before the planner takes over: insertion can
+# place it right behind a leader (2.3 m at 14 m/s seen on the arterial); 3 s lets SUMO's driver
+# open the gap, and the last second becomes the history the planner sees.
+LEAD_IN_S = 3.0
 
 
 @dataclass(frozen=True)
@@ -74,7 +78,7 @@ def run_episode(
         # warm-up: background traffic fills the network
         while sim.time < scene.ego_depart_s - 1e-6:
             sim.step()
-        ego_mod.add_ego(scene.ego_route, vehicle)
+        ego_mod.add_ego(scene.ego_route, vehicle, depart_lane=roadmap.lanes[route.lane_ids[0]].index)
         waited = 0.0
         while not ego_mod.ego_present():
             sim.step()
@@ -85,10 +89,13 @@ def run_episode(
                 )
         reader = FrameReader()
         frames: list[RawFrame] = []
-        # SUMO drives the ego for one second of history before the planner takes over
-        for _ in range(HISTORY_STEPS):
+        # SUMO drives the ego for LEAD_IN_S (the last second is the history) before the handover
+        for _ in range(int(round(LEAD_IN_S / scene.step_s))):
             frames.append(reader.read())
+            del frames[: -HISTORY_STEPS - 1]
             sim.step()
+            if not ego_mod.ego_present():
+                raise ego_mod.EgoInsertionError(f"scene {scene.scene_id}: the ego left the network during lead-in")
         planner.initialize(PlannerInit(route=route, roadmap=roadmap, vehicle=vehicle, dt=scene.step_s, seed=scene.seed))
         moved = not planner.sumo_drives_ego
         if moved:
@@ -108,15 +115,14 @@ def run_episode(
                 break
             frames.append(reader.read(foes_for=(ego_mod.EGO_ID,)))
             del frames[: -HISTORY_STEPS - 1]
-            obs = build_observation(frames, roadmap, ego_mod.EGO_ID, route, vehicle)
-            progress = obs.route_progress
-            if moved and vstate is None:
-                e = obs.ego
+            if moved and vstate is None:  # handover: the vehicle model starts from SUMO's state
+                e = build_observation(frames, roadmap, ego_mod.EGO_ID, route, vehicle).ego
                 vstate = VehicleState(e.time, e.x, e.y, e.theta, e.v, e.a, math.atan(e.kappa * vehicle.wheelbase))
+            own = vstate.ego_state(vehicle) if moved else None
+            obs = build_observation(frames, roadmap, ego_mod.EGO_ID, route, vehicle, ego_state=own)
+            progress = obs.route_progress
             # 3. log (the executed state: the vehicle model's for a moved ego, SUMO's for the expert)
             row = obs.ego.as_row()
-            if moved:
-                row = vstate.ego_state(vehicle).as_row()
             times.append(obs.time)
             ego_rows.append(row)
             cur = frames[-1]

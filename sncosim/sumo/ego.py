@@ -19,13 +19,14 @@ class EgoInsertionError(RuntimeError):
     """The ego could not be put on the road (blocked insertion, impossible route)."""
 
 
-def add_ego(route_edges: tuple[str, ...], vehicle: VehicleParams) -> None:
-    """Add the ego with its full route, departing now (SUMO drives it until handover)."""
+def add_ego(route_edges: tuple[str, ...], vehicle: VehicleParams, depart_lane: int) -> None:
+    """Add the ego with its full route, departing now on lane index ``depart_lane`` of the first
+    edge (the lane the route's centre line starts on); SUMO drives it until the handover."""
     import libsumo as ls
 
     try:
         ls.route.add(EGO_ROUTE, list(route_edges))
-        ls.vehicle.add(EGO_ID, EGO_ROUTE, typeID=EGO_TYPE, depart="now", departLane="best", departSpeed="max")
+        ls.vehicle.add(EGO_ID, EGO_ROUTE, typeID=EGO_TYPE, depart="now", departLane=str(depart_lane), departSpeed="max")
     except Exception as e:
         raise EgoInsertionError(f"ego route rejected by SUMO: {e}") from None
 

@@ -206,11 +206,14 @@ def build_observation(
     route: Route,
     vehicle: VehicleParams,
     radius: float = OBSERVATION_RADIUS_M,
+    ego_state: EgoState | None = None,
 ) -> Observation:
     """The Observation of ``vehicle_id`` at the last frame (pure: frames + map + route).
 
-    ``vehicle`` supplies the ego's geometry (rear-axle offset). Raises KeyError if the vehicle is
-    not in the last frame.
+    ``vehicle`` supplies the ego's geometry (rear-axle offset). ``ego_state``, when given,
+    replaces the ego's kinematics read from the frame: a harness-moved ego knows its own state
+    exactly (its localisation), whereas SUMO re-derives speed from the moved positions.
+    Raises KeyError if the vehicle is not in the last frame.
     """
     cur = frames[-1]
     i = cur.index(vehicle_id)
@@ -230,6 +233,9 @@ def build_observation(
         except KeyError:
             pass
     ego = EgoState(time=cur.time, x=ex, y=ey, theta=eth, v=float(cur.v[i]), a=float(cur.a[i]), kappa=kappa, jerk=jerk)
+    if ego_state is not None:
+        ego = ego_state
+        ex, ey, eth = ego.x, ego.y, ego.theta
     hist = _history(frames, vehicle_id)
     off = vehicle.center_from_rear_axle
     hist[:, 1] -= off * np.cos(hist[:, 3])
