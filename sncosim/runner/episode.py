@@ -160,6 +160,8 @@ def run_episode(
             t3 = time.perf_counter()
             t_ctrl += t3 - t2
             sim.step()
+            if moved and ego_mod.ego_present():
+                ego_mod.report_ego_speed(vstate.v, vstate.a)
             for collider, victim in ego_mod.ego_collisions():
                 other = victim if collider == ego_mod.EGO_ID else collider
                 sumo_collisions.append((sim.time, other))

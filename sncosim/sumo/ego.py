@@ -47,7 +47,8 @@ def hand_over() -> None:
 
 
 def move_ego(x: float, y: float, theta: float, vehicle: VehicleParams, lane_hint: str = "") -> None:
-    """Place the ego's rear axle at (x, y) with heading theta (rad); SUMO takes the front bumper."""
+    """Place the ego's rear axle at (x, y) with heading theta (rad); SUMO takes the front bumper.
+    Takes effect in the next simulation step."""
     import libsumo as ls
 
     fx = x + vehicle.front_from_rear_axle * math.cos(theta)
@@ -57,6 +58,14 @@ def move_ego(x: float, y: float, theta: float, vehicle: VehicleParams, lane_hint
         edge, _, idx = lane_hint.rpartition("_")
         lane = int(idx) if idx.isdigit() else -1
     ls.vehicle.moveToXY(EGO_ID, edge, lane, fx, fy, (90.0 - math.degrees(theta)) % 360.0, MOVE_KEEP_ROUTE)
+
+
+def report_ego_speed(speed: float, accel: float) -> None:
+    """After a step: make SUMO report the ego's true speed and acceleration (m/s, m/s^2)
+    instead of the mean speed it inferred from the last displacement; traffic reacts to these."""
+    import libsumo as ls
+
+    ls.vehicle.setPreviousSpeed(EGO_ID, speed, accel)
 
 
 def ego_collisions() -> list[tuple[str, str]]:

@@ -1,0 +1,206 @@
+"""The ego coupling in real SUMO: followers react, speeds agree, collisions are seen, SSM agrees."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sncosim.geometry import interpolate_polyline
+from sncosim.metrics.events import collision, ttc_and_headway
+from sncosim.planners.base import PLAN_DT_S, PLAN_HORIZON_STEPS, PlannerInit, PlannerOutput
+from sncosim.planners.registry import make_planner
+from sncosim.runner.episode import run_episode
+from sncosim.scenario import load_scenes
+from sncosim.types import Observation, Trajectory
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def scene(name: str, index: int, **changes):
+    return replace(load_scenes(ROOT / "scenarios" / f"{name}.toml")[index], **changes)
+
+
+class RoutePlanner:
+    """Test planner: follows the route centre line at a speed profile of our choosing, with an
+    optional constant lateral offset (m, + = left); ignores everything else."""
+
+    sumo_drives_ego = False
+
+    def __init__(self, speed_fn, offset: float = 0.0, name: str = "route-test") -> None:
+        self.speed_fn = speed_fn  # (time, current speed) -> target speed
+        self.offset = offset
+        self.name = name
+        self.log: list[tuple[float, float]] = []  # (time, commanded speed for the next step)
+
+    def initialize(self, init: PlannerInit) -> None:
+        self.route = init.route
+
+    def plan(self, obs: Observation) -> PlannerOutput:
+        n, dt = PLAN_HORIZON_STEPS, PLAN_DT_S
+        v_target = self.speed_fn(obs.time, obs.ego.v)
+        v = np.empty(n + 1)
+        v[0] = obs.ego.v
+        for k in range(n):
+            v[k + 1] = v[k] + np.clip(v_target - v[k], -8.0 * dt, 3.0 * dt)
+        s = obs.route_progress + np.concatenate([[0.0], np.cumsum((v[1:] + v[:-1]) / 2 * dt)])
+        pts, heading = interpolate_polyline(self.route.centerline, self.route.arclength, s)
+        pts = pts + self.offset * np.stack([-np.sin(heading), np.cos(heading)], -1)
+        states = np.zeros((n + 1, 7))
+        states[:, :2] = pts
+        states[:, 2] = heading
+        states[:, 3] = v
+        states[:-1, 4] = np.diff(v) / dt
+        self.log.append((obs.time, v[1]))
+        return PlannerOutput(Trajectory(obs.time, dt, states))
+
+
+def test_followers_brake_for_the_moved_ego():
+    import libsumo
+
+    sc = scene("arterial", 0, duration_s=12.0)
+    seen = []
+
+    class Spy(RoutePlanner):
+        def plan(self, obs):
+            # who follows the ego, and how fast, straight from SUMO
+            follower, gap = libsumo.vehicle.getFollower("ego", 50.0)
+            if follower:
+                seen.append((obs.time, follower, libsumo.vehicle.getSpeed(follower), libsumo.vehicle.getLeader(follower, 60)))
+            return super().plan(obs)
+
+    # cruise, then brake to a stop from t0 + 4 s
+    planner = Spy(lambda t, v: 13.0 if t < sc.ego_depart_s + 7.0 else 0.0)
+    run_episode(sc, planner)
+    assert seen, "no vehicle followed the ego"
+    led_by_ego = [s for s in seen if s[3] and s[3][0] == "ego"]
+    assert len(led_by_ego) >= 0.9 * len(seen)
+    late = [s for s in seen if s[0] > sc.ego_depart_s + 10.0]
+    assert late and min(s[2] for s in late) < 5.0, "the follower did not slow down behind the stopping ego"
+
+
+def test_reported_speed_matches_commanded():
+    import libsumo
+
+    sc = scene("arterial", 0, duration_s=10.0)
+    pairs = []
+
+    class Spy(RoutePlanner):
+        def plan(self, obs):
+            if self.log:  # SUMO's speed now vs the vehicle model's speed after the last step
+                pairs.append((libsumo.vehicle.getSpeed("ego"), obs.ego.v))
+            return super().plan(obs)
+
+    run_episode(sc, Spy(lambda t, v: 8.0 + 4.0 * np.sin(t)))
+    sumo_v, own_v = np.array(pairs).T
+    assert len(pairs) > 50
+    assert np.median(np.abs(sumo_v - own_v)) < 0.05
+    assert np.percentile(np.abs(sumo_v - own_v), 95) < 0.3
+
+
+def test_deliberate_collision_is_flagged_by_us_and_sumo():
+    sc = scene("intersection", 0, duration_s=20.0)
+    # full speed into the back of the queue at the red light
+    ep = run_episode(sc, RoutePlanner(lambda t, v: 14.0, name="rammer"))
+    ours = collision(ep.log)
+    assert ours.fired and ours.other != "road_boundary"
+    assert ep.log.sumo_collisions, "SUMO saw no collision"
+    sumo_t, sumo_other = ep.log.sumo_collisions[0]
+    assert abs(sumo_t - ours.first_time) < 0.35
+
+
+def test_lane_straddling_overlap_sumo_cannot_see():
+    # drive fast astride lanes 0 and 1 of the 3-lane arterial, overtaking traffic in lane 1
+    sc = scene("arterial", 0, duration_s=20.0)
+    ep = run_episode(sc, RoutePlanner(lambda t, v: 20.0, offset=1.6, name="straddler"))
+    ours = collision(ep.log)
+    assert ours.fired and ours.other not in ("", "road_boundary")
+    sumo_ids = {other for _, other in ep.log.sumo_collisions}
+    assert ours.other not in sumo_ids or min(t for t, o in ep.log.sumo_collisions if o == ours.other) > ours.first_time
+
+
+def _ssm_series(path: Path) -> tuple[dict[float, float], dict[float, tuple[float, float]]]:
+    """(time -> min TTC over SSM's follow conflicts, time -> (SGAP, TGAP) to SUMO's leader)."""
+    root = ET.parse(path).getroot()
+    ttc: dict[float, float] = {}
+    for conflict in root.iter("conflict"):
+        spans = {c.tag: c.attrib.get("values", "").split() for c in conflict}
+        for t, kind, value in zip(spans["timeSpan"], spans["typeSpan"], spans["TTCSpan"]):
+            if kind == "2" and value != "NA":  # 2 = the ego follows the foe on its lane
+                key = round(float(t), 1)
+                ttc[key] = min(ttc.get(key, np.inf), float(value))
+    spans = {c.tag: c.attrib.get("values", "").split() for c in root.find("globalMeasures")}
+    gaps = {
+        round(float(t), 1): (float(g), float(h))
+        for t, g, h in zip(spans["timeSpan"], spans["SGAPSpan"], spans["TGAPSpan"])
+        if g != "NA" and h != "NA"
+    }
+    return ttc, gaps
+
+
+def test_ttc_and_headway_agree_with_sumo_ssm(tmp_path):
+    sc = scene("arterial", 0, duration_s=25.0)
+    ssm = tmp_path / "ssm.xml"
+    ep = run_episode(sc, make_planner("idm"), ssm_file=str(ssm))
+    ttc, headway, leader = ttc_and_headway(ep.log)
+    ssm_ttc, ssm_gaps = _ssm_series(ssm)
+    # SSM's record at time t describes the state read after the step that ends at t + 0.1
+    errs_ttc, errs_tgap = [], []
+    for k, t in enumerate(ep.log.times):
+        key = round(float(t) - 0.1, 1)
+        if not leader[k]:
+            continue
+        gap = ssm_gaps.get(key)
+        if gap is not None and gap[0] < 50.0 and np.isfinite(headway[k]):
+            errs_tgap.append(abs(gap[1] - headway[k]))
+        if key in ssm_ttc and ssm_ttc[key] < 10.0 and np.isfinite(ttc[k]):
+            errs_ttc.append(abs(ssm_ttc[key] - ttc[k]) / ssm_ttc[key])
+    assert len(errs_tgap) > 20, "too few following steps to compare"
+    assert np.median(errs_tgap) < 0.05  # s
+    assert len(errs_ttc) > 5, "too few closing-in steps to compare"
+    assert np.median(errs_ttc) < 0.05  # relative
+
+
+def test_expert_reproduces_the_log_exactly():
+    sc = scene("grid", 1, duration_s=10.0)
+    a = run_episode(sc, make_planner("expert")).log
+    b = run_episode(sc, make_planner("expert")).log
+    assert np.array_equal(a.times, b.times)
+    assert np.array_equal(a.ego, b.ego)
+    assert np.array_equal(a.agents.x, b.agents.x)
+
+
+def test_idm_stops_at_red_lights():
+    """Over several signalized scenes the idm ego meets red lights and never crosses a red line."""
+    met_red = 0
+    for name, index in (("intersection", 0), ("intersection", 1), ("arterial", 0), ("grid", 0)):
+        sc = scene(name, index)
+        records = []
+
+        class Spy(type(make_planner("idm"))):
+            def plan(self, obs):
+                records.append(obs.links_ahead[0] if obs.links_ahead else None)
+                return super().plan(obs)
+
+        run_episode(sc, Spy())
+        for prev, cur in zip(records, records[1:]):
+            if prev is None or prev.state not in "ru" or prev.distance < 0.5:
+                continue
+            met_red += 1
+            # still before the same red line one step later (the line was not crossed)
+            assert cur is not None and cur.from_lane == prev.from_lane and cur.distance > 0.0, (name, index, prev)
+    assert met_red > 20, "the scenes never brought the ego to a red light"
+
+
+@pytest.mark.parametrize("planner", ["expert", "idm"])
+def test_real_city_network_bologna(planner):
+    sc = scene("bologna", 0, duration_s=15.0)
+    ep = run_episode(sc, make_planner(planner))
+    assert len(ep.log.times) > 50 and ep.end_reason in ("duration", "route_completed")
+    driven = np.hypot(*np.diff(ep.log.ego[:, :2], axis=0).T).sum()
+    assert driven > 10.0  # it moves (a red light may hold it for part of the scene)
+    if planner == "expert":
+        assert not collision(ep.log).fired
