@@ -14,15 +14,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from sncosim.geometry import interpolate_polyline, polyline_arclength, project_to_polyline, wrap_angle
+from sncosim.geometry import wrap_angle
 from sncosim.types import EgoState, Trajectory, VehicleParams
 
 SPEED_GAIN = 1.0  # 1/s: acceleration per m/s of speed error
 PREVIEW_MIN_M = 4.0  # m, shortest preview distance of the lateral controller
 PREVIEW_TIME_S = 0.8  # s, preview distance grows with speed
 SUBSTEPS = 4  # integration sub-steps per control step
+PROJECTION_WINDOW = 10  # plan segments searched for the vehicle's position
 
 
 @dataclass(frozen=True)
@@ -54,24 +53,40 @@ class Command:
 def track(state: VehicleState, plan: Trajectory, vehicle: VehicleParams) -> Command:
     """Acceleration and steering commands that follow ``plan`` from ``state`` (pure)."""
     s = plan.states
-    # where on the plan are we, and what does it want one step ahead?
-    sx, _, k = project_to_polyline(np.array([[state.x, state.y]]), s[:, :2])
-    seg = int(k[0])
-    t_ahead = min(seg + 1, len(s) - 1)
-    t_lag = min(seg + 1 + int(round(vehicle.accel_lag / max(plan.dt, 1e-6))), len(s) - 1)
-    v_ref = s[t_ahead, 3]
-    a_ref = s[t_lag, 4]  # look ahead by the actuator lag so the executed acceleration is on time
-    accel = a_ref + SPEED_GAIN * (v_ref - state.v)
-    # lateral: pure pursuit on the planned path (rear-axle reference), preview grows with speed
-    preview = max(PREVIEW_MIN_M, PREVIEW_TIME_S * state.v)
-    path = s[:, :2]
-    arc = polyline_arclength(path)
-    target_s = min(float(sx[0]) + preview, float(arc[-1]))
-    if arc[-1] < 0.5:  # (nearly) standing plan: hold the wheel
+    pts = s[:, :2].tolist()  # plain floats: this runs every step, numpy overhead dominates
+    n = len(pts)
+    # 1. where on the plan are we (nearest segment among the first few: plans start at the ego)
+    best, seg, along = float("inf"), 0, 0.0
+    for i in range(min(n - 1, PROJECTION_WINDOW)):
+        (x0, y0), (x1, y1) = pts[i], pts[i + 1]
+        dx, dy = x1 - x0, y1 - y0
+        l2 = dx * dx + dy * dy
+        u = 0.0 if l2 < 1e-12 else min(max(((state.x - x0) * dx + (state.y - y0) * dy) / l2, 0.0), 1.0)
+        fx, fy = x0 + u * dx - state.x, y0 + u * dy - state.y
+        d2 = fx * fx + fy * fy
+        if d2 < best:
+            best, seg, along = d2, i, u * math.sqrt(l2)
+    # 2. longitudinal: the plan's speed one step ahead, its acceleration one actuator lag ahead
+    t_ahead = min(seg + 1, n - 1)
+    t_lag = min(seg + 1 + int(round(vehicle.accel_lag / max(plan.dt, 1e-6))), n - 1)
+    accel = float(s[t_lag, 4]) + SPEED_GAIN * (float(s[t_ahead, 3]) - state.v)
+    # 3. lateral: pure pursuit on the planned path (rear-axle reference), preview grows with speed
+    remaining = max(PREVIEW_MIN_M, PREVIEW_TIME_S * state.v) + along
+    tx, ty = pts[-1]
+    moved = False
+    for i in range(seg, n - 1):
+        (x0, y0), (x1, y1) = pts[i], pts[i + 1]
+        seg_len = math.hypot(x1 - x0, y1 - y0)
+        if seg_len > 1e-9:
+            moved = True
+        if seg_len >= remaining:
+            u = remaining / seg_len
+            tx, ty = x0 + u * (x1 - x0), y0 + u * (y1 - y0)
+            break
+        remaining -= seg_len
+    if not moved:  # standing plan: hold the wheel straight
         kappa = 0.0
     else:
-        pt, _ = interpolate_polyline(path, arc, np.array([target_s]))
-        tx, ty = pt[0]
         dx, dy = tx - state.x, ty - state.y
         dist2 = max(dx * dx + dy * dy, 1e-6)
         lat = -math.sin(state.theta) * dx + math.cos(state.theta) * dy

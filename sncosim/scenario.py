@@ -95,7 +95,7 @@ def _fail(path: Path, key: str, problem: str) -> ConfigError:
 
 
 def _type_name(types: tuple[type, ...]) -> str:
-    return " or ".join("number" if t in (int, float) else t.__name__ for t in types)
+    return " or ".join(dict.fromkeys("number" if t in (int, float) else t.__name__ for t in types))
 
 
 def load_scenario(path: str | Path) -> ScenarioSpec:

@@ -91,7 +91,7 @@ def run_episode(
         frames: list[RawFrame] = []
         # SUMO drives the ego for LEAD_IN_S (the last second is the history) before the handover
         for _ in range(int(round(LEAD_IN_S / scene.step_s))):
-            frames.append(reader.read())
+            frames.append(reader.read(around=ego_mod.EGO_ID, radius=LOG_RADIUS_M))
             del frames[: -HISTORY_STEPS - 1]
             sim.step()
             if not ego_mod.ego_present():
@@ -102,7 +102,7 @@ def run_episode(
             ego_mod.hand_over()
         n_steps = int(round(scene.duration_s / scene.step_s))
         times, ego_rows, decisions, plans = [], [], [], []
-        agent_cols: dict[str, list] = {k: [] for k in ("step", "id", "kind", "x", "y", "theta", "length", "width", "v")}
+        agent_chunks: list[tuple[int, np.ndarray, RawFrame]] = []  # (step, rows near the ego, frame)
         sumo_collisions = []
         vstate: VehicleState | None = None
         end_reason = "duration"
@@ -113,7 +113,7 @@ def run_episode(
             if not ego_mod.ego_present():
                 end_reason = "ego_left"
                 break
-            frames.append(reader.read(foes_for=(ego_mod.EGO_ID,)))
+            frames.append(reader.read(foes_for=(ego_mod.EGO_ID,), around=ego_mod.EGO_ID, radius=LOG_RADIUS_M))
             del frames[: -HISTORY_STEPS - 1]
             if moved and vstate is None:  # handover: the vehicle model starts from SUMO's state
                 e = build_observation(frames, roadmap, ego_mod.EGO_ID, route, vehicle).ego
@@ -126,19 +126,9 @@ def run_episode(
             times.append(obs.time)
             ego_rows.append(row)
             cur = frames[-1]
-            d2 = (cur.x - row[0]) ** 2 + (cur.y - row[1]) ** 2
-            for j in np.nonzero(d2 < LOG_RADIUS_M**2)[0]:
-                if cur.ids[j] == ego_mod.EGO_ID:
-                    continue
-                agent_cols["step"].append(k)
-                agent_cols["id"].append(cur.ids[j])
-                agent_cols["kind"].append(cur.kinds[j])
-                agent_cols["x"].append(cur.x[j])
-                agent_cols["y"].append(cur.y[j])
-                agent_cols["theta"].append(cur.theta[j])
-                agent_cols["length"].append(cur.length[j])
-                agent_cols["width"].append(cur.width[j])
-                agent_cols["v"].append(cur.v[j])
+            near = np.nonzero(((cur.x - row[0]) ** 2 + (cur.y - row[1]) ** 2 < LOG_RADIUS_M**2)
+                              & (np.asarray(cur.ids, dtype=object) != ego_mod.EGO_ID))[0]
+            agent_chunks.append((k, near, cur))
             t1 = time.perf_counter()
             t_obs += t1 - t0
             if progress >= route.arclength[-1] - ROUTE_END_MARGIN_M - vehicle.front_from_rear_axle:
@@ -170,12 +160,7 @@ def run_episode(
                 on_step(k, n_steps)
         del ls
     n = max(len(times), 1)
-    agents = AgentTable(
-        step=np.asarray(agent_cols["step"], dtype=int),
-        id=np.asarray(agent_cols["id"], dtype=object),
-        kind=np.asarray(agent_cols["kind"], dtype=object),
-        **{c: np.asarray(agent_cols[c], dtype=float) for c in ("x", "y", "theta", "length", "width", "v")},
-    )
+    agents = _agent_table(agent_chunks)
     log = EpisodeLog(
         scene_id=scene.scene_id,
         planner=planner.name,
@@ -200,6 +185,19 @@ def run_episode(
         timing=StepTiming(1e3 * t_sumo / n, 1e3 * t_obs / n, 1e3 * t_plan / n, 1e3 * t_ctrl / n),
         wall_s=time.perf_counter() - wall0,
         proposals=tuple(plans),
+    )
+
+
+def _agent_table(chunks: list[tuple[int, np.ndarray, RawFrame]]) -> AgentTable:
+    """Stack the per-step agent rows logged near the ego into one AgentTable."""
+    if not chunks:
+        return AgentTable.empty()
+    cat = np.concatenate
+    return AgentTable(
+        step=cat([np.full(len(rows), k, dtype=int) for k, rows, _ in chunks]),
+        id=cat([np.asarray(f.ids, dtype=object)[rows] for _, rows, f in chunks]),
+        kind=cat([np.asarray(f.kinds, dtype=object)[rows] for _, rows, f in chunks]),
+        **{c: cat([getattr(f, c)[rows] for _, rows, f in chunks]) for c in ("x", "y", "theta", "length", "width", "v")},
     )
 
 

@@ -85,11 +85,30 @@ class RawFrame:
 
     def index(self, vehicle_id: str) -> int:
         """Row of ``vehicle_id`` (raises KeyError when absent)."""
+        i = self.row_of(vehicle_id)
+        if i < 0:
+            raise KeyError(vehicle_id)
+        return i
+
+    def row_of(self, vehicle_id: str) -> int:
+        """Row of ``vehicle_id``, or -1 when absent (cached lookup)."""
         try:
-            return self._index[vehicle_id]
+            return self._index.get(vehicle_id, -1)
         except AttributeError:
             object.__setattr__(self, "_index", {v: i for i, v in enumerate(self.ids)})
-            return self._index[vehicle_id]
+            return self._index.get(vehicle_id, -1)
+
+    @property
+    def rows(self) -> list[tuple[float, float, float, float, float]]:
+        """(time, x, y, theta, v) per row as plain floats (cached; used for histories)."""
+        try:
+            return self._rows
+        except AttributeError:
+            t = self.time
+            rows = [(t, x, y, th, v) for x, y, th, v in zip(self.x.tolist(), self.y.tolist(), self.theta.tolist(),
+                                                            self.v.tolist())]
+            object.__setattr__(self, "_rows", rows)
+            return rows
 
 
 class FrameReader:
@@ -99,13 +118,22 @@ class FrameReader:
         self._static: dict[str, tuple[str, float, float]] = {}  # id -> (kind, length, width)
         self._tls_ids: tuple[str, ...] | None = None
 
-    def read(self, foes_for: tuple[str, ...] = ()) -> RawFrame:
+    def read(self, foes_for: tuple[str, ...] = (), around: str = "", radius: float = OBSERVATION_RADIUS_M) -> RawFrame:
+        """Snapshot of all vehicles and persons, or (``around`` = a vehicle id) only of those
+        whose front bumper is within ``radius`` m of that vehicle's (the closed loop's case:
+        far traffic costs one getPosition call each, not seven getters)."""
         import libsumo as ls
 
         veh = ls.vehicle
+        per = ls.person
         ids = list(veh.getIDList())
+        per_ids = list(per.getIDList())
+        if around and around in ids:
+            cx, cy = veh.getPosition(around)
+            r2 = (radius + 10.0) ** 2  # + margin: box centres vs bumpers
+            ids = [v for v in ids if _near(veh.getPosition(v), cx, cy, r2)]
+            per_ids = [p for p in per_ids if _near(per.getPosition(p), cx, cy, r2)]
         n_v = len(ids)
-        per_ids = list(ls.person.getIDList())
         all_ids = ids + per_ids
         n = len(all_ids)
         x = np.empty(n)
@@ -139,7 +167,6 @@ class FrameReader:
             lanes.append(veh.getLaneID(vid))
             lp[i] = veh.getLanePosition(vid)
             wt[i] = veh.getWaitingTime(vid)
-        per = ls.person
         for j, pid in enumerate(per_ids):
             i = n_v + j
             st = static.get(pid)
@@ -178,6 +205,10 @@ class FrameReader:
         )
 
 
+def _near(pos: tuple[float, float], cx: float, cy: float, r2: float) -> bool:
+    return (pos[0] - cx) ** 2 + (pos[1] - cy) ** 2 <= r2
+
+
 # ---------------------------------------------------------------- pure part
 
 
@@ -191,11 +222,9 @@ def rear_axle_state(frame: RawFrame, i: int, vehicle: VehicleParams) -> tuple[fl
 def _history(frames: list[RawFrame], vid: str) -> np.ndarray:
     rows = []
     for f in frames[-HISTORY_STEPS - 1 :]:
-        try:
-            i = f.index(vid)
-        except KeyError:
-            continue
-        rows.append((f.time, f.x[i], f.y[i], f.theta[i], f.v[i]))
+        i = f.row_of(vid)
+        if i >= 0:
+            rows.append(f.rows[i])
     return np.asarray(rows, dtype=float).reshape(-1, 5)
 
 

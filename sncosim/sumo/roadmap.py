@@ -73,7 +73,7 @@ class RoadMap:
 
     def lanes_near(self, x: float, y: float, radius: float) -> list[str]:
         """Ids of car lanes whose centre line passes within ``radius`` m of (x, y)."""
-        idx = self.lane_tree.query(shapely.Point(x, y).buffer(radius))
+        idx = self.lane_tree.query(shapely.Point(x, y), predicate="dwithin", distance=radius)
         return [self.lane_tree_ids[i] for i in sorted(idx)]
 
     def route(self, edges: tuple[str, ...] | list[str]) -> Route:

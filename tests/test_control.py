@@ -1,0 +1,79 @@
+"""Tracker + vehicle model: plausible motion, limits and lags hold, plans are followed."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sncosim.control import Command, VehicleState, step_vehicle, track
+from sncosim.kinematics import KinematicLimits, rollout
+from sncosim.types import EgoState, Trajectory, VehicleParams
+
+VEH = VehicleParams()
+
+
+def straight_plan(state: VehicleState, v: float, y_target: float = 0.0) -> Trajectory:
+    n = 41
+    t = np.arange(n) * 0.1
+    w = np.clip(t / 2.0, 0, 1)
+    blend = 1 - (10 * w**3 - 15 * w**4 + 6 * w**5)
+    s = np.zeros((n, 7))
+    s[:, 0] = state.x + v * t
+    s[:, 1] = y_target + (state.y - y_target) * blend
+    s[:, 3] = v
+    return Trajectory(state.time, 0.1, s)
+
+
+def test_lateral_offset_converges_without_overshoot():
+    st = VehicleState(0, 0, 1.0, 0, 12, 0, 0)
+    ys = []
+    for _ in range(100):
+        st = step_vehicle(st, track(st, straight_plan(st, 12.0), VEH), 0.1, VEH)
+        ys.append(st.y)
+    assert abs(ys[-1]) < 0.05 and min(ys) > -0.05
+
+
+def test_speed_tracking_and_acceleration_lag():
+    st = VehicleState(0, 0, 0, 0, 5.0, 0, 0)
+    st1 = step_vehicle(st, Command(accel=2.0, steer=0.0), 0.1, VEH)
+    assert 0.0 < st1.a < 2.0  # first-order lag: not there yet
+    for _ in range(50):
+        st = step_vehicle(st, track(st, straight_plan(st, 10.0), VEH), 0.1, VEH)
+    assert abs(st.v - 10.0) < 0.3
+
+
+def test_limits_hold_and_no_reversing():
+    st = VehicleState(0, 0, 0, 0, 1.0, 0, 0)
+    for _ in range(30):
+        st = step_vehicle(st, Command(accel=-50.0, steer=2.0), 0.1, VEH)
+        assert st.a >= -VEH.max_decel - 1e-9 and abs(st.steer) <= VEH.max_steer + 1e-9
+    assert st.v == 0.0 and st.a == 0.0
+
+
+def test_circle_radius_from_steering():
+    st = VehicleState(0, 0, 0, 0, 5.0, 0, 0.2)
+    pts = []
+    for _ in range(200):
+        st = step_vehicle(st, Command(accel=0.0, steer=0.2), 0.1, VEH)
+        pts.append((st.x, st.y))
+    pts = np.array(pts)
+    radius = VEH.wheelbase / math.tan(0.2)
+    centre = np.array([0.0, radius])
+    assert np.allclose(np.hypot(*(pts - centre).T), radius, rtol=0.01)
+
+
+def test_kinematic_rollout_closed_forms():
+    lim = KinematicLimits.from_vehicle(VEH)
+    # constant jerk from rest on a straight line: v = j t^2 / 2 (Euler: sum form), x = sum v dt
+    traj = rollout(EgoState(0, 0, 0, 0, 0.0, 0.0), np.full(20, 1.0), np.zeros(20), 0.1, lim)
+    a = np.arange(21) * 0.1
+    assert np.allclose(traj.states[:, 4], np.minimum(a, lim.max_accel))
+    assert np.allclose(traj.states[1:, 3], np.cumsum(traj.states[:-1, 4]) * 0.1)
+    # constant curvature at constant speed: heading grows by kappa v dt per step
+    traj = rollout(EgoState(0, 0, 0, 0, 5.0, 0.0), np.zeros(30), np.full(30, 0.05), 0.1, lim)
+    assert np.allclose(np.diff(traj.states[:, 2]), 0.05 * 5.0 * 0.1)
+    # clipping: curvature and jerk beyond the limits are clipped, speed never negative
+    traj = rollout(EgoState(0, 0, 0, 0, 1.0, -3.0), np.full(30, -100.0), np.full(30, 5.0), 0.1, lim)
+    assert np.all(np.abs(traj.states[:, 5]) <= lim.max_curvature + 1e-12)
+    assert np.all(traj.states[:, 3] >= 0.0) and np.all(traj.states[:-1, 6] >= -lim.max_jerk - 1e-9)
