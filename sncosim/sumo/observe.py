@@ -228,6 +228,41 @@ def _history(frames: list[RawFrame], vid: str) -> np.ndarray:
     return np.asarray(rows, dtype=float).reshape(-1, 5)
 
 
+_LANES: dict[tuple[str, tuple[str, ...], str], Lane] = {}
+
+
+def _lane(roadmap: RoadMap, route: Route, lane_id: str) -> Lane:
+    """The Lane record of ``lane_id`` for this route (memoised: both inputs are immutable)."""
+    key = (roadmap.path, route.lane_ids, lane_id)
+    lane = _LANES.get(key)
+    if lane is None:
+        lg = roadmap.lanes[lane_id]
+        on_route = lane_id in route.lane_ids or lg.edge_id in route.edges
+        lane = Lane(id=lane_id, edge_id=lg.edge_id, centerline=lg.shape, width=lg.width, speed_limit=lg.speed_limit,
+                    on_route=on_route, is_internal=lg.is_internal)
+        if len(_LANES) > 100_000:
+            _LANES.clear()
+        _LANES[key] = lane
+    return lane
+
+
+def _histories(frames: list[RawFrame], ids: list[str]) -> list[np.ndarray]:
+    """(H_j, 4) histories x, y, theta, v (oldest first) of ``ids`` over the frame window, gathered
+    with one vectorised lookup per frame."""
+    window = frames[-HISTORY_STEPS - 1 :]
+    n = len(ids)
+    if n == 0:
+        return []
+    stack = np.full((len(window), n, 4), np.nan)
+    for t, f in enumerate(window):
+        rows = np.fromiter((f.row_of(a) for a in ids), dtype=int, count=n)
+        ok = rows >= 0
+        r = rows[ok]
+        stack[t, ok] = np.stack([f.x[r], f.y[r], f.theta[r], f.v[r]], axis=-1)
+    valid = ~np.isnan(stack[:, :, 0])
+    return [stack[valid[:, j], j] for j in range(n)]
+
+
 def build_observation(
     frames: list[RawFrame],
     roadmap: RoadMap,
@@ -273,36 +308,25 @@ def build_observation(
     # agents in range (box centres), with history
     d2 = (cur.x - cur.x[i]) ** 2 + (cur.y - cur.y[i]) ** 2
     near = np.nonzero(d2 < radius * radius)[0]
-    agents = []
-    for k in near[np.argsort(d2[near])]:
-        if k == i:
-            continue
-        aid = cur.ids[k]
-        agents.append(
-            AgentTrack(
-                id=aid, kind=AgentKind(cur.kinds[k]), x=float(cur.x[k]), y=float(cur.y[k]), theta=float(cur.theta[k]),
-                v=float(cur.v[k]), a=float(cur.a[k]), length=float(cur.length[k]), width=float(cur.width[k]),
-                lane_id=cur.lanes[k], history=_history(frames, aid)[:, 1:], stopped_for_s=float(cur.waiting_s[k]),
-            )
+    near = near[np.argsort(d2[near], kind="stable")]
+    near = near[near != i]
+    histories = _histories(frames, [cur.ids[k] for k in near])
+    agents = [
+        AgentTrack(
+            id=cur.ids[k], kind=AgentKind(cur.kinds[k]), x=float(cur.x[k]), y=float(cur.y[k]),
+            theta=float(cur.theta[k]), v=float(cur.v[k]), a=float(cur.a[k]), length=float(cur.length[k]),
+            width=float(cur.width[k]), lane_id=cur.lanes[k], history=h, stopped_for_s=float(cur.waiting_s[k]),
         )
-    route_lanes = set(route.lane_ids)
-    route_edges = set(route.edges)
-    lanes = []
-    for lid in roadmap.lanes_near(ex, ey, radius):
-        lg = roadmap.lanes[lid]
-        lanes.append(
-            Lane(
-                id=lid, edge_id=lg.edge_id, centerline=lg.shape, width=lg.width, speed_limit=lg.speed_limit,
-                on_route=lid in route_lanes or lg.edge_id in route_edges, is_internal=lg.is_internal,
-            )
-        )
+        for k, h in zip(near.tolist(), histories)
+    ]
+    lanes = [_lane(roadmap, route, lid) for lid in roadmap.lanes_near(ex, ey, radius)]
     ped_on = {}
     for k in near:
         if cur.kinds[k] == AgentKind.PEDESTRIAN.value and cur.lanes[k] in roadmap.crosswalks:
             ped_on.setdefault(cur.lanes[k], []).append(cur.ids[k])
     crosswalks = []
     for cid, poly in roadmap.crosswalks.items():
-        c = poly.mean(axis=0)
+        c = poly[0]
         if (c[0] - ex) ** 2 + (c[1] - ey) ** 2 < radius * radius:
             crosswalks.append(Crosswalk(id=cid, polygon=poly, pedestrians=tuple(ped_on.get(cid, ()))))
     ego_lane = cur.lanes[i]
@@ -320,14 +344,6 @@ def build_observation(
         crosswalks=tuple(crosswalks), links_ahead=links, junction_foes=foes, route=route, route_progress=progress,
         ego_lane_id=ego_lane, speed_limit=speed_limit, vehicle=vehicle,
     )
-
-
-def _stop_line(lane_shape: np.ndarray, width: float) -> np.ndarray:
-    end = lane_shape[-1]
-    d = lane_shape[-1] - lane_shape[-2]
-    d = d / max(np.hypot(*d), 1e-9)
-    nrm = np.array([-d[1], d[0]]) * width / 2.0
-    return np.stack([end - nrm, end + nrm])
 
 
 def links_along_route(
@@ -371,7 +387,7 @@ def links_along_route(
                 out.append(
                     LinkAhead(
                         from_lane=a, to_lane=conn.to_lane, via_lane=conn.via, state=state, distance=float(dist),
-                        has_priority=state in "GMO", tls_id=conn.tls_id, stop_line=_stop_line(la.shape, la.width),
+                        has_priority=state in "GMO", tls_id=conn.tls_id, stop_line=roadmap.stop_lines[a],
                         junction_id=roadmap.edge_to_node.get(la.edge_id, ""),
                     )
                 )

@@ -70,6 +70,7 @@ class RoadMap:
     edge_from_node: dict[str, str]
     lane_tree: object  # shapely STRtree over car lane centre lines
     lane_tree_ids: tuple[str, ...]
+    stop_lines: dict[str, np.ndarray]  # lane id -> (2, 2) end points of the line across its end
 
     def lanes_near(self, x: float, y: float, radius: float) -> list[str]:
         """Ids of car lanes whose centre line passes within ``radius`` m of (x, y)."""
@@ -159,6 +160,7 @@ def load_roadmap(net_path: str) -> RoadMap:
         successors[lane_id] = tuple(dict.fromkeys(c.via or c.to_lane for c in cs))
     tree_ids = tuple(lid for lid, lg in lanes.items() if lg.allows_car and len(lg.shape) >= 2)
     tree = shapely.STRtree([LineString(lanes[i].shape) for i in tree_ids])
+    stop_lines = {lid: _stop_line(lg) for lid, lg in lanes.items() if len(lg.shape) >= 2}
     return RoadMap(
         path=str(path),
         lanes=lanes,
@@ -172,7 +174,17 @@ def load_roadmap(net_path: str) -> RoadMap:
         edge_from_node=edge_from_node,
         lane_tree=tree,
         lane_tree_ids=tree_ids,
+        stop_lines=stop_lines,
     )
+
+
+def _stop_line(lane: LaneGeom) -> np.ndarray:
+    """(2, 2) end points of the line across the end of ``lane``."""
+    end = lane.shape[-1]
+    d = lane.shape[-1] - lane.shape[-2]
+    d = d / max(float(np.hypot(*d)), 1e-9)
+    nrm = np.array([-d[1], d[0]]) * lane.width / 2.0
+    return np.stack([end - nrm, end + nrm])
 
 
 def _car_connections(roadmap: RoadMap, edge: str, next_edge: str) -> list[Connection]:
