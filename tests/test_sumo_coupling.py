@@ -204,3 +204,18 @@ def test_real_city_network_bologna(planner):
     assert driven > 10.0  # it moves (a red light may hold it for part of the scene)
     if planner == "expert":
         assert not collision(ep.log).fired
+
+
+@pytest.mark.parametrize("name", ["intersection", "grid", "unsignalized", "arterial"])
+def test_expert_is_clean_on_every_shipped_scenario(name):
+    """The reference drives like the log by construction: a collision or an off-route event here
+    would be a metric or coupling bug (full matrix: all 64 scenes clean, see the issue note)."""
+    from sncosim.metrics.events import off_route
+    from sncosim.runner.cell import align_reference
+
+    scenes = load_scenes(ROOT / "scenarios" / f"{name}.toml")
+    for sc in scenes[:: max(len(scenes) // 3, 1)]:
+        log = run_episode(sc, make_planner("expert")).log
+        log = replace(log, reference_ego=align_reference(log, np.column_stack([log.times, log.ego])))
+        assert not collision(log).fired, (sc.scene_id, collision(log).detail)
+        assert not off_route(log).fired, sc.scene_id
