@@ -219,3 +219,28 @@ def test_expert_is_clean_on_every_shipped_scenario(name):
         log = replace(log, reference_ego=align_reference(log, np.column_stack([log.times, log.ego])))
         assert not collision(log).fired, (sc.scene_id, collision(log).detail)
         assert not off_route(log).fired, sc.scene_id
+
+
+def test_observation_links_match_sumo_next_tls_and_sees_all_kinds():
+    """Our upcoming-link letters and distances equal SUMO's own getNextTLS for the ego."""
+    import libsumo
+
+    sc = scene("intersection", 1)
+    checked = []
+    kinds = set()
+
+    class Spy(RoutePlanner):
+        def plan(self, obs):
+            kinds.update(a.kind.value for a in obs.agents)
+            nxt = libsumo.vehicle.getNextTLS("ego")
+            tls_links = [lk for lk in obs.links_ahead if lk.tls_id]
+            if nxt and tls_links:
+                _, _, dist, state = nxt[0]
+                checked.append((tls_links[0].state, state, tls_links[0].distance, dist))
+            return super().plan(obs)
+
+    run_episode(sc, Spy(lambda t, v: 10.0))
+    assert len(checked) > 50
+    assert all(ours == theirs for ours, theirs, _, _ in checked)
+    assert max(abs(a - b) for _, _, a, b in checked) < 0.5
+    assert {"car", "pedestrian"} <= kinds
