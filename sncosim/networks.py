@@ -98,8 +98,12 @@ class NetworkRecipe:
 
 
 # Options shared by all recipes: no U-turns, keep the coordinates of the sources (no offset to positive
-# quadrant), static signal programs.
-_COMMON = ("--no-turnarounds", "--offset.disable-normalization", "--tls.default-type", "static")
+# quadrant), static signal programs, kerb radius 8 m at junction corners (netconvert's default 4 m gives
+# left turns from a minor road a 4.3 m radius: tighter than a car's 5.1 m minimum turning radius).
+_COMMON = (
+    "--no-turnarounds", "--offset.disable-normalization", "--tls.default-type", "static",
+    "--default.junctions.radius", "8",
+)  # fmt: skip
 
 NETWORKS: dict[str, NetworkRecipe] = {
     r.name: r

@@ -7,6 +7,7 @@ yellow (when stoppable) / stop-sign / yield-with-foes link. Plans 4 s at 0.1 s.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +30,10 @@ class IDMParams:
     yellow_stop_decel: float = 3.0  # m/s^2: stop at yellow if it needs no more than this
     stop_sign_wait_s: float = 1.0  # s at rest before a stop line counts as obeyed
     corridor_margin_m: float = 0.3  # m added to half widths when looking for a leader
-    lateral_settle_s: float = 2.0  # s to bring a lateral offset back to the centre line
+    preview_min_m: float = 5.0  # m: shortest look-ahead of the path-following rollout
+    preview_time_s: float = 1.0  # s: look-ahead grows with speed
+    max_curvature_rate: float = 0.14  # 1/(m s): dkappa/dt, under the actuator's 0.153 (fallback limits)
+    max_steering_jerk: float = 1.8  # 1/s^2: dkappa/dt * v, under the comfort bound 1.93 (fallback limits)
     obey_signals: bool = True  # False: an 'idm' that ignores red lights (fallback stress test)
     comfort_jerk: float = 2.5  # m/s^3: acceleration changes at most this fast in ordinary driving
     critical_decel: float = 4.0  # m/s^2: IDM braking beyond this is an emergency (jerk limit lifted)
@@ -51,6 +55,8 @@ class IDMPlanner:
         self._vehicle = init.vehicle
         self._stopped_at: dict[str, float] = {}  # stop line id -> time the ego came to rest there
         self._committed: set[str] = set()  # links entered on yellow that could not be stopped for
+        self._path_s, self._path_xy = _dense_path(init.route.centerline, init.route.arclength)
+        self._max_kappa = init.vehicle.max_curvature
         self._curve_s, self._curve_v = curve_speed_envelope(
             init.route.centerline, init.route.arclength, self.params.max_lateral_accel, self.params.curve_decel
         )
@@ -130,18 +136,19 @@ class IDMPlanner:
         a_prev = obs.ego.a
         ss, vs, accs = [s], [v], [a_prev]
         travelled = 0.0
+        brake_term = 2.0 * math.sqrt(p.max_accel * p.comfort_decel)
         for k in range(n):
             v_des = min(v0, float(np.interp(s + travelled, self._curve_s, self._curve_v)))
             acc = p.max_accel * (1.0 - (v / max(v_des, 0.5)) ** p.exponent)
             for gap0, v_lead in obstacles:
                 gap = gap0 + v_lead * k * dt - travelled
                 dv = v - v_lead
-                s_star = p.min_gap_m + max(0.0, v * p.time_headway_s + v * dv / (2.0 * np.sqrt(p.max_accel * p.comfort_decel)))
+                s_star = p.min_gap_m + max(0.0, v * p.time_headway_s + v * dv / brake_term)
                 acc -= p.max_accel * (s_star / max(gap, 0.1)) ** 2
-            acc = float(np.clip(acc, -obs.vehicle.max_decel, p.max_accel))
+            acc = min(max(acc, -obs.vehicle.max_decel), p.max_accel)
             if acc > -p.critical_decel:  # comfortable: limit the jerk; emergencies brake at once
                 step = p.comfort_jerk * dt
-                acc = float(np.clip(acc, a_prev - step, a_prev + step))
+                acc = min(max(acc, a_prev - step), a_prev + step)
             v_next = max(v + acc * dt, 0.0)
             acc = (v_next - v) / dt
             a_prev = acc
@@ -152,33 +159,49 @@ class IDMPlanner:
             accs.append(acc)
         ss, vs, accs = np.array(ss), np.array(vs), np.array(accs)
         accs[0] = obs.ego.a
-        pts, heading = interpolate_polyline(route.centerline, route.arclength, ss)
-        # lateral offset of the ego now, brought back to zero smoothly
-        _, d0, _ = project_to_polyline(np.array([[obs.ego.x, obs.ego.y]]), route.centerline, route.arclength)
-        t = np.arange(n + 1) * dt
-        w = np.clip(t / p.lateral_settle_s, 0.0, 1.0)
-        blend = 1.0 - (10 * w**3 - 15 * w**4 + 6 * w**5)
-        nrm = np.stack([-np.sin(heading), np.cos(heading)], axis=-1)
-        pts = pts + nrm * (float(d0[0]) * blend)[:, None]
-        states = np.zeros((n + 1, 7))
-        states[:, :2] = pts
-        states[0, :2] = [obs.ego.x, obs.ego.y]
-        diffs = np.diff(states[:, :2], axis=0)
-        moving = np.hypot(diffs[:, 0], diffs[:, 1]) > 1e-3
-        th = np.where(moving, np.arctan2(diffs[:, 1], diffs[:, 0]), heading[:-1])
-        states[:-1, 2] = th
-        states[-1, 2] = th[-1]
-        states[0, 2] = obs.ego.theta
-        states[:, 2] = np.unwrap(states[:, 2])
-        states[:, 3] = vs
-        states[:, 4] = accs
-        ds = np.maximum(np.hypot(*np.diff(states[:, :2], axis=0).T), 1e-3)
-        kap = np.diff(states[:, 2]) / ds
-        kap = np.where(moving, kap, 0.0)
-        states[:-1, 5] = kap
-        states[-1, 5] = kap[-1]
+        states = self._steer_along_route(obs, vs, accs, dt)
         states[:-1, 6] = np.diff(accs) / dt
         return PlannerOutput(Trajectory(obs.time, dt, states))
+
+
+    def _steer_along_route(self, obs: Observation, vs: np.ndarray, accs: np.ndarray, dt: float) -> np.ndarray:
+        """Roll the unicycle forward along the speed profile, steering by pure pursuit towards
+        the route centre line with the curvature rate-limited from the ego's current curvature,
+        so the plan starts at the ego's state and stays within the actuator's limits."""
+        p = self.params
+        n = len(vs) - 1
+        x, y, th = obs.ego.x, obs.ego.y, obs.ego.theta
+        kappa = float(obs.ego.kappa)
+        s_now = obs.route_progress
+        grid, xy = self._path_s, self._path_xy
+        step_m = grid[1] - grid[0]
+        last = len(grid) - 1
+        out = np.zeros((n + 1, 7))
+        travelled = 0.0
+        for k in range(n + 1):
+            v = float(vs[k])
+            look = max(p.preview_min_m, p.preview_time_s * v)
+            j = min(int((s_now + travelled + look) / step_m), last)
+            dx, dy = xy[j, 0] - x, xy[j, 1] - y
+            lat = -math.sin(th) * dx + math.cos(th) * dy
+            want = 2.0 * lat / max(dx * dx + dy * dy, 1e-6)
+            rate = min(p.max_curvature_rate, p.max_steering_jerk / max(v, 1.0)) * dt
+            if k > 0:
+                kappa = min(max(want, kappa - rate), kappa + rate)
+                kappa = min(max(kappa, -self._max_kappa), self._max_kappa)
+            out[k, :6] = (x, y, th, v, accs[k], kappa)
+            x += v * math.cos(th) * dt
+            y += v * math.sin(th) * dt
+            th += kappa * v * dt
+            travelled += v * dt
+        return out
+
+
+def _dense_path(line: np.ndarray, arclength: np.ndarray, step: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """The route centre line resampled every ``step`` m (plus 50 m straight beyond its end)."""
+    grid = np.arange(0.0, float(arclength[-1]) + 50.0, step)
+    pts, _ = interpolate_polyline(line, arclength, grid)
+    return grid, pts
 
 
 CURVE_GRID_M = 1.0  # m between samples of the route's curvature

@@ -87,6 +87,7 @@ def run_episode(
                 raise ego_mod.EgoInsertionError(
                     f"scene {scene.scene_id}: the ego could not be inserted within {INSERTION_TIMEOUT_S:.0f} s"
                 )
+        ego_mod.on_inserted()
         reader = FrameReader()
         frames: list[RawFrame] = []
         # SUMO drives the ego for LEAD_IN_S (the last second is the history) before the handover

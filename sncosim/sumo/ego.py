@@ -31,6 +31,19 @@ def add_ego(route_edges: tuple[str, ...], vehicle: VehicleParams, depart_lane: i
         raise EgoInsertionError(f"ego route rejected by SUMO: {e}") from None
 
 
+# While SUMO drives the ego (lead-in, expert) it changes lanes only where its route demands it
+# (strategic changes, safely): no overtaking for speed or keep-right moves away from the lane
+# sequence of the route's centre line.
+REFERENCE_LANE_CHANGE_MODE = 0b1000000001
+
+
+def on_inserted() -> None:
+    """Once the ego is on the road: SUMO drives it as the reference driver until the handover."""
+    import libsumo as ls
+
+    ls.vehicle.setLaneChangeMode(EGO_ID, REFERENCE_LANE_CHANGE_MODE)
+
+
 def ego_present() -> bool:
     import libsumo as ls
 

@@ -1,0 +1,99 @@
+"""Fallback decision latency on one core: p50 / p99 (ms) with >= 30 agents, >= 50 candidates, 4 s at 0.1 s.
+
+Run: ``python bench/fallback.py [--n 300] [--predictor ctrv|lane]``. Threads are pinned to 1
+before numpy / torch load. Scenes are micro-scenes (sncosim.fallback.microscenes) with 30
+agents within 60 m (a leader, queued and parked cars, oncoming and crossing traffic,
+pedestrians on a crosswalk) and a red light ahead, so the proposal fails and every candidate is
+generated and checked (the worst case); the feasible-proposal path (green light, the proposal is
+a trajectory the layer accepts) is timed separately.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+    os.environ[_v] = "1"
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from sncosim.fallback import microscenes as ms  # noqa: E402
+from sncosim.fallback.candidates import generate_candidates  # noqa: E402
+from sncosim.fallback.layer import FallbackConfig, decide  # noqa: E402
+from sncosim.fallback.prediction import make_predictor  # noqa: E402
+from sncosim.types import AgentKind, Observation  # noqa: E402
+
+
+def scene(rng: np.random.Generator, red: bool) -> Observation:
+    """30 agents around the ego at 10-13 m/s on the micro road."""
+    ag = [ms.agent("lead", 35.0 + rng.uniform(0, 10), 0.0, v=8.0 + rng.uniform(0, 2))]
+    for i in range(10):  # oncoming lane
+        ag.append(ms.agent(f"on{i}", -40.0 + 10.0 * i + rng.uniform(0, 3), ms.LANE_W, theta=np.pi,
+                           v=rng.uniform(8, 13), lane_id="w_0"))
+    for i in range(6):  # crossing road, both directions
+        y = -50.0 + 18.0 * i + rng.uniform(0, 3)
+        ag.append(ms.agent(f"cr{i}", ms.JUNCTION_X + 1.6, y, theta=np.pi / 2, v=rng.uniform(0, 10), lane_id="n_0"))
+    for i in range(5):  # behind the ego
+        ag.append(ms.agent(f"bh{i}", -12.0 - 9.0 * i, 0.0, v=rng.uniform(8, 11)))
+    for i in range(4):  # parked on the far side
+        ag.append(ms.agent(f"pk{i}", -30.0 + 15.0 * i, ms.LANE_W + 2.6, v=0.0, stopped_for_s=60.0, lane_id="w_0"))
+    peds = []
+    for i in range(4):
+        pid = f"p{i}"
+        peds.append(pid)
+        ag.append(ms.agent(pid, 52.0 + rng.uniform(0, 2), -3.0 + 2.5 * i, theta=np.pi / 2, v=1.2,
+                           kind=AgentKind.PEDESTRIAN, length=0.5, width=0.6, lane_id=":c"))
+    obs = ms.observation(v=10.0 + rng.uniform(0, 3), y=rng.uniform(-0.3, 0.3), agents=ag,
+                         crosswalks=(ms.crosswalk(50.0, peds=tuple(peds)),))
+    return ms.with_stop_line(obs, "r" if red else "G", 48.0)
+
+
+def timings(n: int, red: bool, config: FallbackConfig, rm) -> tuple[np.ndarray, np.ndarray, list[str], int]:
+    """Wall and process-CPU milliseconds per decision, the labels, and the candidate count."""
+    rng = np.random.default_rng(0)
+    predictor = make_predictor(config.predictor, rm)
+    out, cpu, labels = [], [], []
+    scenes = [scene(rng, red) for _ in range(n)]
+    decide(scenes[0], ms.constant(scenes[0]), rm, config, predictor=predictor)  # warm caches (raster tiles)
+    for obs in scenes:
+        prop = ms.constant(obs)
+        if not red:  # a proposal that passes: the candidate the layer itself would choose
+            prop = decide(obs, prop, rm, config, predictor=predictor).executed
+        t0, c0 = time.perf_counter(), time.process_time()
+        d = decide(obs, prop, rm, config, predictor=predictor)
+        out.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+        labels.append(d.label)
+    n_cand = len(generate_candidates(scenes[0], 40, 0.1)[0].states)
+    return np.array(out) * 1e3, np.array(cpu) * 1e3, labels, n_cand
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=300)
+    ap.add_argument("--predictor", default="ctrv", choices=("ctrv", "lane"))
+    args = ap.parse_args()
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+    rm = ms.roadmap()
+    config = FallbackConfig(predictor=args.predictor)
+    n_agents = len(scene(np.random.default_rng(0), True).agents)
+    for red in (True, False):
+        ms_, cpu, labels, n_cand = timings(args.n, red, config, rm)
+        kinds = {k: labels.count(k) for k in sorted(set(labels))}
+        what = "infeasible proposal (red light) -> candidates" if red else "feasible proposal (green) -> checks only"
+        print(f"{what:50s} predictor={args.predictor} agents={n_agents} candidates={n_cand} horizon=4.0s "
+              f"n={args.n}: p50 {np.percentile(ms_, 50):.2f} ms  p99 {np.percentile(ms_, 99):.2f} ms  "
+              f"max {ms_.max():.2f} ms | cpu p50 {np.percentile(cpu, 50):.2f} p99 {np.percentile(cpu, 99):.2f} ms "
+              f"| labels {kinds}")
+
+
+if __name__ == "__main__":
+    main()

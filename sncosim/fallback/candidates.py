@@ -1,0 +1,269 @@
+"""Werling-style lane-aligned fallback candidates in the Frenet frame of the route centre line.
+
+Longitudinal s(t) families (Werling et al. 2012, sample grids after his code, see
+docs/fallback.md): speed keeping (quartic to a target speed), distance keeping behind the
+leader (quintic to the constant-time-gap target), stopping at the stop line of the next link
+that is not a priority link (quintic to rest), and an emergency stop (maximum physical
+deceleration, jerk-limited). Lateral motion back to the lane centre is a quintic d(s) in arc
+length (Werling's low-speed form, used at all speeds so a car at rest does not move sideways).
+Everything is vectorised: (N, T) arrays, converted to Trajectory rows with the reference line's
+heading and curvature.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sncosim.fallback.limits import PHYSICAL, FeasibilityLimits
+from sncosim.geometry import polyline_arclength, project_to_polyline
+from sncosim.types import AgentKind, Observation
+
+# Werling's constant-time-gap following law: s_target = s_lead - (D0 + tau * v_lead).
+FOLLOW_D0_M = 5.0
+FOLLOW_TAU_S = 1.0
+SPEED_KEEP_T_S = (2.0, 3.0, 4.0, 5.0)
+SPEED_KEEP_DV = (0.0, -2.0, -4.0, -8.0)  # offsets from the speed limit (Werling: -8 ... +3)
+FOLLOW_T_S = (2.0, 3.0, 4.0, 5.0)
+FOLLOW_DS_M = (-3.0, 0.0, 3.0)  # Werling: ±3 m
+STOP_T_S = (2.0, 3.0, 4.0, 5.0, 6.0, 8.0)  # Werling: 1 ... 8 s
+STOP_DS_M = (-1.5, 0.0)  # only short of the line
+STOP_LINE_GAP_M = 0.5  # m, front bumper short of the stop line when stopped
+LATERAL_T_S = (2.5, 4.0)  # s at the current speed -> lateral return distance
+LATERAL_MIN_M = (8.0, 16.0)  # m, minimum lateral return distances
+PRIORITY_STATES = "GMO"
+REF_DS_M = 0.5  # m, reference-line resampling
+REF_SMOOTH_M = 4.0  # m, moving-average window on the reference heading
+EMERGENCY_SUBSTEP_S = 0.02
+EMERGENCY_MARGIN = 0.95  # jerk used below the limit: the Frenet -> Cartesian scaling adds a little
+
+
+@dataclass(frozen=True)
+class ReferenceLine:
+    """Resampled route centre line: s (K,), x, y, heading, curvature (1/m)."""
+
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    kappa: np.ndarray
+
+    def at(self, s):
+        return (np.interp(s, self.s, self.x), np.interp(s, self.s, self.y), np.interp(s, self.s, self.theta),
+                np.interp(s, self.s, self.kappa))
+
+
+def reference_line(centerline: np.ndarray, arclength: np.ndarray, s_from: float, s_to: float) -> ReferenceLine:
+    """Centre line between arc lengths ``s_from`` and ``s_to`` (straight beyond its ends), smoothed heading."""
+    s = np.arange(s_from, s_to + REF_DS_M, REF_DS_M)
+    x = np.interp(s, arclength, centerline[:, 0])
+    y = np.interp(s, arclength, centerline[:, 1])
+    for end in (0, -1):  # straight extrapolation beyond the ends
+        a, b = (centerline[0], centerline[1]) if end == 0 else (centerline[-2], centerline[-1])
+        u = (b - a) / max(np.hypot(*(b - a)), 1e-9)
+        beyond = (s < arclength[0]) if end == 0 else (s > arclength[-1])
+        if beyond.any():
+            base = centerline[0] if end == 0 else centerline[-1]
+            ds = s[beyond] - (arclength[0] if end == 0 else arclength[-1])
+            x[beyond] = base[0] + u[0] * ds
+            y[beyond] = base[1] + u[1] * ds
+    th = np.unwrap(np.arctan2(np.gradient(y), np.gradient(x)))
+    w = max(int(REF_SMOOTH_M / REF_DS_M), 1)
+    if len(th) > w:
+        k = np.ones(w) / w
+        pad = np.concatenate([np.full(w // 2, th[0]), th, np.full(w - 1 - w // 2, th[-1])])
+        th = np.convolve(pad, k, mode="valid")
+    kappa = np.gradient(th, REF_DS_M)
+    return ReferenceLine(s=s, x=x, y=y, theta=th, kappa=kappa)
+
+
+def quartic_speed(s0, v0, a0, v1, T, t):
+    """Quartic s(t) with s(0)=s0, ṡ(0)=v0, s̈(0)=a0, ṡ(T)=v1, s̈(T)=0; constant speed after T.
+
+    Inputs broadcast to (N, 1) against t (T,); returns s, ṡ, s̈, s⃛ (N, T)."""
+    A_ = v1 - v0 - a0 * T
+    B_ = -a0
+    c3 = (3 * A_ - B_ * T) / (3 * T**2)
+    c4 = (B_ * T - 2 * A_) / (4 * T**3)
+    return _poly_then_hold(s0, v0, a0, c3, c4, 0.0, T, t)
+
+
+def quintic(s0, v0, a0, s1, v1, a1, T, t):
+    """Quintic with both end states fixed (s, ṡ, s̈ at 0 and T); constant speed v1 after T."""
+    h = s1 - s0 - v0 * T - 0.5 * a0 * T**2
+    dv = v1 - v0 - a0 * T
+    da = a1 - a0
+    c3 = (10 * h - 4 * dv * T + 0.5 * da * T**2) / T**3
+    c4 = (-15 * h + 7 * dv * T - da * T**2) / T**4
+    c5 = (6 * h - 3 * dv * T + 0.5 * da * T**2) / T**5
+    return _poly_then_hold(s0, v0, a0, c3, c4, c5, T, t)
+
+
+def _poly_then_hold(s0, v0, a0, c3, c4, c5, T, t):
+    s0, v0, a0, c3, c4, c5, T = (np.broadcast_to(np.asarray(v, float), np.broadcast(s0, v0, a0, c3, c4, c5, T).shape)
+                                 for v in (s0, v0, a0, c3, c4, c5, T))
+    s0, v0, a0, c3, c4, c5, T = (v.reshape(-1, 1) for v in (s0, v0, a0, c3, c4, c5, T))
+    tc = np.minimum(t[None], T)
+    p = s0 + v0 * tc + 0.5 * a0 * tc**2 + c3 * tc**3 + c4 * tc**4 + c5 * tc**5
+    dp = v0 + a0 * tc + 3 * c3 * tc**2 + 4 * c4 * tc**3 + 5 * c5 * tc**4
+    ddp = a0 + 6 * c3 * tc + 12 * c4 * tc**2 + 20 * c5 * tc**3
+    dddp = 6 * c3 + 24 * c4 * tc + 60 * c5 * tc**2
+    after = t[None] > T
+    s = np.where(after, p + dp * (t[None] - T), p)
+    return s, dp, np.where(after, 0.0, ddp), np.where(after, 0.0, dddp)
+
+
+def emergency_profile(s0, v0, a0, t, limits: FeasibilityLimits = PHYSICAL):
+    """Brake at the physical maximum, jerk-limited on the way in and out, to rest; (1, T) arrays."""
+    j, b = EMERGENCY_MARGIN * limits.max_lon_jerk, limits.max_decel
+    h = EMERGENCY_SUBSTEP_S
+    n = int(round(t[-1] / h)) + 1
+    s, v, a = s0, max(v0, 0.0), min(a0, limits.max_accel)
+    rows = []
+    j_release = 0.0  # > 0 once the brake is being released (a rises linearly to 0 as v reaches 0)
+    for _ in range(n):
+        row = [s, v, a, 0.0]
+        if v <= 1e-6 and j_release == 0.0 and a >= 0:
+            a_next, v_next = 0.0, 0.0
+        else:
+            a_next = max(a - j * h, -b)
+            if j_release == 0.0 and a < 0 and v + 0.5 * (a + a_next) * h <= a_next * a_next / (2 * j):
+                j_release = a * a / (2 * max(v, 1e-9))  # <= j: the curve a² = 2 j v is not yet crossed
+            if j_release > 0.0:
+                a_next = min(a + j_release * h, 0.0)
+            v_next = v + 0.5 * (a + a_next) * h
+            if v_next <= 0.0 or (j_release > 0.0 and a_next >= 0.0):
+                v_next, a_next = 0.0, 0.0
+        s += 0.5 * (v + v_next) * h
+        row[3] = (a_next - a) / h
+        rows.append(row)
+        v, a = v_next, a_next
+    out = np.array(rows).T
+    idx = np.clip(np.round(t / h).astype(int), 0, n - 1)
+    return tuple(out[i, idx][None] for i in range(4))
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """N candidate trajectories (N, T, 7) with their family names (N,)."""
+
+    states: np.ndarray
+    family: np.ndarray  # (N,) str
+    s_end: np.ndarray  # (N,) arc length of the last state along the reference line
+    s0: float  # arc length of the ego now
+    lateral_length: np.ndarray  # (N,) m of arc length over which d returns to the centre
+
+
+def leader_on_route(obs: Observation, ref: ReferenceLine, s_ego: float):
+    """(s_rear_of_leader, speed along route) of the nearest vehicle ahead in the ego's lane, or None."""
+    e = obs.ego
+    reach = ref.s[-1] - s_ego
+    veh = [a for a in obs.agents if a.kind != AgentKind.PEDESTRIAN
+           and (a.x - e.x) * np.cos(e.theta) + (a.y - e.y) * np.sin(e.theta) > -5.0
+           and (a.x - e.x) ** 2 + (a.y - e.y) ** 2 < reach * reach]
+    if not veh:
+        return None
+    pts = np.array([[a.x, a.y] for a in veh])
+    s, d, _ = project_to_polyline(pts, obs.route.centerline, obs.route.arclength)
+    w = np.array([a.width for a in veh])
+    ln = np.array([a.length for a in veh])
+    ahead = (s > s_ego) & (np.abs(d) < 0.5 * (obs.vehicle.width + w) + 0.3) & (s < ref.s[-1] - 1.0)
+    if not ahead.any():
+        return None
+    i = np.flatnonzero(ahead)[np.argmin(s[ahead])]
+    th_r = np.interp(s[i], ref.s, ref.theta)
+    v = max(veh[i].v, 0.0) * np.cos(veh[i].theta - th_r)
+    if veh[i].stopped_for_s >= 2.0:
+        v = 0.0
+    return s[i] - 0.5 * ln[i], max(v, 0.0)
+
+
+def generate_candidates(obs: Observation, steps: int, dt: float) -> tuple[Candidates, ReferenceLine]:
+    """Candidates of ``steps`` + 1 states at ``dt`` from the ego's current state."""
+    ego, veh, route = obs.ego, obs.vehicle, obs.route
+    t = dt * np.arange(steps + 1)
+    v_lim = max(min(obs.speed_limit, veh.max_speed), 0.0)
+    reach = max(ego.v, v_lim) * t[-1] + 0.5 * veh.max_accel * t[-1] ** 2 + 40.0
+    s_guess = float(obs.route_progress)
+    ref = reference_line(route.centerline, route.arclength, s_guess - 10.0, s_guess + reach)
+    s0, d0, _ = project_to_polyline(np.array([[ego.x, ego.y]]), route.centerline, route.arclength)
+    s0, d0 = float(s0[0]), float(d0[0])
+    _, _, th_r, k_r = (float(v) for v in ref.at(s0))
+    one = 1.0 - k_r * d0
+    dth = float(np.arctan2(np.sin(ego.theta - th_r), np.cos(ego.theta - th_r)))
+    cos_d = max(np.cos(dth), 0.1)
+    sd0 = ego.v * cos_d / one
+    sdd0 = ego.a * cos_d / one
+    dp0 = one * np.tan(dth)
+    dpp0 = one / cos_d**2 * (ego.kappa * one / cos_d - k_r) - k_r * dp0 * np.tan(dth)
+
+    lon: list[tuple] = []  # (family, s, sd, sdd, sddd) each (n, T)
+    v1 = np.unique(np.clip(np.concatenate([v_lim + np.array(SPEED_KEEP_DV), [ego.v, 0.5 * ego.v, 0.0]]), 0, v_lim))
+    V1, TT = np.meshgrid(v1, SPEED_KEEP_T_S, indexing="ij")
+    lon.append(("speed_keeping", *quartic_speed(s0, sd0, sdd0, V1.ravel(), TT.ravel(), t)))
+    lead = leader_on_route(obs, ref, s0)
+    if lead is not None:
+        s_lead, v_lead = lead
+        TT, DS = np.meshgrid(FOLLOW_T_S, FOLLOW_DS_M, indexing="ij")
+        TT, DS = TT.ravel(), DS.ravel()
+        target = s_lead + v_lead * TT - (FOLLOW_D0_M + FOLLOW_TAU_S * v_lead) - veh.front_from_rear_axle + DS
+        lon.append(("distance_keeping", *quintic(s0, sd0, sdd0, target, v_lead, 0.0, TT, t)))
+    stop = next((lk for lk in obs.links_ahead if lk.state not in PRIORITY_STATES and lk.distance > 0), None)
+    if stop is not None:
+        TT, DS = np.meshgrid(STOP_T_S, STOP_DS_M, indexing="ij")
+        target = s0 + stop.distance - STOP_LINE_GAP_M + DS.ravel()
+        lon.append(("stopping", *quintic(s0, sd0, sdd0, target, 0.0, 0.0, TT.ravel(), t)))
+    lon.append(("emergency_stop", *emergency_profile(s0, sd0, sdd0, t)))
+
+    fam = np.concatenate([np.full(len(x[1]), x[0], dtype=object) for x in lon])
+    S = np.concatenate([x[1] for x in lon])
+    SD = np.concatenate([x[2] for x in lon])
+    SDD = np.concatenate([x[3] for x in lon])
+    SDDD = np.concatenate([x[4] for x in lon])
+    n_lon = len(S)
+    lat_len = np.array([max(m, ego.v * T) for T, m in zip(LATERAL_T_S, LATERAL_MIN_M)])
+    L = np.repeat(lat_len, n_lon)[:, None]
+    S, SD, SDD, SDDD = (np.tile(x, (len(lat_len), 1)) for x in (S, SD, SDD, SDDD))
+    fam = np.tile(fam, len(lat_len))
+    sig = np.clip(S - s0, 0.0, None)
+    d, dp, dpp = _lateral(d0, dp0, dpp0, L, sig)
+    states = frenet_to_states(ref, S, SD, SDD, SDDD, d, dp, dpp)
+    return Candidates(states=states, family=fam, s_end=S[:, -1], s0=s0, lateral_length=L[:, 0]), ref
+
+
+def _lateral(d0, dp0, dpp0, L, sig):
+    """Quintic d(σ) from (d0, d0', d0'') to (0, 0, 0) over σ in [0, L]; zero beyond. (N, T) each."""
+    h = -d0 - dp0 * L - 0.5 * dpp0 * L**2
+    dv = -dp0 - dpp0 * L
+    da = -dpp0
+    c3 = (10 * h - 4 * dv * L + 0.5 * da * L**2) / L**3
+    c4 = (-15 * h + 7 * dv * L - da * L**2) / L**4
+    c5 = (6 * h - 3 * dv * L + 0.5 * da * L**2) / L**5
+    x = np.minimum(sig, L)
+    d = d0 + dp0 * x + 0.5 * dpp0 * x**2 + c3 * x**3 + c4 * x**4 + c5 * x**5
+    dp = dp0 + dpp0 * x + 3 * c3 * x**2 + 4 * c4 * x**3 + 5 * c5 * x**4
+    dpp = dpp0 + 6 * c3 * x + 12 * c4 * x**2 + 20 * c5 * x**3
+    beyond = sig >= L
+    return np.where(beyond, 0.0, d), np.where(beyond, 0.0, dp), np.where(beyond, 0.0, dpp)
+
+
+def frenet_to_states(ref: ReferenceLine, s, sd, sdd, sddd, d, dp, dpp) -> np.ndarray:
+    """Frenet (s(t) and d(s) with derivatives) -> trajectory rows (N, T, 7) x, y, θ, v, a, κ, j.
+
+    Standard conversion with the reference curvature's derivative neglected; v, a, j are the
+    arc-length rates scaled by (1 − κ_r d)/cos Δθ.
+    """
+    xr, yr, thr, kr = ref.at(s)
+    one = 1.0 - kr * d
+    dth = np.arctan2(dp, one)
+    c = np.cos(dth)
+    g = one / c
+    x = xr - np.sin(thr) * d
+    y = yr + np.cos(thr) * d
+    kappa = ((dpp + kr * dp * np.tan(dth)) * c * c / one + kr) * c / one
+    return np.stack([x, y, thr + dth, sd * g, sdd * g, kappa, sddd * g], axis=-1)
+
+
+__all__ = ["Candidates", "ReferenceLine", "generate_candidates", "reference_line", "quintic", "quartic_speed",
+           "emergency_profile", "frenet_to_states", "polyline_arclength"]

@@ -1,0 +1,190 @@
+"""Collision likelihood: ego boxes against predicted agent boxes, and longitudinal safety.
+
+Everything is vectorised over candidates × time × agent modes: agent modes that never come
+near the candidates' envelope are dropped, a bounding-circle prefilter keeps only near pairs,
+which then get the separating-axis test (``obb_overlap``, equal to geometry.boxes_overlap).
+Along the trajectory, the leader in the ego's path at each state (an agent ahead inside the
+ego's corridor, bent by the ego's curvature) gives the bumper gap for the RSS safe distance,
+time-to-collision (gap / closing speed) and time headway (gap / ego speed). State 0 (now) is
+not checked (no plan can change it); being run into from behind by a same-direction agent, or
+while at rest, is not the ego's fault (nuPlan's at-fault rule) and does not count, and TTC is
+only defined while the ego moves; a longitudinal metric fails only where it is both
+below its threshold and worse than at state 0, so a plan that resolves a cut-in passes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sncosim.fallback.limits import PAPER_CLOSE_CALL_M, PAPER_HEADWAY_S, PAPER_TTC_S, PLAN_RSS, RssParams
+from sncosim.fallback.prediction import Prediction
+from sncosim.types import KAPPA, THETA, A, V, VehicleParams, X, Y
+
+CAUSES = ("collision_agent", "collision_static", "unsafe_distance", "ttc", "headway")
+CORRIDOR_MARGIN_M = 0.3  # m added to the half widths when deciding "in the ego's path"
+LEADER_RANGE_M = 80.0  # m, agents further ahead are not leaders
+SAME_DIRECTION_COS = 0.5  # |heading difference| < 60 deg: a leader for headway / RSS
+MIN_SPEED = 0.1  # m/s, below this headway and TTC are not defined
+
+
+@dataclass(frozen=True)
+class CollisionConfig:
+    """Thresholds of the collision-likelihood checks."""
+
+    margin: float = PAPER_CLOSE_CALL_M  # m, boxes closer than this count as colliding
+    ttc_s: float = PAPER_TTC_S
+    headway_s: float = PAPER_HEADWAY_S
+    rss: RssParams = PLAN_RSS
+
+
+def rss_safe_distance(v_rear, v_front, params: RssParams, accel_rear=None):
+    """RSS minimum bumper gap (m): [v_r ρ + ½ a ρ² + (v_r + ρ a)²/(2 b_min) − v_f²/(2 b_max)]₊.
+
+    ``accel_rear`` (m/s²) replaces ``params.max_accel_response`` when given (the plan's own
+    acceleration, floored at 0).
+    """
+    a = params.max_accel_response if accel_rear is None else np.maximum(accel_rear, 0.0)
+    rho = params.response_time
+    v_r = np.maximum(v_rear, 0.0)
+    v_f = np.maximum(v_front, 0.0)
+    d = v_r * rho + 0.5 * a * rho**2 + (v_r + rho * a) ** 2 / (2 * params.min_brake_rear) - v_f**2 / (
+        2 * params.max_brake_front
+    )
+    return np.maximum(d, 0.0)
+
+
+def obb_overlap(ax, ay, ath, al, aw, bx, by, bth, bl, bw, margin: float = 0.0) -> np.ndarray:
+    """Separating-axis test for oriented boxes given by centre, heading and half extents (arrays
+    that broadcast); boxes closer than ``margin`` (m) along every axis count as overlapping.
+    Same answer as geometry.boxes_overlap on the corners, in a handful of array operations."""
+    dx, dy = bx - ax, by - ay
+    ca, sa, cb, sb = np.cos(ath), np.sin(ath), np.cos(bth), np.sin(bth)
+    c_ab = np.abs(ca * cb + sa * sb)  # |u_a·u_b| = |v_a·v_b|
+    s_ab = np.abs(ca * sb - sa * cb)  # |u_a·v_b| = |v_a·u_b|
+    sep = np.abs(dx * ca + dy * sa) > al + bl * c_ab + bw * s_ab + margin
+    sep |= np.abs(-dx * sa + dy * ca) > aw + bl * s_ab + bw * c_ab + margin
+    sep |= np.abs(dx * cb + dy * sb) > bl + al * c_ab + aw * s_ab + margin
+    sep |= np.abs(-dx * sb + dy * cb) > bw + al * s_ab + aw * c_ab + margin
+    return ~sep
+
+
+def _ego_centres(states: np.ndarray, vehicle: VehicleParams):
+    off = vehicle.center_from_rear_axle
+    th = states[..., THETA]
+    return states[..., X] + off * np.cos(th), states[..., Y] + off * np.sin(th), th
+
+
+def collision_failures(
+    states: np.ndarray, vehicle: VehicleParams, pred: Prediction, config: CollisionConfig = CollisionConfig()
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Masks (N,) for each cause in CAUSES, and the first colliding state index (N,) (T if none).
+
+    ``states`` (N, T, 7) ego trajectories; ``pred`` must have at least T states at the same dt.
+    """
+    s = states if states.ndim == 3 else states[None]
+    n, t = s.shape[:2]
+    out = {c: np.zeros(n, bool) for c in CAUSES}
+    first = np.full(n, t)
+    m = len(pred.agent_ids)
+    if m == 0:
+        return out, first
+    ex, ey, eth = _ego_centres(s, vehicle)
+    r_e = 0.5 * np.hypot(vehicle.length, vehicle.width)
+    r_a = 0.5 * np.hypot(pred.length, pred.width)
+    # broad phase: agent modes that come within reach of the candidates' envelope at some state
+    lo_x, hi_x, lo_y, hi_y = ex.min(0), ex.max(0), ey.min(0), ey.max(0)  # (T,)
+    px, py = pred.x[:, :t], pred.y[:, :t]
+    bx = np.maximum(np.maximum(lo_x - px, px - hi_x), 0.0)
+    by = np.maximum(np.maximum(lo_y - py, py - hi_y), 0.0)
+    v_max, va_max = float(s[..., V].max()), float(pred.v[:, :t].max())
+    # the furthest bumper gap at which a longitudinal metric can still fail
+    fail_gap = max(config.headway_s * v_max, config.ttc_s * (v_max + va_max),
+                   float(rss_safe_distance(v_max, 0.0, config.rss, accel_rear=float(s[..., A].max()))))
+    long_range = min(LEADER_RANGE_M, fail_gap + vehicle.length + float(pred.length.max()))
+    reach = max(long_range, float(r_e + r_a.max() + config.margin))
+    keep_m = ((bx * bx + by * by) < reach**2).any(1)
+    if not keep_m.any():
+        return out, first
+    sel = np.flatnonzero(keep_m)
+    r_a = r_a[sel]
+    ax, ay, ath = px[sel], py[sel], pred.theta[sel, :t]
+    p_len, p_wid, p_v = pred.length[sel], pred.width[sel], pred.v[sel, :t]
+    p_static, p_ped = pred.static[sel], pred.pedestrian[sel]
+    # (N, T, M) arrays in float32, relative to the ego's position now (mm precision, half the memory)
+    ox, oy = ex[0, 0], ey[0, 0]
+    f4 = np.float32
+    dx = (ax - ox).T.astype(f4)[None] - (ex - ox).astype(f4)[..., None]
+    dy = (ay - oy).T.astype(f4)[None] - (ey - oy).astype(f4)[..., None]
+    d2 = dx * dx + dy * dy
+    near = d2 < (r_e + r_a + config.margin) ** 2
+    near[:, 0, :] = False
+    ni, ti, mi = np.nonzero(near)
+    if len(ni):
+        hit = obb_overlap(
+            ex[ni, ti], ey[ni, ti], eth[ni, ti], 0.5 * vehicle.length, 0.5 * vehicle.width,
+            ax[mi, ti], ay[mi, ti], ath[mi, ti], 0.5 * p_len[mi], 0.5 * p_wid[mi], config.margin,
+        )
+        # not at fault (nuPlan's convention): a same-direction agent whose centre is behind the ego's
+        # runs into the ego's rear; the ego cannot avoid it by braking, so it does not count
+        # (classified at the pair's first contact: CTRV drives such a follower on through the ego);
+        # nor is being hit while at rest (nuPlan's at-fault rule)
+        hit &= s[ni, ti, V] >= MIN_SPEED
+        ni, ti, mi = ni[hit], ti[hit], mi[hit]
+        if len(ni):
+            rel_lon = dx[ni, ti, mi] * np.cos(eth[ni, ti]) + dy[ni, ti, mi] * np.sin(eth[ni, ti])
+            rear = (rel_lon < 0) & (np.cos(ath[mi, ti] - eth[ni, ti]) > SAME_DIRECTION_COS)
+            pair = ni * len(sel) + mi
+            order = np.lexsort((ti, pair))
+            first_of_pair = np.ones(len(order), bool)
+            first_of_pair[1:] = pair[order][1:] != pair[order][:-1]
+            rear_pair = set(pair[order][first_of_pair & rear[order]].tolist())
+            if rear_pair:
+                keep = ~np.isin(pair, list(rear_pair))
+                ni, ti, mi = ni[keep], ti[keep], mi[keep]
+        st = p_static[mi]
+        out["collision_static"][ni[st]] = True
+        out["collision_agent"][ni[~st]] = True
+        np.minimum.at(first, ni, ti)
+
+    # ---- longitudinal: leader in the ego's (curved) corridor at every state; the corridor test
+    # runs on every (candidate, state, agent) triple, the metrics only on the triples inside it
+    c, sn = np.cos(eth).astype(f4)[..., None], np.sin(eth).astype(f4)[..., None]
+    lon = dx * c + dy * sn
+    lat = -dx * sn + dy * c - (0.5 * s[..., KAPPA]).astype(f4)[..., None] * lon * lon
+    coarse = 0.5 * vehicle.width + r_a + CORRIDOR_MARGIN_M  # r_a bounds the agent's lateral extent
+    ni, ti, mi = np.nonzero((lon > 0) & (d2 < long_range**2) & (np.abs(lat) < coarse))
+    lon, lat = lon[ni, ti, mi].astype(float), lat[ni, ti, mi].astype(float)
+    dth = ath[mi, ti] - eth[ni, ti]
+    cd, sd = np.cos(dth), np.abs(np.sin(dth))
+    acd = np.abs(cd)
+    ext_lon = 0.5 * p_len[mi] * acd + 0.5 * p_wid[mi] * sd
+    ext_lat = 0.5 * p_len[mi] * sd + 0.5 * p_wid[mi] * acd
+    keep = np.abs(lat) < 0.5 * vehicle.width + ext_lat + CORRIDOR_MARGIN_M
+    ni, ti, mi = ni[keep], ti[keep], mi[keep]
+    gap = np.maximum(lon[keep] - 0.5 * vehicle.length - ext_lon[keep], 0.0)
+    cd = cd[keep]
+    v_e = s[ni, ti, V]
+    v_lon = p_v[mi, ti] * cd  # agent speed along the ego heading
+    closing = np.where(v_e > MIN_SPEED, v_e - v_lon, 0.0)  # TTC is the moving ego's: none at rest
+    ttc = np.full((n, t), np.inf)
+    np.minimum.at(ttc, (ni, ti), np.where(closing > MIN_SPEED, gap / np.maximum(closing, MIN_SPEED), np.inf))
+    same = (cd > SAME_DIRECTION_COS) & ~p_ped[mi]
+    g = np.full((n, t), np.inf)
+    np.minimum.at(g, (ni[same], ti[same]), gap[same])
+    # the leader's speed: of the nearest same-direction agent at each state
+    vf = np.zeros((n, t))
+    is_lead = same.copy()
+    is_lead[same] = gap[same] <= g[ni[same], ti[same]]
+    vf[ni[is_lead], ti[is_lead]] = v_lon[is_lead]
+    has = np.isfinite(g)
+    v = s[..., V]
+    headway = np.where(has & (v > MIN_SPEED), g / np.maximum(v, MIN_SPEED), np.inf)
+    dmin = rss_safe_distance(v, vf, config.rss, accel_rear=s[..., A])
+    deficit = np.where(has, dmin - np.where(has, g, 0.0), -np.inf)
+    tol = 1e-6
+    out["ttc"] = ((ttc[:, 1:] < config.ttc_s) & (ttc[:, 1:] < ttc[:, :1] - tol)).any(1)
+    out["headway"] = ((headway[:, 1:] < config.headway_s) & (headway[:, 1:] < headway[:, :1] - tol)).any(1)
+    out["unsafe_distance"] = ((deficit[:, 1:] > 0) & (deficit[:, 1:] > deficit[:, :1] + tol)).any(1)
+    return out, first

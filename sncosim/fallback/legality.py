@@ -1,0 +1,349 @@
+"""Legality of trajectories against the traffic rules SUMO reports in the Observation.
+
+Batch functions over ``states`` (N, T, 7). "Crossing" a stop line means the front bumper's
+travelled path length exceeds ``LinkAhead.distance`` (both measured along the ego's path from
+the front bumper now). Rules (SUMO link letters, docs/sumo.md):
+
+- red_light: crossing a link in state 'r' / 'u', or 'y' / 'Y' while a comfortable stop was still
+  possible (distance > v²/(2 b_comfort)); a plan that ends still moving with less than
+  v_end²/(2 b_comfort) left to the line counts as crossing (it can no longer stop comfortably).
+- stop_sign: crossing a 's' / 'w' link without a full stop (v < 0.1 m/s) with the bumper within
+  STOP_ZONE_M of the line (now, in the plan before the crossing, or remembered by the caller).
+- right_of_way: at a minor link ('g' 'm' '=' 's' 'w' 'o') or for any JunctionFoe SUMO says the
+  ego must yield to: a priority foe reaches the conflict area before the ego has cleared it plus
+  SUMO's minor time gap; priority foes are obs.junction_foes with ego_must_yield, vehicles
+  already on a junction-internal lane that crosses the ego's via lane, and, at 'g' (permissive
+  turn, where SUMO's getJunctionFoes is empty) vehicles approaching on lanes whose connections
+  cross the ego's via lane.
+- pedestrian_crosswalk: the ego's footprint on a crosswalk while one of its pedestrians
+  (constant velocity) is within PED_CLEARANCE_M of the footprint.
+- off_drivable: a footprint corner further than OFF_DRIVABLE_TOL_M outside roadmap.drivable_area.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString
+
+from sncosim.geometry import project_to_polyline
+from sncosim.types import THETA, AgentKind, Observation, V, X, Y
+
+CAUSES = ("red_light", "stop_sign", "right_of_way", "pedestrian_crosswalk", "off_drivable")
+RED_STATES = "ru"
+YELLOW_STATES = "yY"
+STOP_STATES = "sw"
+MINOR_STATES = "gm=swo"
+FULL_STOP_SPEED = 0.1  # m/s: "full stop" (the issue's definition)
+STOP_ZONE_M = 5.0  # m: a stop within one car length of the line counts (SUMO stops 1 m short, jmStoplineGap)
+# SUMO jmTimegapMinor default: 1 s, the minimum gap a minor-road vehicle keeps ahead of a priority one.
+MINOR_TIME_GAP_S = 1.0
+CONFLICT_HALF_M = 2.5  # m, half length of a geometric conflict zone (a lane width plus slack)
+PED_CLEARANCE_M = 2.0  # m, pedestrian to ego footprint while the ego is on the crosswalk
+# SUMO's own vehicles touch the naive lane+junction union in turns but (off turnarounds) never
+# cross it (docs/sumo.md); 0.5 m leaves room for that plus the 0.2 m raster cell, while a
+# corner cut with a wheel on the sidewalk (netconvert sidewalks are 2 m wide) is still caught.
+OFF_DRIVABLE_TOL_M = 0.5
+RASTER_CELL_M = 0.2
+RASTER_TILE_CELLS = 256  # 51.2 m tiles
+
+
+@dataclass(frozen=True)
+class LegalityConfig:
+    comfort_decel: float = 4.05  # m/s², nuPlan comfort (same as limits.COMFORT.max_decel)
+    off_drivable_tol: float = OFF_DRIVABLE_TOL_M
+    stop_zone: float = STOP_ZONE_M
+    minor_time_gap: float = MINOR_TIME_GAP_S
+    ped_clearance: float = PED_CLEARANCE_M
+
+
+# ------------------------------------------------------------------ drivable-area raster
+
+class DrivableRaster:
+    """Lazily rasterised, tolerance-buffered drivable area: O(1) point lookups in numpy."""
+
+    def __init__(self, area, tol: float, cell: float = RASTER_CELL_M, tile: int = RASTER_TILE_CELLS) -> None:
+        self.area, self.tol, self.cell, self.tile = area, tol, cell, tile
+        self.tiles: dict[tuple[int, int], np.ndarray] = {}
+
+    def _tile(self, ix: int, iy: int) -> np.ndarray:
+        key = (ix, iy)
+        if key not in self.tiles:
+            size = self.cell * self.tile
+            x0, y0 = ix * size, iy * size
+            local = shapely.clip_by_rect(self.area, x0 - 2 * self.tol - 1, y0 - 2 * self.tol - 1,
+                                         x0 + size + 2 * self.tol + 1, y0 + size + 2 * self.tol + 1)
+            if local.is_empty:
+                self.tiles[key] = np.zeros((self.tile, self.tile), bool)
+            else:
+                local = local.buffer(self.tol)
+                shapely.prepare(local)
+                c = (np.arange(self.tile) + 0.5) * self.cell
+                gx, gy = np.meshgrid(x0 + c, y0 + c, indexing="ij")
+                self.tiles[key] = shapely.contains_xy(local, gx, gy)
+        return self.tiles[key]
+
+    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Boolean array like ``x``: the point lies in the buffered area."""
+        gx = np.floor(np.ravel(x) / self.cell).astype(np.int64)
+        gy = np.floor(np.ravel(y) / self.cell).astype(np.int64)
+        tx0, tx1 = int(gx.min()) // self.tile, int(gx.max()) // self.tile
+        ty0, ty1 = int(gy.min()) // self.tile, int(gy.max()) // self.tile
+        if (tx1 - tx0 + 1) * (ty1 - ty0 + 1) > 16:  # spread far apart: tile by tile
+            out = np.zeros(gx.shape, bool)
+            tx, ty = gx // self.tile, gy // self.tile
+            for kx, ky in set(zip(tx.tolist(), ty.tolist())):
+                m = (tx == kx) & (ty == ky)
+                out[m] = self._tile(kx, ky)[gx[m] - kx * self.tile, gy[m] - ky * self.tile]
+            return out.reshape(np.shape(x))
+        mosaic = np.block([[self._tile(kx, ky) for ky in range(ty0, ty1 + 1)] for kx in range(tx0, tx1 + 1)])
+        out = mosaic[gx - tx0 * self.tile, gy - ty0 * self.tile]
+        return out.reshape(np.shape(x))
+
+
+_RASTERS: dict[tuple[int, float], tuple[object, DrivableRaster]] = {}
+
+
+def drivable_raster(roadmap, tol: float = OFF_DRIVABLE_TOL_M) -> DrivableRaster:
+    """The cached raster of ``roadmap.drivable_area`` buffered by ``tol`` (one per roadmap and tol)."""
+    key = (id(roadmap.drivable_area), tol)
+    hit = _RASTERS.get(key)
+    if hit is None or hit[0] is not roadmap.drivable_area:
+        if len(_RASTERS) > 8:
+            _RASTERS.clear()
+        hit = (roadmap.drivable_area, DrivableRaster(roadmap.drivable_area, tol))
+        _RASTERS[key] = hit
+    return hit[1]
+
+
+def footprint_corners(states: np.ndarray, vehicle) -> np.ndarray:
+    """Ego box corners (N, T, 4, 2) from rear-axle states."""
+    th = states[..., THETA]
+    c, s = np.cos(th), np.sin(th)
+    fr, rr, hw = vehicle.front_from_rear_axle, vehicle.rear_overhang, vehicle.width / 2.0
+    local = np.array([[fr, hw], [-rr, hw], [-rr, -hw], [fr, -hw]])
+    x = states[..., X][..., None] + local[:, 0] * c[..., None] - local[:, 1] * s[..., None]
+    y = states[..., Y][..., None] + local[:, 0] * s[..., None] + local[:, 1] * c[..., None]
+    return np.stack([x, y], -1)
+
+
+def bumper_travel(states: np.ndarray, vehicle) -> np.ndarray:
+    """Path length (N, T) the front bumper centre has travelled since state 0 (m)."""
+    th = states[..., THETA]
+    fx = states[..., X] + vehicle.front_from_rear_axle * np.cos(th)
+    fy = states[..., Y] + vehicle.front_from_rear_axle * np.sin(th)
+    step = np.hypot(np.diff(fx, axis=1), np.diff(fy, axis=1))
+    return np.concatenate([np.zeros((len(states), 1)), np.cumsum(step, axis=1)], axis=1)
+
+
+def _first_reach(travel: np.ndarray, dist, times: np.ndarray) -> np.ndarray:
+    """Time (N,) at which ``travel`` first reaches ``dist`` (inf if never)."""
+    reached = travel >= np.asarray(dist)[..., None] if np.ndim(dist) else travel >= dist
+    k = np.argmax(reached, axis=-1)
+    return np.where(reached.any(-1), times[k], np.inf)
+
+
+def _arrival_time(dist: float, v: float, a: float) -> float:
+    """Time (s) to cover ``dist`` m from speed v with acceleration max(a, 0); 0 if dist <= 0."""
+    if dist <= 0:
+        return 0.0
+    a = max(a, 0.0)
+    v = max(v, 0.0)
+    if a < 1e-6:
+        return dist / v if v > 0.1 else np.inf
+    return (-v + np.sqrt(v * v + 2 * a * dist)) / a
+
+
+# --------------------------------------------------------------- geometric conflicts
+
+_CROSS: dict[int, tuple[object, dict]] = {}  # id(roadmap) -> (roadmap, {(a, b): crossing})
+
+
+def lane_crossing(roadmap, a: str, b: str) -> tuple[float, float] | None:
+    """Arc lengths (along a, along b) of the first crossing of two lane centre lines, or None."""
+    owner = _CROSS.get(id(roadmap))
+    if owner is None or owner[0] is not roadmap:
+        if len(_CROSS) > 8:
+            _CROSS.clear()
+        owner = _CROSS[id(roadmap)] = (roadmap, {})
+    cache = owner[1]
+    key = (a, b)
+    if key in cache:
+        return cache[key]
+    la, lb = roadmap.lanes.get(a), roadmap.lanes.get(b)
+    res = None
+    if la is not None and lb is not None and a != b and len(la.shape) >= 2 and len(lb.shape) >= 2:
+        ga, gb = LineString(la.shape), LineString(lb.shape)
+        inter = ga.intersection(gb)
+        if not inter.is_empty:
+            pts = [p for p in getattr(inter, "geoms", [inter]) if p.geom_type == "Point"]
+            best = None
+            for p in pts:
+                sa, sb = ga.project(p), gb.project(p)
+                # lanes that merge (share their end) or diverge (share their start) do not cross
+                merge = sa > ga.length - 0.5 and sb > gb.length - 0.5
+                diverge = sa < 0.5 and sb < 0.5
+                if not (merge or diverge) and (best is None or sa < best[0]):
+                    best = (float(sa), float(sb))
+            res = best
+    cache[key] = res
+    return res
+
+
+def _geometric_foes(obs: Observation, roadmap, link, approaching: bool):
+    """(ego_dist, ego_exit, foe_dist, foe_exit, v, a) of vehicles on lanes crossing ``link.via_lane``."""
+    out = []
+    via = link.via_lane
+    if not via or via not in roadmap.lanes:
+        return out
+    for ag in obs.agents:
+        if ag.kind == AgentKind.PEDESTRIAN or ag.lane_id not in roadmap.lanes or ag.lane_id == link.from_lane:
+            continue
+        lane = roadmap.lanes[ag.lane_id]
+        cands = []
+        if lane.is_internal:
+            cands.append((ag.lane_id, 0.0))
+        elif approaching:
+            ls = np.asarray(lane.shape)
+            seg = np.hypot(*np.diff(ls, axis=0).T).sum()
+            s_ag = project_to_polyline(np.array([[ag.x, ag.y]]), ls)[0][0]
+            for c in roadmap.connections.get(ag.lane_id, ()):
+                if c.via and roadmap.edge_to_node.get(lane.edge_id, "") == link.junction_id:
+                    cands.append((c.via, seg - s_ag))
+        for foe_lane, pre in cands:
+            cr = lane_crossing(roadmap, via, foe_lane)
+            if cr is None:
+                continue
+            s_ego, s_foe = cr
+            if lane.is_internal:
+                s_ag = project_to_polyline(np.array([[ag.x, ag.y]]), roadmap.lanes[foe_lane].shape)[0][0]
+                fd = s_foe - s_ag - 0.5 * ag.length
+            else:
+                fd = pre + s_foe - 0.5 * ag.length
+            fe = fd + 2 * CONFLICT_HALF_M + ag.length
+            if fe < 0:
+                continue  # already past the conflict
+            ed = link.distance + s_ego - CONFLICT_HALF_M
+            out.append((ed, ed + 2 * CONFLICT_HALF_M + obs.vehicle.length, fd - CONFLICT_HALF_M, fe, ag.v, ag.a))
+            break
+    return out
+
+
+# ------------------------------------------------------------------------ the checks
+
+def legality_failures(
+    states: np.ndarray,
+    dt: float,
+    obs: Observation,
+    roadmap=None,
+    config: LegalityConfig = LegalityConfig(),
+    stopped_at: frozenset[str] = frozenset(),
+) -> dict[str, np.ndarray]:
+    """Masks (N,) for each cause in CAUSES. ``stopped_at``: from-lanes of stop links where the
+    ego has already made its full stop (remembered by the caller across steps)."""
+    s = states if states.ndim == 3 else states[None]
+    n, t = s.shape[:2]
+    veh = obs.vehicle
+    times = dt * np.arange(t)
+    travel = bumper_travel(s, veh)
+    v = s[..., V]
+    out = {c: np.zeros(n, bool) for c in CAUSES}
+    v0 = obs.ego.v
+    agents = {a.id: a for a in obs.agents}
+    for lk in obs.links_ahead:
+        if lk.distance < 0:
+            continue
+        crosses = travel[:, -1] > lk.distance
+        # a plan still moving at its end must leave room for a comfortable stop before the line
+        overrun = crosses | (lk.distance - travel[:, -1] < v[:, -1] ** 2 / (2 * config.comfort_decel))
+        if not overrun.any():
+            continue
+        st = lk.state
+        if st in RED_STATES or (st in YELLOW_STATES and lk.distance > v0 * v0 / (2 * config.comfort_decel)):
+            out["red_light"] |= overrun
+        if st in STOP_STATES:
+            stopped = lk.from_lane in stopped_at or (v0 < FULL_STOP_SPEED and lk.distance <= config.stop_zone)
+            if not stopped:
+                before = travel < lk.distance
+                zone = (lk.distance - travel) <= config.stop_zone
+                stopped_plan = (before & zone & (v < FULL_STOP_SPEED)).any(1)
+                out["stop_sign"] |= overrun & ~stopped_plan
+        if not crosses.any():
+            continue
+        if st in MINOR_STATES:
+            foes = _geometric_foes(obs, roadmap, lk, approaching=(st == "g")) if roadmap is not None else []
+            for ed, ex, fd, fe, fv, fa in foes:
+                out["right_of_way"] |= _yield_violation(travel, times, ed, ex, fd, fe, fv, fa, config)
+    for jf in obs.junction_foes:
+        if not jf.ego_must_yield:
+            continue
+        ag = agents.get(jf.foe_id)
+        fv, fa, fl = (ag.v, ag.a, ag.length) if ag is not None else (0.0, 0.0, 5.0)
+        ego_exit, foe_exit = jf.ego_exit_distance + veh.length, jf.foe_exit_distance + fl
+        out["right_of_way"] |= _yield_violation(
+            travel, times, jf.ego_distance, ego_exit, jf.foe_distance, foe_exit, fv, fa, config
+        )
+    corners = footprint_corners(s, veh)
+    if any(cw.pedestrians for cw in obs.crosswalks):
+        out["pedestrian_crosswalk"] = _crosswalk_violation(s, corners, obs, dt, config)
+    if roadmap is not None and getattr(roadmap, "drivable_area", None) is not None:
+        inside = drivable_raster(roadmap, config.off_drivable_tol).contains(corners[..., 0], corners[..., 1])
+        out["off_drivable"] = ~inside[:, 1:].all(axis=(1, 2))
+    return out
+
+
+def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_v, foe_a, config) -> np.ndarray:
+    """(N,) the ego enters the conflict zone while a priority foe is there or due within the gap.
+
+    Distances (m) are front-bumper distances to the zone's entry / exit; exits include the
+    vehicle's own length (its rear must clear), so SUMO's exit distances get it added."""
+    t_in_e = _first_reach(travel, ego_dist, times)
+    t_out_e = _first_reach(travel, ego_exit, times)
+    f_in = _arrival_time(foe_dist, foe_v, foe_a)
+    f_out = _arrival_time(foe_exit, foe_v, foe_a) if foe_exit > 0 else 0.0
+    if foe_exit > 0 and foe_dist <= 0 and foe_v < 0.1 and foe_a <= 0:
+        f_out = np.inf  # standing inside the conflict area
+    enters = np.isfinite(t_in_e)
+    return enters & (f_in < t_out_e + config.minor_time_gap) & (f_out > t_in_e)
+
+
+def _crosswalk_violation(s, corners, obs: Observation, dt, config) -> np.ndarray:
+    n, t = s.shape[:2]
+    veh = obs.vehicle
+    bad = np.zeros(n, bool)
+    agents = {a.id: a for a in obs.agents}
+    times = dt * np.arange(t)
+    th = s[..., THETA]
+    c, sn = np.cos(th), np.sin(th)
+    cx = s[..., X] + veh.center_from_rear_axle * c
+    cy = s[..., Y] + veh.center_from_rear_axle * sn
+    half_diag = 0.5 * np.hypot(veh.length, veh.width)
+    for cw in obs.crosswalks:
+        peds = [agents[p] for p in cw.pedestrians if p in agents]
+        if not peds:
+            continue
+        lo, hi = cw.polygon.min(axis=0) - half_diag, cw.polygon.max(axis=0) + half_diag
+        ni, ti = np.nonzero((cx >= lo[0]) & (cx <= hi[0]) & (cy >= lo[1]) & (cy <= hi[1]))
+        keep = ti > 0
+        ni, ti = ni[keep], ti[keep]
+        if not len(ni):
+            continue
+        cor = corners[ni, ti]  # (P, 4, 2)
+        pts = np.concatenate([cor, 0.5 * (cor + np.roll(cor, -1, axis=1))], axis=1)  # corners + edge midpoints
+        on = shapely.contains_xy(shapely.Polygon(cw.polygon), pts[..., 0], pts[..., 1]).any(-1)
+        ni, ti = ni[on], ti[on]
+        if not len(ni):
+            continue
+        pc, ps, px0, py0 = c[ni, ti], sn[ni, ti], cx[ni, ti], cy[ni, ti]
+        near = np.zeros(len(ni), bool)
+        for p in peds:
+            px = p.x + p.v * np.cos(p.theta) * times[ti]
+            py = p.y + p.v * np.sin(p.theta) * times[ti]
+            dx, dy = px - px0, py - py0
+            lx = np.abs(dx * pc + dy * ps) - veh.length / 2
+            ly = np.abs(-dx * ps + dy * pc) - veh.width / 2
+            near |= np.hypot(np.maximum(lx, 0), np.maximum(ly, 0)) < config.ped_clearance
+        bad[ni[near]] = True
+    return bad

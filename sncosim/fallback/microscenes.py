@@ -1,0 +1,144 @@
+"""Hand-built micro-scenes (no SUMO) for the fallback tests and bench.
+
+A straight two-way road along +x: the ego's lane 'e_0' (centre y = 0, 3.2 m wide) from x = -100
+to x = 400, the oncoming lane 'w_0' (centre y = 3.2) and, optionally, a crossing road along +y
+at x = ``junction_x`` with internal lanes. Everything the checks need, built from types.py.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, box
+
+from sncosim.geometry import polyline_arclength
+from sncosim.kinematics import KinematicLimits, rollout
+from sncosim.sumo.roadmap import Connection, LaneGeom, RoadMap
+from sncosim.types import (
+    AgentKind,
+    AgentTrack,
+    Crosswalk,
+    EgoState,
+    JunctionFoe,
+    LinkAhead,
+    Observation,
+    Route,
+    Trajectory,
+    VehicleParams,
+)
+
+LANE_W = 3.2
+JUNCTION_X = 60.0
+
+
+def _lane(lid, edge, pts, internal=False, speed=13.89):
+    pts = np.asarray(pts, float)
+    return LaneGeom(id=lid, edge_id=edge, index=0, shape=pts, width=LANE_W, speed_limit=speed, allows_car=True,
+                    is_internal=internal, length=float(polyline_arclength(pts)[-1]))
+
+
+def roadmap(junction_x: float = JUNCTION_X) -> RoadMap:
+    """East-west road crossed by a north-south road at ``junction_x``; internal lanes ':j_*'."""
+    jx, h = junction_x, 2 * LANE_W
+    lanes = {
+        "e_0": _lane("e_0", "e", [(-100, 0), (jx - h, 0)]),
+        ":j_0_0": _lane(":j_0_0", ":j_0", [(jx - h, 0), (jx + h, 0)], internal=True),
+        "e2_0": _lane("e2_0", "e2", [(jx + h, 0), (400, 0)]),
+        "w_0": _lane("w_0", "w", [(400, LANE_W), (-100, LANE_W)]),
+        "n_0": _lane("n_0", "n", [(jx + LANE_W / 2, -100), (jx + LANE_W / 2, -h)]),
+        ":j_1_0": _lane(":j_1_0", ":j_1", [(jx + LANE_W / 2, -h), (jx + LANE_W / 2, h + LANE_W)], internal=True),
+        "n2_0": _lane("n2_0", "n2", [(jx + LANE_W / 2, h + LANE_W), (jx + LANE_W / 2, 100)]),
+    }
+    conns = {
+        "e_0": (Connection("e_0", "e2_0", ":j_0_0", "", -1, "s", "m"),),
+        "n_0": (Connection("n_0", "n2_0", ":j_1_0", "", -1, "s", "M"),),
+    }
+    successors = {"e_0": (":j_0_0",), ":j_0_0": ("e2_0",), "n_0": (":j_1_0",), ":j_1_0": ("n2_0",)}
+    polys = [LineString(lg.shape).buffer(LANE_W / 2, cap_style="flat") for lg in lanes.values()]
+    polys.append(box(jx - h, -h, jx + h, h + LANE_W))
+    area = shapely.unary_union(polys)
+    shapely.prepare(area)
+    ids = tuple(lanes)
+    fields = dict(
+        path="<microscene>", lanes=lanes, connections=conns, successors=successors, drivable_area=area,
+        crosswalks={}, junction_shapes={}, edge_lanes={lg.edge_id: (lid,) for lid, lg in lanes.items()},
+        edge_to_node={"e": "j", "n": "j", "w": "j0"}, edge_from_node={"e2": "j", "n2": "j"},
+        lane_tree=shapely.STRtree([LineString(lanes[i].shape) for i in ids]), lane_tree_ids=ids,
+        stop_lines={lid: _stop_line(lg.shape) for lid, lg in lanes.items()},
+    )
+    known = {f.name for f in dataclasses.fields(RoadMap)}
+    return RoadMap(**{k: v for k, v in fields.items() if k in known})
+
+
+def _stop_line(shape: np.ndarray) -> np.ndarray:
+    d = shape[-1] - shape[-2]
+    d = d / max(float(np.hypot(*d)), 1e-9)
+    nrm = np.array([-d[1], d[0]]) * LANE_W / 2.0
+    return np.stack([shape[-1] - nrm, shape[-1] + nrm])
+
+
+def route(junction_x: float = JUNCTION_X) -> Route:
+    line = np.array([[-100.0, 0.0], [junction_x, 0.0], [400.0, 0.0]])
+    return Route(edges=("e", "e2"), centerline=line, arclength=polyline_arclength(line),
+                 lane_ids=("e_0", ":j_0_0", "e2_0"))
+
+
+def agent(aid, x, y, theta=0.0, v=0.0, kind=AgentKind.CAR, length=4.5, width=1.8, lane_id="e_0",
+          stopped_for_s=0.0, a=0.0) -> AgentTrack:
+    hist = np.array([[x - v * np.cos(theta) * 0.1 * k, y - v * np.sin(theta) * 0.1 * k, theta, v]
+                     for k in range(5, -1, -1)])
+    return AgentTrack(id=aid, kind=kind, x=x, y=y, theta=theta, v=v, a=a, length=length, width=width,
+                      lane_id=lane_id, history=hist, stopped_for_s=stopped_for_s)
+
+
+def link(state: str, distance: float, from_lane="e_0", via=":j_0_0", foes=()) -> LinkAhead:
+    x = -100 + 0 * distance
+    return LinkAhead(from_lane=from_lane, to_lane="e2_0", via_lane=via, state=state, distance=distance,
+                     has_priority=state in "GMO", tls_id="tl" if state in "GgyYru" else "",
+                     stop_line=np.array([[x, -LANE_W / 2], [x, LANE_W / 2]]), junction_id="j", foes=tuple(foes))
+
+
+def observation(v: float = 10.0, x: float = 0.0, y: float = 0.0, theta: float = 0.0, a: float = 0.0,
+                agents=(), links=(), junction_foes=(), crosswalks=(), speed_limit: float = 13.89,
+                vehicle: VehicleParams | None = None, history_v=None) -> Observation:
+    """The ego on 'e_0' at (x, y) heading ``theta`` at speed ``v``; links default to none."""
+    vehicle = vehicle or VehicleParams()
+    ego = EgoState(time=0.0, x=x, y=y, theta=theta, v=v, a=a)
+    hv = v if history_v is None else history_v
+    hist = np.array([[-0.1 * k, x - hv * 0.1 * k, y, theta, hv] for k in range(10, -1, -1)])
+    r = route()
+    return Observation(
+        time=0.0, ego=ego, ego_history=hist, agents=tuple(agents), lanes=(), crosswalks=tuple(crosswalks),
+        links_ahead=tuple(links), junction_foes=tuple(junction_foes), route=r, route_progress=x + 100.0,
+        ego_lane_id="e_0", speed_limit=speed_limit, vehicle=vehicle,
+    )
+
+
+def with_stop_line(obs: Observation, state: str, x_line: float) -> Observation:
+    """``obs`` with one link ahead whose stop line is at x = ``x_line``."""
+    dist = x_line - (obs.ego.x + obs.vehicle.front_from_rear_axle)
+    lk = link(state, dist)
+    lk = LinkAhead(**{**lk.__dict__, "stop_line": np.array([[x_line, -LANE_W / 2], [x_line, LANE_W / 2]])})
+    return Observation(**{**obs.__dict__, "links_ahead": (lk,)})
+
+
+def constant(obs: Observation, steps: int = 40, dt: float = 0.1, jerk: float = 0.0, kappa: float = 0.0,
+             a0: float | None = None) -> Trajectory:
+    """Rollout from the ego state with constant jerk and curvature (generous clip limits)."""
+    e = obs.ego if a0 is None else EgoState(**{**obs.ego.__dict__, "a": a0})
+    lim = KinematicLimits(max_jerk=100, max_accel=20, max_decel=20, max_curvature=5, max_speed=60)
+    return rollout(e, np.full(steps, jerk), np.full(steps, kappa), dt, lim)
+
+
+def junction_foe(foe_id, ego_distance, foe_distance, must_yield=True, size=4.0) -> JunctionFoe:
+    return JunctionFoe(foe_id=foe_id, ego_distance=ego_distance, foe_distance=foe_distance,
+                       ego_exit_distance=ego_distance + size, foe_exit_distance=foe_distance + size,
+                       ego_must_yield=must_yield)
+
+
+def crosswalk(x0: float, width: float = 4.0, peds=()) -> Crosswalk:
+    poly = np.array([[x0, -LANE_W / 2 - 2], [x0 + width, -LANE_W / 2 - 2], [x0 + width, LANE_W * 1.5 + 2],
+                     [x0, LANE_W * 1.5 + 2]])
+    return Crosswalk(id=f"cw{x0:g}", polygon=poly, pedestrians=tuple(peds))

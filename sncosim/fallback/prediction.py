@@ -1,0 +1,246 @@
+"""Agent motion prediction for the collision checks, behind one interface.
+
+A predictor maps the observed agents to ``Prediction``: box-centre poses (M, T+1) of M modes
+(each mode belongs to one agent; lane following gives one mode per branch at junctions).
+
+- ``ConstantVelocityTurnRate``: constant speed and yaw rate (yaw rate from the last 0.4 s of
+  heading history), closed-form arcs.
+- ``LaneFollowing``: constant speed along the RoadMap lane graph from the agent's lane, one mode
+  per successor path (branching at junctions), lateral offset to the centre line fading out
+  over 2 s; agents off the lane graph (pedestrians, unknown lanes) fall back to CTRV.
+
+``displacement_errors`` gives open-loop ADE/FDE (min over modes) against the actual future.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from sncosim.geometry import polyline_arclength, project_to_polyline, wrap_angle
+from sncosim.types import AgentKind, AgentTrack
+
+YAW_RATE_WINDOW = 5  # history rows (0.4 s at 0.1 s) used for the yaw rate
+MAX_YAW_RATE = 1.0  # rad/s, clip (nuPlan comfort yaw rate is 0.95 rad/s)
+LANE_PATH_LENGTH_M = 120.0  # m of lane-graph path beyond the agent's lane (25 m/s x 4 s + slack)
+MAX_BRANCHES = 4  # modes per agent at most
+LATERAL_FADE_S = 2.0  # s over which an agent's offset from the centre line fades to zero
+MAX_LANE_OFFSET_M = 2.5  # an agent further than this from its lane's centre line uses CTRV
+STATIC_AFTER_S = 2.0  # Observation.static_obstacles threshold
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Predicted boxes: poses (M, T+1) at ``dt``; ``agent_index`` (M,) into the observed agents."""
+
+    agent_ids: tuple[str, ...]
+    agent_index: np.ndarray  # (M,) int
+    x: np.ndarray  # (M, T+1) box centre, m
+    y: np.ndarray
+    theta: np.ndarray
+    v: np.ndarray  # (M, T+1) speed, m/s
+    length: np.ndarray  # (M,)
+    width: np.ndarray
+    probability: np.ndarray  # (M,), sums to 1 per agent
+    static: np.ndarray  # (M,) bool: stopped vehicles (obs.static_obstacles)
+    pedestrian: np.ndarray  # (M,) bool
+    dt: float
+
+    @property
+    def steps(self) -> int:
+        return self.x.shape[1] - 1 if self.x.ndim == 2 else 0
+
+    @staticmethod
+    def empty(steps: int, dt: float) -> Prediction:
+        z = np.zeros((0, steps + 1))
+        e = np.zeros(0)
+        return Prediction((), np.zeros(0, dtype=int), z, z, z, z, e, e, e, np.zeros(0, bool), np.zeros(0, bool), dt)
+
+
+class Predictor(Protocol):
+    """Predicts every agent ``steps`` steps of ``dt`` seconds ahead."""
+
+    name: str
+
+    def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> Prediction: ...
+
+
+def _yaw_rates(agents: tuple[AgentTrack, ...], dt: float) -> np.ndarray:
+    w = np.zeros(len(agents))
+    for i, ag in enumerate(agents):
+        h = ag.history
+        if ag.kind == AgentKind.PEDESTRIAN or h is None or len(h) < 2:
+            continue
+        k = min(len(h), YAW_RATE_WINDOW)
+        w[i] = wrap_angle(h[-1, 2] - h[-k, 2]) / ((k - 1) * dt)
+    return np.clip(w, -MAX_YAW_RATE, MAX_YAW_RATE)
+
+
+def _ctrv(x0, y0, th0, v, w, t):
+    """Constant speed / yaw rate poses for (A,) initial states at times (T,) -> (A, T) each."""
+    th = th0[:, None] + w[:, None] * t[None]
+    straight = np.abs(w) < 1e-3
+    ws = np.where(straight, 1.0, w)[:, None]
+    xs = np.where(straight[:, None], x0[:, None] + v[:, None] * t * np.cos(th0)[:, None],
+                  x0[:, None] + v[:, None] / ws * (np.sin(th) - np.sin(th0)[:, None]))
+    ys = np.where(straight[:, None], y0[:, None] + v[:, None] * t * np.sin(th0)[:, None],
+                  y0[:, None] - v[:, None] / ws * (np.cos(th) - np.cos(th0)[:, None]))
+    return xs, ys, th
+
+
+def _agent_arrays(agents):
+    return (np.array([a.x for a in agents], float), np.array([a.y for a in agents], float),
+            np.array([a.theta for a in agents], float), np.array([max(a.v, 0.0) for a in agents], float))
+
+
+def _meta(agents):
+    static = np.array([a.stopped_for_s >= STATIC_AFTER_S and a.kind != AgentKind.PEDESTRIAN for a in agents], bool)
+    ped = np.array([a.kind == AgentKind.PEDESTRIAN for a in agents], bool)
+    return static, ped
+
+
+class ConstantVelocityTurnRate:
+    """Constant speed and yaw rate (CTRV); stopped vehicles stay put."""
+
+    name = "ctrv"
+
+    def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> Prediction:
+        if not agents:
+            return Prediction.empty(steps, dt)
+        t = dt * np.arange(steps + 1)
+        x0, y0, th0, v = _agent_arrays(agents)
+        static, ped = _meta(agents)
+        v = np.where(static, 0.0, v)
+        xs, ys, th = _ctrv(x0, y0, th0, v, _yaw_rates(agents, dt), t)
+        n = len(agents)
+        return Prediction(
+            agent_ids=tuple(a.id for a in agents), agent_index=np.arange(n), x=xs, y=ys, theta=th,
+            v=np.repeat(v[:, None], steps + 1, axis=1), length=np.array([a.length for a in agents], float),
+            width=np.array([a.width for a in agents], float), probability=np.ones(n), static=static,
+            pedestrian=ped, dt=dt,
+        )
+
+
+class LaneFollowing:
+    """Constant speed along the lane graph of a RoadMap, one mode per branch (at most MAX_BRANCHES)."""
+
+    name = "lane"
+
+    def __init__(self, roadmap) -> None:
+        self.roadmap = roadmap
+        self._paths: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+        self._lane_s: dict[str, np.ndarray] = {}
+        self._fallback = ConstantVelocityTurnRate()
+
+    def lane_paths(self, lane_id: str) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Polylines (K, 2) with arc length from the start of ``lane_id`` along its successors."""
+        if lane_id in self._paths:
+            return self._paths[lane_id]
+        lanes, succ = self.roadmap.lanes, self.roadmap.successors
+        done: list[list[str]] = []
+        frontier = [([lane_id], lanes[lane_id].length)]
+        while frontier:
+            seq, length = frontier.pop(0)
+            nxt = [n for n in succ.get(seq[-1], ()) if n in lanes and lanes[n].allows_car]
+            crowded = len(done) + len(frontier) + len(nxt) > 4 * MAX_BRANCHES
+            if length - lanes[lane_id].length >= LANE_PATH_LENGTH_M or not nxt or crowded:
+                done.append(seq)
+                continue
+            for n in nxt:
+                frontier.append((seq + [n], length + lanes[n].length))
+        paths = []
+        for seq in done[:MAX_BRANCHES]:
+            pts = np.concatenate([lanes[lid].shape for lid in seq])
+            keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-3])
+            pts = pts[keep]
+            if len(pts) >= 2:
+                paths.append((pts, polyline_arclength(pts)))
+        self._paths[lane_id] = paths
+        return paths
+
+    def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> Prediction:
+        if not agents:
+            return Prediction.empty(steps, dt)
+        base = self._fallback.predict(agents, steps, dt)
+        t = dt * np.arange(steps + 1)
+        fade = np.clip(1.0 - t / LATERAL_FADE_S, 0.0, 1.0)
+        rows: list[tuple] = []
+        for i, ag in enumerate(agents):
+            lane = self.roadmap.lanes.get(ag.lane_id)
+            paths = self.lane_paths(ag.lane_id) if lane is not None and lane.allows_car else []
+            if ag.kind == AgentKind.PEDESTRIAN or base.static[i] or not paths:
+                rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0))
+                continue
+            s0, d0, _ = project_to_polyline(np.array([[ag.x, ag.y]]), lane.shape)
+            if abs(d0[0]) > MAX_LANE_OFFSET_M:
+                rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0))
+                continue
+            s = s0[0] + max(ag.v, 0.0) * t
+            for pts, arc in paths:
+                seg = np.diff(pts, axis=0)
+                head = np.unwrap(np.arctan2(seg[:, 1], seg[:, 0]))
+                k = np.clip(np.searchsorted(arc, s, side="right") - 1, 0, len(seg) - 1)
+                u = s - arc[k]
+                hx, hy = np.cos(head[k]), np.sin(head[k])
+                px = pts[k, 0] + hx * u - hy * d0[0] * fade
+                py = pts[k, 1] + hy * u + hx * d0[0] * fade
+                rows.append((i, px, py, head[k], 1.0 / len(paths)))
+        idx = np.array([r[0] for r in rows])
+        return Prediction(
+            agent_ids=tuple(agents[i].id for i in idx), agent_index=idx,
+            x=np.stack([r[1] for r in rows]), y=np.stack([r[2] for r in rows]), theta=np.stack([r[3] for r in rows]),
+            v=base.v[idx], length=base.length[idx], width=base.width[idx],
+            probability=np.array([r[4] for r in rows]), static=base.static[idx], pedestrian=base.pedestrian[idx], dt=dt,
+        )
+
+
+PREDICTORS = {"ctrv": ConstantVelocityTurnRate, "lane": LaneFollowing}
+
+
+def make_predictor(name: str, roadmap=None) -> Predictor:
+    """The predictor called ``name`` ('ctrv' | 'lane'); 'lane' needs the RoadMap."""
+    if name == "ctrv":
+        return ConstantVelocityTurnRate()
+    if name == "lane":
+        if roadmap is None:
+            raise ValueError("the 'lane' predictor needs a RoadMap")
+        return LaneFollowing(roadmap)
+    raise ValueError(f"unknown predictor '{name}' (known: {', '.join(PREDICTORS)})")
+
+
+@dataclass(frozen=True)
+class DisplacementErrors:
+    """Open-loop prediction error over the agents that have a future: min over modes (m)."""
+
+    ade: float  # mean over agents of the per-agent min-over-modes ADE
+    fde: float  # mean over agents of the per-agent min-over-modes FDE
+    per_agent_ade: dict[str, float]
+    per_agent_fde: dict[str, float]
+
+
+def displacement_errors(prediction: Prediction, actual: dict[str, np.ndarray]) -> DisplacementErrors:
+    """ADE / FDE of ``prediction`` against ``actual`` box-centre positions id -> (T+1, 2).
+
+    Rows aligned with the prediction's times (row 0 = now, excluded from the average); NaN rows
+    (agent absent) are skipped; FDE is at the last valid row. Agents without any valid future
+    row are left out; with none at all, ade = fde = NaN.
+    """
+    ade: dict[str, float] = {}
+    fde: dict[str, float] = {}
+    for m, aid in enumerate(prediction.agent_ids):
+        fut = actual.get(aid)
+        if fut is None:
+            continue
+        n = min(len(fut), prediction.x.shape[1])
+        err = np.hypot(prediction.x[m, 1:n] - fut[1:n, 0], prediction.y[m, 1:n] - fut[1:n, 1])
+        ok = np.isfinite(err)
+        if not ok.any():
+            continue
+        a, f = float(err[ok].mean()), float(err[ok][-1])
+        ade[aid] = min(ade.get(aid, np.inf), a)
+        fde[aid] = min(fde.get(aid, np.inf), f)
+    if not ade:
+        return DisplacementErrors(float("nan"), float("nan"), {}, {})
+    return DisplacementErrors(float(np.mean(list(ade.values()))), float(np.mean(list(fde.values()))), ade, fde)

@@ -1,0 +1,129 @@
+"""Prediction (CTRV, lane following, ADE/FDE) and collision likelihood (boxes, RSS, TTC, headway)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sncosim.fallback import microscenes as ms
+from sncosim.fallback.collision import CollisionConfig, collision_failures, rss_safe_distance
+from sncosim.fallback.limits import AD_RSS_EGO
+from sncosim.fallback.prediction import (
+    ConstantVelocityTurnRate,
+    LaneFollowing,
+    displacement_errors,
+    make_predictor,
+)
+from sncosim.sumo.roadmap import LaneGeom
+
+RM = ms.roadmap()
+CTRV = ConstantVelocityTurnRate()
+
+
+def fails(obs, traj, predictor=CTRV):
+    pred = predictor.predict(obs.agents, len(traj) - 1, traj.dt)
+    out, first = collision_failures(traj.states[None], obs.vehicle, pred, CollisionConfig())
+    return {k for k, v in out.items() if v[0]}, int(first[0])
+
+
+def test_ctrv_straight_and_turning():
+    a = ms.agent("A", 0.0, 0.0, v=10.0)
+    p = CTRV.predict((a,), 40, 0.1)
+    assert p.x[0, -1] == pytest.approx(40.0) and p.y[0, -1] == pytest.approx(0.0)
+    hist = np.array([[0, 0, 0.5 * 0.1 * k, 10.0] for k in range(6)])  # turning at 0.5 rad/s
+    turning = dataclasses.replace(a, history=hist, theta=hist[-1, 2])
+    p = CTRV.predict((turning,), 20, 0.1)
+    assert p.theta[0, -1] == pytest.approx(hist[-1, 2] + 0.5 * 2.0)
+    r = 10.0 / 0.5
+    assert np.hypot(p.x[0, -1] - p.x[0, 0], p.y[0, -1] - p.y[0, 0]) == pytest.approx(2 * r * np.sin(0.5), rel=1e-6)
+
+
+def test_lane_following_branches_at_junctions():
+    jx = ms.JUNCTION_X
+    left = LaneGeom(":j_0_1", ":j_0", 0, np.array([(jx - 6.4, 0.0), (jx, 2.0), (jx + 1.6, 8.0)]), 3.2, 13.89,
+                    True, True, 15.0)
+    rm = dataclasses.replace(RM, lanes={**RM.lanes, ":j_0_1": left},
+                             successors={**RM.successors, "e_0": (":j_0_0", ":j_0_1"), ":j_0_1": ("n2_0",)})
+    a = ms.agent("A", jx - 20.0, 0.3, v=10.0)
+    p = LaneFollowing(rm).predict((a,), 40, 0.1)
+    assert len(p.agent_ids) == 2 and p.probability.sum() == pytest.approx(1.0)
+    ends = sorted(zip(p.x[:, -1], p.y[:, -1]), key=lambda e: e[1])
+    assert ends[0][1] == pytest.approx(0.0, abs=1e-6) and ends[0][0] == pytest.approx(jx + 20.0, abs=0.1)
+    assert ends[1][1] > 10.0  # the left-turn branch goes north
+    assert p.y[0, 0] == pytest.approx(0.3)  # starts at the agent's offset
+
+
+def test_lane_predictor_falls_back_to_ctrv_for_pedestrians():
+    ped = ms.agent("P", 5.0, 5.0, theta=0.0, v=1.0, kind=ms.AgentKind.PEDESTRIAN, lane_id=":c0")
+    p = make_predictor("lane", RM).predict((ped,), 10, 0.1)
+    assert p.x[0, -1] == pytest.approx(6.0)
+    with pytest.raises(ValueError):
+        make_predictor("nope")
+
+
+def test_displacement_errors_min_over_modes():
+    a = ms.agent("A", 0.0, 0.0, v=10.0)
+    p = CTRV.predict((a,), 10, 0.1)
+    actual = np.stack([p.x[0], p.y[0] + 1.0], -1)
+    err = displacement_errors(p, {"A": actual})
+    assert err.ade == pytest.approx(1.0) and err.fde == pytest.approx(1.0)
+    actual[6:] = np.nan  # agent vanished after 0.5 s
+    actual[1:6, 1] = np.arange(1, 6) * 0.2
+    err = displacement_errors(p, {"A": actual})
+    assert err.ade == pytest.approx(0.6) and err.fde == pytest.approx(1.0)
+    assert np.isnan(displacement_errors(p, {}).ade)
+
+
+def test_head_on_collision():
+    obs = ms.observation(v=10, agents=[ms.agent("O", 60.0, 0.0, theta=np.pi, v=10.0)])
+    causes, first = fails(obs, ms.constant(obs))
+    assert "collision_agent" in causes and 20 < first < 30
+    safe = ms.observation(v=10, agents=[ms.agent("O", 60.0, ms.LANE_W, theta=np.pi, v=10.0, lane_id="w_0")])
+    assert fails(safe, ms.constant(safe))[0] == set()  # oncoming in its own lane
+
+
+def test_rear_end_moving_and_static():
+    obs = ms.observation(v=10, agents=[ms.agent("L", 25.0, 0.0, v=3.0)])
+    assert "collision_agent" in fails(obs, ms.constant(obs))[0]
+    parked = ms.observation(v=10, agents=[ms.agent("S", 30.0, 0.0, v=0.0, stopped_for_s=30.0)])
+    causes, _ = fails(parked, ms.constant(parked))
+    assert "collision_static" in causes and "collision_agent" not in causes
+    assert "collision_static" not in fails(parked, ms.constant(parked, a0=-3.0))[0]
+
+
+def test_headway_and_distance_without_ttc():
+    obs = ms.observation(v=10, agents=[ms.agent("L", 20.0 + 4.65, 0.0, v=10.0)])
+    causes, _ = fails(obs, ms.constant(obs, a0=1.0))  # closes 8 m: 12 m gap at 14 m/s
+    assert {"headway", "unsafe_distance"} <= causes and "ttc" not in causes
+    assert fails(obs, ms.constant(obs))[0] == set()  # 20 m at 10 m/s
+
+
+def test_ttc_oncoming_in_lane_beyond_the_horizon_of_collision():
+    obs = ms.observation(v=10, agents=[ms.agent("O", 100.0 + 2.4 + 2.25, 0.0, theta=np.pi, v=10.0)])
+    causes, first = fails(obs, ms.constant(obs))
+    assert causes == {"ttc"} and first == 41
+
+
+def test_cut_in_that_the_plan_resolves_passes():
+    obs = ms.observation(v=10, agents=[ms.agent("C", 8.0 + 4.65, 0.0, v=10.0)])  # headway 0.8 s now
+    assert "headway" in fails(obs, ms.constant(obs, a0=1.0))[0]
+    assert fails(obs, ms.constant(obs, a0=-1.5))[0] == set()
+
+
+def test_rss_formula():
+    # ad-rss: v_r = v_f = 10, ρ = 1, a = 3.5, b_min = 4, b_max = 8
+    expected = 10 + 0.5 * 3.5 + 13.5**2 / 8 - 100 / 16
+    assert rss_safe_distance(10.0, 10.0, AD_RSS_EGO) == pytest.approx(expected)
+    assert rss_safe_distance(0.0, 20.0, AD_RSS_EGO) == 0.0 or rss_safe_distance(0.0, 20.0, AD_RSS_EGO) >= 0.0
+
+
+def test_being_rear_ended_is_not_the_egos_collision():
+    follower = ms.agent("F", -12.0, 0.0, v=15.0)  # CTRV drives it through a slow ego
+    obs = ms.observation(v=2.0, agents=(follower,))
+    assert "collision_agent" not in fails(obs, ms.constant(obs))[0]
+
+
+def test_agents_running_into_a_stopped_ego_are_not_its_collision_or_ttc():
+    oncoming = ms.agent("O", 20.0, 0.0, theta=np.pi, v=8.0)
+    obs = ms.observation(v=0.0, agents=(oncoming,))
+    assert fails(obs, ms.constant(obs))[0] == set()

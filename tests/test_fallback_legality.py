@@ -1,0 +1,172 @@
+"""Legality on micro-scenes: signals, stop signs, right of way, crosswalks, drivable surface."""
+
+import numpy as np
+import pytest
+
+from sncosim.fallback import microscenes as ms
+from sncosim.fallback.legality import legality_failures
+from sncosim.types import AgentKind, Observation
+
+RM = ms.roadmap()
+
+
+def fails(obs, traj, **kw):
+    out = legality_failures(traj.states, traj.dt, obs, RM, **kw)
+    return {k for k, v in out.items() if v[0]}
+
+
+def braking(obs, decel):
+    """Constant deceleration to rest."""
+    return ms.constant(obs, a0=-decel)
+
+
+def test_free_road_is_legal():
+    obs = ms.observation(v=10)
+    assert fails(obs, ms.constant(obs)) == set()
+
+
+@pytest.mark.parametrize("state", ["r", "u"])
+def test_red_light(state):
+    obs = ms.with_stop_line(ms.observation(v=10), state, 30.0)
+    assert fails(obs, ms.constant(obs)) == {"red_light"}
+    assert fails(obs, braking(obs, 2.0)) == set()  # stops after 25 m: bumper at 28.8 < 30
+
+
+def test_red_light_plan_that_cannot_stop_after_its_horizon():
+    obs = ms.with_stop_line(ms.observation(v=10), "r", 38.0)
+    slow = ms.constant(obs, a0=-1.0)  # ends at 6 m/s, 2.2 m short of the line: no comfortable stop
+    assert fails(obs, slow) == {"red_light"}
+
+
+def test_yellow_with_room_to_stop_is_red():
+    obs = ms.with_stop_line(ms.observation(v=10), "y", 40.0)  # 36.2 m > 10²/(2·4.05) = 12.3 m
+    assert fails(obs, ms.constant(obs)) == {"red_light"}
+
+
+def test_yellow_without_room_to_stop_may_go():
+    obs = ms.with_stop_line(ms.observation(v=10), "Y", 14.0)  # 10.2 m < 12.3 m
+    assert fails(obs, ms.constant(obs)) == set()
+
+
+def test_green_is_legal():
+    obs = ms.with_stop_line(ms.observation(v=10), "G", 30.0)
+    assert fails(obs, ms.constant(obs)) == set()
+
+
+@pytest.mark.parametrize("state", ["s", "w"])
+def test_stop_sign_requires_full_stop(state):
+    obs = ms.with_stop_line(ms.observation(v=10), state, 30.0)
+    assert fails(obs, ms.constant(obs)) == {"stop_sign"}
+
+
+@pytest.mark.parametrize("state", ["s", "w"])
+def test_stopped_at_stop_line_may_go(state):
+    still = ms.observation(v=0.0, x=20.0, history_v=0.0)
+    obs = ms.with_stop_line(still, state, 20.0 + still.vehicle.front_from_rear_axle + 1.0)
+    go = ms.constant(obs, a0=1.5)
+    assert fails(obs, go) == set()
+    # the same plan from a rolling start is a violation; remembered stops count
+    rolling = ms.with_stop_line(ms.observation(v=3.0, x=20.0), state, 20.0 + still.vehicle.front_from_rear_axle + 5.0)
+    assert fails(rolling, ms.constant(rolling, a0=0.5)) == {"stop_sign"}
+    assert fails(rolling, ms.constant(rolling, a0=0.5), stopped_at=frozenset({"e_0"})) == set()
+
+
+def test_stop_sign_stop_inside_the_plan():
+    obs = ms.with_stop_line(ms.observation(v=5.0), "s", 2.0 + ms.observation().vehicle.front_from_rear_axle + 6.5)
+    # brake to rest within the stop zone (5²/(2·2) = 6.25 m), then the plan ends
+    assert fails(obs, braking(obs, 2.0)) == set()
+
+
+def _with(obs: Observation, **kw) -> Observation:
+    return Observation(**{**obs.__dict__, **kw})
+
+
+def test_priority_junction_must_yield():
+    obs = ms.with_stop_line(ms.observation(v=10), "m", 20.0)
+    foe = ms.agent("F", ms.JUNCTION_X + 1.6, -20.0, theta=np.pi / 2, v=10.0, lane_id="n_0")
+    # ego reaches the conflict 20 m ahead in ~1.6 s; the foe reaches it in ~1.5 s
+    jf = ms.junction_foe("F", ego_distance=20.0, foe_distance=15.0, must_yield=True)
+    o = _with(obs, agents=(foe,), junction_foes=(jf,))
+    assert fails(o, ms.constant(o)) == {"right_of_way"}
+    assert fails(o, braking(o, 3.0)) == set()  # stops before the conflict area
+
+
+def test_priority_junction_no_yield_when_ego_has_priority_or_foe_is_far():
+    obs = ms.with_stop_line(ms.observation(v=10), "M", 20.0)
+    foe = ms.agent("F", ms.JUNCTION_X + 1.6, -20.0, theta=np.pi / 2, v=10.0, lane_id="n_0")
+    o = _with(obs, agents=(foe,), junction_foes=(ms.junction_foe("F", 20.0, 15.0, must_yield=False),))
+    assert fails(o, ms.constant(o)) == set()
+    o = _with(obs, agents=(foe,), junction_foes=(ms.junction_foe("F", 20.0, 90.0, must_yield=True),))
+    assert fails(o, ms.constant(o)) == set()  # foe arrives after 9 s: ego long gone
+
+
+def test_right_before_left_junction_foe():
+    obs = ms.with_stop_line(ms.observation(v=8), "=", 15.0)
+    foe = ms.agent("R", ms.JUNCTION_X + 1.6, -15.0, theta=np.pi / 2, v=8.0, lane_id="n_0")
+    o = _with(obs, agents=(foe,), junction_foes=(ms.junction_foe("R", 15.0, 10.0, must_yield=True),))
+    assert fails(o, ms.constant(o)) == {"right_of_way"}
+
+
+def test_vehicle_already_inside_the_junction_on_a_crossing_lane():
+    obs = ms.with_stop_line(ms.observation(v=8), "=", 10.0)
+    inside = ms.agent("I", ms.JUNCTION_X + 1.6, -3.0, theta=np.pi / 2, v=1.0, lane_id=":j_1_0")
+    o = _with(obs, agents=(inside,))
+    assert fails(o, ms.constant(o)) == {"right_of_way"}
+    gone = ms.agent("I", ms.JUNCTION_X + 1.6, 30.0, theta=np.pi / 2, v=5.0, lane_id="n2_0")
+    o = _with(obs, agents=(gone,))
+    assert fails(o, ms.constant(o)) == set()
+
+
+def test_pedestrian_on_crosswalk_in_the_path():
+    ped = ms.agent("P", 30.0, -2.0, theta=np.pi / 2, v=1.2, kind=AgentKind.PEDESTRIAN, length=0.5, width=0.6)
+    obs = _with(ms.observation(v=10), agents=(ped,), crosswalks=(ms.crosswalk(28.0, peds=("P",)),))
+    assert fails(obs, ms.constant(obs)) == {"pedestrian_crosswalk"}
+    assert fails(obs, braking(obs, 3.0)) == set()  # stops at 16.7 m, short of the crossing
+
+
+def test_pedestrian_far_side_of_crosswalk_walking_away():
+    ped = ms.agent("P", 30.0, 7.5, theta=np.pi / 2, v=1.2, kind=AgentKind.PEDESTRIAN, length=0.5, width=0.6)
+    obs = _with(ms.observation(v=10), agents=(ped,), crosswalks=(ms.crosswalk(28.0, peds=("P",)),))
+    assert fails(obs, ms.constant(obs)) == set()
+
+
+def test_leaving_the_drivable_surface():
+    obs = ms.observation(v=10)
+    swerve = ms.constant(obs, kappa=0.05)  # right turn... left by 0.05 1/m: leaves the 2-lane road
+    assert "off_drivable" in fails(obs, swerve)
+    assert fails(obs, ms.constant(obs, kappa=0.002)) == set()
+
+
+def test_sumo_route_footprints_stay_on_the_drivable_area():
+    """A real network: boxes along the centre line of a turning route pass, a 3 m offset fails."""
+    from pathlib import Path
+
+    from sncosim.fallback.legality import drivable_raster, footprint_corners
+    from sncosim.sumo.roadmap import load_roadmap
+
+    net = Path(__file__).resolve().parents[1] / "networks" / "grid" / "grid.net.xml"
+    if not net.is_file():
+        pytest.skip("grid network not built")
+    rm = load_roadmap(str(net))
+    # a route with a turn: the first edge's successor whose direction is a turn
+    conn = next(c for cs in rm.connections.values() for c in cs
+                if c.direction in "lr" and not rm.lanes[c.from_lane].is_internal and rm.lanes[c.from_lane].allows_car)
+    route = rm.route((rm.lanes[conn.from_lane].edge_id, rm.lanes[conn.to_lane].edge_id))
+    line = route.centerline
+    s = np.arange(2.0, route.arclength[-1] - 6.0, 1.0)
+    xy = np.stack([np.interp(s, route.arclength, line[:, 0]), np.interp(s, route.arclength, line[:, 1])], -1)
+    d = np.gradient(xy, axis=0)
+    th = np.arctan2(d[:, 1], d[:, 0])
+    states = np.zeros((1, len(s), 7))
+    states[0, :, 0], states[0, :, 1], states[0, :, 2] = xy[:, 0], xy[:, 1], th
+    from sncosim.types import VehicleParams
+
+    corners = footprint_corners(states, VehicleParams())
+    ras = drivable_raster(rm)
+    assert ras.contains(corners[..., 0], corners[..., 1]).all()
+    off = states.copy()  # 15 m to the side: between the grid's roads
+    off[0, :, 0] -= 15.0 * np.sin(th)
+    off[0, :, 1] += 15.0 * np.cos(th)
+    corners = footprint_corners(off, VehicleParams())
+    outside = ~ras.contains(corners[..., 0], corners[..., 1]).all(-1)
+    assert outside.mean() > 0.5

@@ -1,0 +1,44 @@
+"""The fallback inside real SUMO runs (the lead's episode runner, shipped intersection network)."""
+
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("libsumo")
+
+from sncosim.fallback.layer import FallbackPlanner  # noqa: E402
+from sncosim.fallback.legality import legality_failures  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class _Recording(FallbackPlanner):
+    """Keeps (observation, decision) of the steps whose proposal ran a red light."""
+
+    def __init__(self, base) -> None:
+        super().__init__(base)
+        self.red: list = []
+
+    def plan(self, observation):
+        out = super().plan(observation)
+        if "red_light" in out.decision.failed_checks:
+            self.red.append((observation, out.decision))
+        return out
+
+
+def test_idm_that_ignores_red_lights_is_caught_at_the_red_light():
+    from sncosim.planners.registry import make_planner
+    from sncosim.runner.episode import run_episode
+    from sncosim.scenario import load_scenes
+
+    scenes = load_scenes(ROOT / "scenarios" / "intersection.toml")
+    # N_in -> S_out, seed 1: the ego meets the signal at red (found by scanning the 16 scenes)
+    scene = next(s for s in scenes if s.ego_route == ("N_in", "S_out") and s.seed == 1)
+    planner = _Recording(make_planner("idm-redlight"))
+    ep = run_episode(scene, planner)
+    assert ep.log.sumo_collisions == ()
+    assert planner.red, "the red-light-running proposal was never flagged"
+    for obs, d in planner.red:
+        assert d.label in ("fallback", "emergency")
+        ex = d.executed
+        assert not legality_failures(ex.states, ex.dt, obs, planner.roadmap)["red_light"][0] or d.label == "emergency"
