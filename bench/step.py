@@ -31,11 +31,13 @@ def bare_step_ms(scene) -> tuple[float, float]:
     from sncosim.sumo.roadmap import load_roadmap
     from sncosim.sumo.session import SumoSession
 
-    route = load_roadmap(str(scene.network)).route(scene.ego_route)
+    roadmap = load_roadmap(str(scene.network))
+    route = roadmap.route(scene.ego_route)
     with SumoSession(scene) as sim:
         while sim.time < scene.ego_depart_s - 1e-6:
             sim.step()
-        ego_mod.add_ego(scene.ego_route, ego_mod.VehicleParams(), load_roadmap(str(scene.network)).lanes[route.lane_ids[0]].index)
+        ego_mod.add_ego(scene.ego_route, ego_mod.VehicleParams(), roadmap.lanes[route.lane_ids[0]].index)
+        ego_mod.on_inserted()
         while not ego_mod.ego_present():
             sim.step()
         for _ in range(int(LEAD_IN_S / scene.step_s)):

@@ -142,20 +142,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _registrars():
     """Subcommands that live beside their modules (ml: record/train/eval-open-loop; matrix/report/demo)."""
-    out = []
-    try:
-        from sncosim.ml.cli import register as ml_register
+    from sncosim.ml.cli import register as ml_register
+    from sncosim.runner.matrix_cli import register as matrix_register
 
-        out.append(ml_register)
-    except ImportError:
-        pass
-    try:
-        from sncosim.runner.matrix_cli import register as matrix_register
-
-        out.append(matrix_register)
-    except ImportError:
-        pass
-    return out
+    return [ml_register, matrix_register]
 
 
 def main(argv: list[str] | None = None) -> int:

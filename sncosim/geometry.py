@@ -18,7 +18,8 @@ def box_corners(x, y, theta, length, width) -> np.ndarray:
 
     Inputs broadcast against each other.
     """
-    x, y, theta, length, width = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, theta, length, width)))
+    arrays = (np.asarray(v, dtype=float) for v in (x, y, theta, length, width))
+    x, y, theta, length, width = np.broadcast_arrays(*arrays)
     c, s = np.cos(theta), np.sin(theta)
     hl, hw = length / 2.0, width / 2.0
     local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float)  # (4, 2) in (l, w) units

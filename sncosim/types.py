@@ -266,7 +266,8 @@ class AgentTable:
     @staticmethod
     def empty() -> AgentTable:
         f = np.zeros(0)
-        return AgentTable(np.zeros(0, dtype=int), np.zeros(0, dtype=object), np.zeros(0, dtype=object), f, f, f, f, f, f)
+        none = np.zeros(0, dtype=object)
+        return AgentTable(np.zeros(0, dtype=int), none, none, f, f, f, f, f, f)
 
     def at_step(self, k: int) -> np.ndarray:
         """Boolean mask of the rows logged at step ``k``."""

@@ -69,7 +69,8 @@ def test_followers_brake_for_the_moved_ego():
             # who follows the ego, and how fast, straight from SUMO
             follower, gap = libsumo.vehicle.getFollower("ego", 50.0)
             if follower:
-                seen.append((obs.time, follower, libsumo.vehicle.getSpeed(follower), libsumo.vehicle.getLeader(follower, 60)))
+                leader = libsumo.vehicle.getLeader(follower, 60)
+                seen.append((obs.time, follower, libsumo.vehicle.getSpeed(follower), leader))
             return super().plan(obs)
 
     # cruise, then brake to a stop from t0 + 4 s
@@ -178,10 +179,10 @@ def test_idm_stops_at_red_lights():
     met_red = 0
     for name, index in (("intersection", 0), ("intersection", 1), ("arterial", 0), ("grid", 0)):
         sc = scene(name, index)
-        records = []
+        records: list = []
 
         class Spy(type(make_planner("idm"))):
-            def plan(self, obs):
+            def plan(self, obs, records=records):
                 records.append(obs.links_ahead[0] if obs.links_ahead else None)
                 return super().plan(obs)
 

@@ -121,7 +121,6 @@ class IDMPlanner:
     def plan(self, observation: Observation) -> PlannerOutput:
         obs = observation
         p = self.params
-        route = obs.route
         dt, n = PLAN_DT_S, PLAN_HORIZON_STEPS
         v0 = max(obs.speed_limit, 1.0)
         leader = self._leader(obs)

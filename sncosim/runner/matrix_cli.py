@@ -1,0 +1,140 @@
+"""`sncosim matrix`, `sncosim report`, `sncosim demo` (registered by sncosim.cli).
+
+Only argparse at import time: the modules behind the commands load when a command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+DEMO_SCENARIOS = ("intersection.toml", "grid.toml", "arterial.toml")  # the shipped signalized scenarios
+DEMO_PLANNERS = ("ml", "ml+fallback", "idm", "expert")
+DEMO_OUT = Path("reports") / "demo"
+DEMO_SEEDS = (1, 2)  # 24 scenes x 4 planners: a few minutes on 2 cores; --seeds 1 2 3 4 for all 48 scenes
+
+
+def _positive_int(s: str) -> int:
+    v = int(s)
+    if v < 1:
+        raise argparse.ArgumentTypeError("must be >= 1")
+    return v
+
+
+def _positive_float(s: str) -> float:
+    v = float(s)
+    if v <= 0:
+        raise argparse.ArgumentTypeError("must be > 0")
+    return v
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="cells run at the same time (default: os.cpu_count())")
+    p.add_argument("--executor", choices=("local", "sequential", "ray"), default="local",
+                   help="local: process pool (default); sequential: this process; ray: Ray tasks (sncosim[ray])")
+    p.add_argument("--ray-address", default=None, help="address of a running Ray cluster (default: start one)")
+    p.add_argument("--resume", action="store_true", help="keep the finished cells in --out and run the rest")
+    p.add_argument("--timeout", type=_positive_float, default=None, metavar="S",
+                   help="per-cell timeout in seconds (a late cell becomes an error row)")
+    p.add_argument("--no-report", action="store_true", help="do not write report.html at the end")
+
+
+def cmd_matrix(args: argparse.Namespace) -> int:
+    from sncosim.runner.matrix import load_matrix, run_matrix
+
+    spec = load_matrix(args.matrix)
+    run = run_matrix(spec, args.out, executor=args.executor, workers=args.workers, resume=args.resume,
+                     timeout_s=args.timeout, only=args.cell, ray_address=args.ray_address,
+                     report=not args.no_report)
+    _print_done(run)
+    return 0 if run.failed == 0 else 1
+
+
+def _print_done(run) -> None:
+    from sncosim.report.html import table_one_text
+
+    print(table_one_text(run.results))
+    errors = run.results[run.results["status"] != "ok"] if len(run.results) else run.results
+    if len(errors):
+        print(f"{len(errors)} of {len(run.results)} cells failed; first: {errors.iloc[0]['scene_id']} "
+              f"{errors.iloc[0]['planner']}: {errors.iloc[0]['error']}")
+    print(f"results: {run.out / 'results.parquet'}")
+    if run.report:
+        print(f"report:  {run.report}")
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from sncosim.report.html import table_one_text, write_report
+    from sncosim.runner.store import ResultStore
+
+    df = ResultStore(args.dir).results()
+    path = write_report(Path(args.dir))
+    print(table_one_text(df))
+    print(f"report: {path}")
+    return 0
+
+
+def demo_spec(seeds: list[int] | None = None):
+    """The built-in demo matrix: ml vs ml+fallback, plus idm and the expert, over the shipped
+    signalized scenarios (planners not registered in this build are left out)."""
+    from sncosim.planners.registry import planner_names
+    from sncosim.runner.matrix import parse_matrix
+    from sncosim.scenario import ConfigError
+
+    root = Path(__file__).resolve().parents[2] / "scenarios"
+    missing = [s for s in DEMO_SCENARIOS if not (root / s).is_file()]
+    if missing:
+        raise ConfigError(f"demo: shipped scenarios not found in {root} ({', '.join(missing)}); "
+                          "run from a source checkout or use `sncosim matrix`")
+    known = planner_names()
+    raw = {
+        "name": "demo",
+        "description": "ML planner with and without the fallback layer, IDM and the expert, on the shipped "
+                       "signalized scenarios",
+        "scenarios": [os.path.relpath(root / s) for s in DEMO_SCENARIOS],
+        "planners": [p for p in DEMO_PLANNERS if p in known],
+    }
+    if seeds:
+        raw["seeds"] = list(seeds)
+    return parse_matrix(raw, "demo", Path("."))
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from sncosim.runner.matrix import run_matrix
+
+    spec = demo_spec(args.seeds or list(DEMO_SEEDS))
+    t0 = time.perf_counter()
+    print(f"demo: {', '.join(spec.planners)} on {len(spec.scenarios)} signalized scenarios -> {args.out}",
+          file=sys.stderr)
+    run = run_matrix(spec, args.out, executor=args.executor, workers=args.workers, resume=args.resume,
+                     timeout_s=args.timeout, only=args.cell, ray_address=args.ray_address,
+                     report=not args.no_report)
+    _print_done(run)
+    print(f"demo finished in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    return 0 if run.failed == 0 else 1
+
+
+def register(subparsers) -> None:
+    m = subparsers.add_parser("matrix", help="run a scenario matrix (scenarios x planners x models x seeds)")
+    m.add_argument("matrix", help="matrix TOML file (see docs/results.md)")
+    m.add_argument("--out", required=True, help="results folder")
+    m.add_argument("--cell", action="append", default=None, metavar="ID",
+                   help="only the cell(s) whose id starts with ID (repeatable; ids are in results.parquet)")
+    _add_run_options(m)
+    m.set_defaults(func=cmd_matrix)
+
+    r = subparsers.add_parser("report", help="(re)write the HTML report of a results folder")
+    r.add_argument("dir", help="results folder (with results.parquet)")
+    r.set_defaults(func=cmd_report)
+
+    d = subparsers.add_parser("demo", help="the built-in matrix: ml vs ml+fallback (+ idm, expert), signalized")
+    d.add_argument("--out", default=str(DEMO_OUT), help=f"results folder (default: {DEMO_OUT})")
+    d.add_argument("--cell", action="append", default=None, metavar="ID", help="only the cell(s) with this id prefix")
+    d.add_argument("--seeds", type=int, nargs="+", default=None,
+                   help=f"seeds of the scenes (default: {' '.join(map(str, DEMO_SEEDS))}; the scenarios have 1 2 3 4)")
+    _add_run_options(d)
+    d.set_defaults(func=cmd_demo)

@@ -1,0 +1,210 @@
+"""The results folder of a matrix run (layout and schemas: docs/results.md).
+
+    DIR/manifest.json        what ran: the matrix as written, versions, commit, times, cell count
+    DIR/cells/<cell>.parquet one finished cell (one results row), written atomically
+    DIR/results.parquet      all cells of the matrix, sorted by cell key (rebuilt from cells/)
+    DIR/maps/<scenario>.json road geometry for the report (lanes, crosswalks), so the report
+                             never needs the network file again
+    DIR/traces, plans, reference, models/<tag>/...   written by the cells (sncosim.runner.cell)
+    DIR/report.html, DIR/report/                     the report
+
+Every path stored inside the folder is relative to it, so the folder can be moved, copied to
+another machine and re-reported (`sncosim report DIR`).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sncosim.runner.cell import RESULT_COLUMNS, atomic_write_parquet
+
+BOOL_COLUMNS = ("collision", "close_call", "discomfort_braking", "passiveness", "off_route", "sumo_collision")
+TEXT_COLUMNS = ("scenario", "scene_id", "planner", "model", "status", "error", "end_reason", "trace", "plans", "cell")
+MANIFEST_FORMAT = "sncosim-results"
+MANIFEST_VERSION = 1
+
+
+def now_iso() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).astimezone().isoformat(timespec="seconds")
+
+
+def normalize(df: pd.DataFrame) -> pd.DataFrame:
+    """Stable dtypes and column order, whatever mix of ok and error rows went in: events as
+    nullable booleans, cause counts as ints (0 when absent), texts as str ('' when absent);
+    RESULT_COLUMNS first, then the rest sorted by name."""
+    df = df.copy()
+    for col in RESULT_COLUMNS:
+        if col not in df:
+            df[col] = np.nan
+    for col in df.columns:
+        if col in BOOL_COLUMNS:
+            df[col] = df[col].map(lambda v: pd.NA if v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v))
+                                  else bool(v)).astype("boolean")
+        elif col.startswith("cause_"):
+            df[col] = pd.to_numeric(df[col], errors="coerce").fillna(0).astype("int64")
+        elif col in TEXT_COLUMNS or col.endswith("_detail"):
+            df[col] = df[col].map(lambda v: "" if v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v))
+                                  else str(v))
+        elif col in ("scene", "seed"):
+            df[col] = pd.to_numeric(df[col], errors="coerce").astype("Int64")
+        elif col in ("worker_pid", "run_scene"):
+            df[col] = pd.to_numeric(df[col], errors="coerce").astype("Int64")
+        elif df[col].dtype == object:
+            try:
+                df[col] = pd.to_numeric(df[col])
+            except (ValueError, TypeError):
+                df[col] = df[col].map(lambda v: "" if v is None else str(v))
+    rest = sorted(c for c in df.columns if c not in RESULT_COLUMNS)
+    return df[[*RESULT_COLUMNS, *rest]]
+
+
+class ResultStore:
+    """One results folder."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+
+    # cells ------------------------------------------------------------------------------
+    @property
+    def cells_dir(self) -> Path:
+        return self.root / "cells"
+
+    def cell_path(self, cell_id: str) -> Path:
+        return self.cells_dir / f"{cell_id}.parquet"
+
+    def finished(self) -> set[str]:
+        """Ids of the cells with a results file (ok or error)."""
+        if not self.cells_dir.is_dir():
+            return set()
+        return {p.stem for p in self.cells_dir.glob("*.parquet")}
+
+    def write_cell(self, cell_id: str, row: dict) -> None:
+        atomic_write_parquet(normalize(pd.DataFrame([row])), self.cell_path(cell_id))
+
+    def read_cell(self, cell_id: str) -> pd.DataFrame:
+        return pd.read_parquet(self.cell_path(cell_id))
+
+    def assemble(self, cell_ids_in_order: list[str] | None = None) -> pd.DataFrame:
+        """results.parquet from the cell files: the given cells (matrix order) or all present,
+        sorted by (scenario, scene, planner, model, seed); written atomically and returned."""
+        ids = cell_ids_in_order if cell_ids_in_order is not None else sorted(self.finished())
+        frames = [self.read_cell(i) for i in ids if self.cell_path(i).is_file()]
+        if frames:
+            df = pd.concat([f for f in frames if not f.empty], ignore_index=True)
+        else:
+            df = pd.DataFrame(columns=list(RESULT_COLUMNS))
+        df = normalize(df)
+        if len(df):
+            df = df.sort_values(["scenario", "scene", "planner", "model", "seed"], kind="stable").reset_index(drop=True)
+        atomic_write_parquet(df, self.root / "results.parquet")
+        return df
+
+    def results(self) -> pd.DataFrame:
+        path = self.root / "results.parquet"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no results.parquet (not a results folder?)")
+        return pd.read_parquet(path)
+
+    # manifest ---------------------------------------------------------------------------
+    @property
+    def manifest_path(self) -> Path:
+        return self.root / "manifest.json"
+
+    def read_manifest(self) -> dict:
+        if not self.manifest_path.is_file():
+            return {}
+        return json.loads(self.manifest_path.read_text())
+
+    def write_manifest(self, manifest: dict) -> None:
+        self.root.mkdir(parents=True, exist_ok=True)
+        tmp = self.manifest_path.with_name(f"manifest.json.tmp{os.getpid()}")
+        tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True, default=str) + "\n")
+        os.replace(tmp, self.manifest_path)
+
+    # maps -------------------------------------------------------------------------------
+    def map_path(self, scenario: str) -> Path:
+        return self.root / "maps" / f"{_safe(scenario)}.json"
+
+    def write_map(self, scenario: str, net_path: Path) -> None:
+        """Lanes (centre line, width, car or not), crosswalks and junction shapes of a network."""
+        path = self.map_path(scenario)
+        if path.is_file():
+            return
+        from sncosim.sumo.roadmap import load_roadmap
+
+        rm = load_roadmap(str(net_path))
+
+        def pts(a) -> list:
+            return np.round(np.asarray(a, dtype=float)[:, :2], 2).tolist()
+
+        data = {
+            "network": net_path.name,
+            "lanes": [
+                {"id": lid, "w": round(float(lg.width), 2), "car": bool(lg.allows_car),
+                 "internal": bool(lg.is_internal), "pts": pts(lg.shape)}
+                for lid, lg in sorted(rm.lanes.items())
+            ],
+            "crosswalks": [{"id": k, "pts": pts(v)} for k, v in sorted(rm.crosswalks.items())],
+            "junctions": [{"id": k, "pts": pts(v)} for k, v in sorted(rm.junction_shapes.items()) if len(v) >= 3],
+        }
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+        tmp.write_text(json.dumps(data, separators=(",", ":")))
+        os.replace(tmp, path)
+
+    def read_map(self, scenario: str) -> dict | None:
+        path = self.map_path(scenario)
+        return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_+." else "_" for c in name)
+
+
+def _dist_version(name: str) -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return ""
+
+
+def git_commit() -> dict:
+    """The sncosim source tree's commit and whether it had local changes ({} outside git)."""
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
+        if commit.returncode != 0:
+            return {}
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+                               capture_output=True, text=True, timeout=5)
+        return {"commit": commit.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
+    except (OSError, subprocess.SubprocessError):
+        return {}
+
+
+def environment() -> dict:
+    """Versions for the manifest."""
+    return {
+        "sncosim": _dist_version("sncosim"),
+        "sumo": _dist_version("eclipse-sumo") or _dist_version("libsumo"),
+        "libsumo": _dist_version("libsumo"),
+        "torch": _dist_version("torch"),
+        "numpy": np.__version__,
+        "pandas": pd.__version__,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "git": git_commit(),
+        "argv": [Path(sys.argv[0]).name, *sys.argv[1:]] if sys.argv else [],
+    }

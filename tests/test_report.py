@@ -1,0 +1,191 @@
+"""The HTML report: Table I against results.parquet, scene pages in real headless Chromium."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from sncosim.metrics.events import EVENT_NAMES
+from sncosim.metrics.rates import change_rate, event_rates
+from sncosim.report.html import table_one_text, write_report
+from sncosim.runner.store import ResultStore
+
+REPO = Path(__file__).resolve().parent.parent
+NET = REPO / "networks" / "intersection" / "intersection.net.xml"
+ROU = REPO / "networks" / "intersection" / "intersection.rou.xml"
+CHROMIUM = next((shutil.which(b) for b in ("chromium", "chromium-browser", "google-chrome") if shutil.which(b)), None)
+needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="no chromium binary on PATH (apt-get install chromium)")
+
+
+def chromium(tmp: Path, url: Path, *extra: str) -> str:
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+           "--no-first-run", "--disable-component-update", "--disable-sync", f"--user-data-dir={tmp / 'chrome'}",
+           *extra, url.resolve().as_uri()]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=90).stdout
+
+
+class Cells(HTMLParser):
+    """Collects the attributes of every element with a data-* attribute."""
+
+    def __init__(self):
+        super().__init__()
+        self.elements: list[dict] = []
+
+    def handle_starttag(self, tag, attrs):
+        d = dict(attrs)
+        if any(k.startswith("data-") for k in d):
+            self.elements.append({"tag": tag, **d})
+
+
+def parse(dom: str) -> list[dict]:
+    p = Cells()
+    p.feed(dom)
+    return p.elements
+
+
+@pytest.fixture(scope="module")
+def results_dir(tmp_path_factory) -> Path:
+    """A real (tiny) matrix run: 2 scenes x idm, expert."""
+    pytest.importorskip("libsumo")
+    from sncosim.runner.matrix import parse_matrix, run_matrix
+
+    tmp = tmp_path_factory.mktemp("rep")
+    (tmp / "s.toml").write_text(
+        f'name = "s"\nnetwork = "{NET}"\nroute_files = ["{ROU}"]\nseeds = [1]\nwarmup_s = 5.0\nduration_s = 4.0\n'
+        '[[ego]]\nroute = ["W_in", "E_out"]\n[[ego]]\nroute = ["S_in", "W_out"]\n')
+    spec = parse_matrix({"name": "rep", "scenarios": ["s.toml"], "planners": ["idm", "expert"]}, "rep", tmp)
+    run = run_matrix(spec, tmp / "out", executor="sequential", progress=False, report=True)
+    assert run.failed == 0 and run.report is not None
+    return tmp / "out"
+
+
+def synthetic(tmp: Path) -> Path:
+    """A results folder without traces: planners with and without the fallback, causes, models."""
+    rows = []
+    for i in range(12):
+        for planner, model in (("ml", "m5.pt"), ("ml+fallback", "m5.pt"), ("ml", "m50.pt"), ("ml+fallback", "m50.pt"),
+                               ("idm", ""), ("expert", "")):
+            fb = planner.endswith("+fallback")
+            rows.append({
+                "scenario": "x", "scene": i, "scene_id": f"x/{i:03d}", "planner": planner, "model": model, "seed": 1,
+                "status": "error" if (i == 11 and planner == "idm") else "ok", "error": "",
+                "miles": 0.01 + 0.001 * i, "duration_s": 25.0,
+                "collision": (i % (7 if fb else 3)) == 0, "close_call": i % 4 == 1, "discomfort_braking": i % 5 == 0,
+                "passiveness": fb and i % 2 == 0, "off_route": False,
+                "fallback_fraction": 0.1 * (i % 3) if fb else math.nan, "route_completion": 0.8,
+                "cause_collision_agent": 3 * i if fb else 0, "cause_red_light": 2 if fb else 0,
+                "cell": f"c{i}{planner}{model}", "trace": "", "plans": "",
+            })
+    store = ResultStore(tmp)
+    store.root.mkdir(parents=True, exist_ok=True)
+    for r in rows:
+        store.write_cell(r["cell"], r)
+    store.assemble()
+    store.write_manifest({"matrix": {"name": "syn", "scenario_files": {"x": "scenarios/x.toml"}},
+                          "models": {"m5.pt": {"meta": {"train_hours": 5, "ade_1s": 0.24}},
+                                     "m50.pt": {"meta": {"train_hours": 50, "ade_1s": 0.14}}}})
+    return tmp
+
+
+def check_table_one(elements: list[dict], df: pd.DataFrame) -> int:
+    ok = df[df["status"] == "ok"]
+    rates = event_rates(ok, by=("planner",))
+    checked = 0
+    for el in elements:
+        if "data-rate" in el:
+            r = rates[(rates["planner"] == el["data-planner"]) & (rates["event"] == el["data-event"])].iloc[0]
+            assert float(el["data-rate"]) == pytest.approx(r["rate"], rel=1e-12)
+            assert float(el["data-miles"]) == pytest.approx(r["miles"], rel=1e-12)
+            assert int(el["data-count"]) == r["count"]
+            assert float(el["data-ci-low"]) == pytest.approx(r["ci_low"], rel=1e-9)
+            assert float(el["data-ci-high"]) == pytest.approx(r["ci_high"], rel=1e-9)
+            checked += 1
+        if "data-change" in el:
+            base = el["data-change-base"]
+            a = rates[(rates["planner"] == base) & (rates["event"] == el["data-event"])]["rate"].iloc[0]
+            b = rates[(rates["planner"] == base + "+fallback") & (rates["event"] == el["data-event"])]["rate"].iloc[0]
+            want = change_rate(a, b)
+            got = float(el["data-change"])
+            assert (math.isnan(want) and math.isnan(got)) or got == pytest.approx(want, rel=1e-12)
+            checked += 1
+    return checked
+
+
+def test_table_one_and_sections_from_synthetic_results(tmp_path):
+    root = synthetic(tmp_path / "syn")
+    path = write_report(root)
+    doc = path.read_text()
+    df = pd.read_parquet(root / "results.parquet")
+    n = check_table_one(parse(doc), df)
+    planners = df["planner"].nunique()
+    assert n == planners * len(EVENT_NAMES) + len(EVENT_NAMES)  # one change-rate row (ml vs ml+fallback)
+    assert "(expert reference)" in doc and "+1 failed" in doc
+    assert "data-causes='ml+fallback'" in doc and "collision_agent" in doc  # Fig. 6
+    assert "data-fig3='collision'" in doc and "ade_1s" in doc  # Fig. 3 and the ADE table
+    assert "sncosim run scenarios/x.toml --planner ml --model m5.pt --scene 3" in doc
+    text = table_one_text(df)
+    assert "change rate" in text and "expert (reference)" in text
+
+
+def test_report_without_checkpoints_skips_fig3(results_dir):
+    doc = (results_dir / "report.html").read_text()
+    assert "Table I" in doc and "data-fig3" not in doc
+    assert "sncosim run" in doc and "--scene 1" in doc
+
+
+@needs_chromium
+def test_report_in_chromium_matches_results(results_dir, tmp_path):
+    dom = chromium(tmp_path, results_dir / "report.html", "--dump-dom")
+    assert "Table I" in dom
+    df = pd.read_parquet(results_dir / "results.parquet")
+    assert check_table_one(parse(dom), df) == 2 * len(EVENT_NAMES)
+    links = re.findall(r"href=\"(report/scenes/[0-9a-f]+\.html)\"", dom)
+    assert len(links) == len(df)
+    png = tmp_path / "report.png"
+    chromium(tmp_path, results_dir / "report.html", f"--screenshot={png}", "--window-size=1400,1000")
+    assert png.is_file() and png.stat().st_size > 10_000
+
+
+@needs_chromium
+def test_scene_page_renders_in_chromium(results_dir, tmp_path):
+    df = pd.read_parquet(results_dir / "results.parquet")
+    row = df[df["planner"] == "idm"].iloc[0]
+    page = results_dir / "report" / "scenes" / f"{row['cell']}.html"
+    dom = chromium(tmp_path, page, "--dump-dom")
+    trace = pd.read_parquet(results_dir / row["trace"])
+    steps = int((trace["kind"] == "ego").sum())
+    assert f'data-rendered="{steps}"' in dom  # the script ran to the end
+    assert dom.count('class="ego"') == 1 and 'class="agent"' in dom
+    assert dom.count("<polyline") > 10  # lanes from the map
+    assert 'class="executed"' in dom and 'class="proposal"' in dom  # plans drawn
+    scene = json.loads(re.search(r"const SCENE=(\{.*?\});</script>", page.read_text()).group(1))
+    n_cross = len(scene["map"]["crosswalks"])
+    assert dom.count('class="crosswalk"') == n_cross
+    assert f"--planner idm --scene {int(row['scene'])}" in dom
+    png = tmp_path / "scene.png"
+    chromium(tmp_path, page, f"--screenshot={png}", "--window-size=1400,1000")
+    assert png.is_file() and png.stat().st_size > 10_000
+
+
+def test_moved_folder_re_reports_without_the_sources(results_dir, tmp_path):
+    moved = tmp_path / "elsewhere" / "copy"
+    shutil.copytree(results_dir, moved)
+    for p in (moved / "report").rglob("*.html"):
+        p.unlink()
+    from sncosim.cli import main
+
+    assert main(["report", str(moved)]) == 0
+    df = pd.read_parquet(moved / "results.parquet")
+    assert all(not Path(p).is_absolute() for p in df["trace"])
+    assert len(list((moved / "report" / "scenes").glob("*.html"))) == len(df)
+    assert str(results_dir) not in (moved / "report.html").read_text()
+    manifest = json.loads((moved / "manifest.json").read_text())
+    assert manifest["status"] == "complete"
