@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from sncosim.geometry import polyline_arclength, project_to_polyline
+from sncosim.geometry import polyline_arclength
 from sncosim.types import AgentKind, Observation
 
 POINT_DIM = 6
@@ -185,6 +185,55 @@ def _fill_path(dst: np.ndarray, mask: np.ndarray, xy: np.ndarray) -> None:
     mask[:n] = True
 
 
+def _lane_windows(lanes, ex: float, ey: float, cfg: FeatureConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest lanes (indices, nearest first, within ``lane_radius``) and their windows (L, N, 2).
+
+    All lanes are projected at once: their vertices are concatenated with arc lengths offset so
+    that lanes never interpolate into each other.
+    """
+    n_pts = cfg.points_per_polyline
+    lines = [np.asarray(ln.centerline, dtype=float) for ln in lanes]
+    counts = np.array([len(p) for p in lines])
+    allp = np.concatenate(lines)
+    seg_d = np.diff(allp, axis=0)
+    seg_len = np.hypot(seg_d[:, 0], seg_d[:, 1])
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    last = first + counts - 1
+    valid = np.ones(len(seg_d), dtype=bool)
+    valid[last[:-1]] = False  # the "segment" from one lane's end to the next lane's start
+    seg_len_v = np.where(valid, seg_len, 0.0)
+    gap = 1.0  # m between lanes in the global arc length
+    cum = np.concatenate([[0.0], np.cumsum(seg_len_v + np.where(valid, 0.0, gap))])
+    rel = np.array([ex, ey]) - allp[:-1]
+    l2 = np.maximum(seg_len**2, 1e-12)
+    u = np.clip((rel * seg_d).sum(-1) / l2, 0.0, 1.0)
+    foot = allp[:-1] + u[:, None] * seg_d
+    dist2 = ((foot - np.array([ex, ey])) ** 2).sum(-1)
+    dist2 = np.where(valid, dist2, np.inf)
+    lane_of_seg = np.repeat(np.arange(len(lines)), counts)[:-1]
+    # per-lane best segment
+    best = np.full(len(lines), np.inf)
+    np.minimum.at(best, lane_of_seg, dist2)
+    is_best = dist2 == best[lane_of_seg]
+    seg_idx = np.full(len(lines), -1)
+    cand = np.nonzero(is_best & valid)[0]
+    seg_idx[lane_of_seg[cand[::-1]]] = cand[::-1]  # first best segment of each lane
+    dist = np.sqrt(best)
+    order = np.argsort(dist, kind="stable")
+    order = order[(dist[order] <= cfg.lane_radius) & (seg_idx[order] >= 0)][: cfg.max_lanes]
+    if len(order) == 0:
+        return order, np.zeros((0, n_pts, 2))
+    si = seg_idx[order]
+    s0 = cum[si] + u[si] * seg_len[si]
+    lo = cum[first[order]]
+    hi = cum[last[order]]
+    s_from = np.clip(s0 - cfg.lane_behind, lo, hi)
+    s_to = np.clip(s0 + cfg.lane_ahead, lo, hi)
+    s = s_from[:, None] + (s_to - s_from)[:, None] * np.linspace(0.0, 1.0, n_pts)[None]
+    win = np.stack([np.interp(s, cum, allp[:, 0]), np.interp(s, cum, allp[:, 1])], axis=-1)
+    return order, win
+
+
 def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
     """The ego-centric polylines of one observation (float32 / bool numpy; see module doc)."""
     P, N = cfg.num_polylines, cfg.points_per_polyline
@@ -209,26 +258,43 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
     attrs[0, ATTR_TYPE + 0] = 1.0
     attrs[0, ATTR_ON_ROUTE] = 1.0
 
-    # agents, nearest first
+    # agents, nearest first (one batched transform for all histories)
     if obs.agents and cfg.max_agents:
         axy = np.array([[a.x, a.y] for a in obs.agents])
         dist = np.hypot(axy[:, 0] - e.x, axy[:, 1] - e.y)
         order = [i for i in np.argsort(dist, kind="stable") if dist[i] <= cfg.agent_radius][: cfg.max_agents]
         t_hist = -cfg.history_dt * np.arange(H - 1, -1, -1)
         base = slots["agents"].start
-        for j, i in enumerate(order):
+        hists = []
+        for i in order:
             a = obs.agents[i]
-            ah = np.asarray(a.history, dtype=float)[-H:]
-            if len(ah) == 0:
-                ah = np.array([[a.x, a.y, a.theta, a.v]])
-            k = base + j
-            _fill_history(pts[k], pmask[k], fr.xy(ah[:, 0:2]), fr.heading(ah[:, 2]), ah[:, 3], t_hist[-len(ah) :])
-            polymask[k] = True
-            attrs[k, ATTR_LENGTH] = a.length
-            attrs[k, ATTR_WIDTH] = a.width
-            attrs[k, ATTR_TYPE + 1] = 1.0
-            kind = a.kind.value if isinstance(a.kind, AgentKind) else str(a.kind)
-            attrs[k, ATTR_KIND + (AGENT_KINDS.index(kind) if kind in AGENT_KINDS else 0)] = 1.0
+            ah = np.asarray(a.history, dtype=float).reshape(-1, 4)[-H:]
+            hists.append(ah if len(ah) else np.array([[a.x, a.y, a.theta, a.v]]))
+        if hists:
+            allh = np.concatenate(hists)
+            allxy = fr.xy(allh[:, 0:2])
+            allth = allh[:, 2] - fr.theta
+            cos_all, sin_all = np.cos(allth), np.sin(allth)
+            start = 0
+            for j, i in enumerate(order):
+                a = obs.agents[i]
+                n = len(hists[j])
+                k = base + j
+                sl = slice(start, start + n)
+                row = pts[k]
+                row[:n, 0:2] = allxy[sl]
+                row[:n, 2] = cos_all[sl]
+                row[:n, 3] = sin_all[sl]
+                row[:n, 4] = allh[sl, 3]
+                row[:n, 5] = t_hist[H - n :]
+                pmask[k, :n] = True
+                start += n
+                polymask[k] = True
+                attrs[k, ATTR_LENGTH] = a.length
+                attrs[k, ATTR_WIDTH] = a.width
+                attrs[k, ATTR_TYPE + 1] = 1.0
+                kind = a.kind.value if isinstance(a.kind, AgentKind) else str(a.kind)
+                attrs[k, ATTR_KIND + (AGENT_KINDS.index(kind) if kind in AGENT_KINDS else 0)] = 1.0
 
     # signal class per lane from the links ahead (from lane and internal via lane)
     lane_signal: dict[str, int] = {}
@@ -238,31 +304,31 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
             if lid and lid not in lane_signal:
                 lane_signal[lid] = c
 
-    # lanes: window around the ego's projection, nearest first
-    if obs.lanes and cfg.max_lanes:
-        cand = []
-        ego_pt = np.array([[e.x, e.y]])
-        for lane in obs.lanes:
-            line = np.asarray(lane.centerline, dtype=float)
-            if len(line) < 2:
-                continue
-            arc = polyline_arclength(line)
-            s0, d0, _ = project_to_polyline(ego_pt, line, arc)
-            dist = abs(float(d0[0]))
-            if dist <= cfg.lane_radius:
-                cand.append((dist, lane, line, arc, float(s0[0])))
-        cand.sort(key=lambda c: c[0])
+    # lanes: window around the ego's projection, nearest first (vectorised over lanes)
+    lanes = [ln for ln in obs.lanes if len(ln.centerline) >= 2]
+    if lanes and cfg.max_lanes:
+        sel, win = _lane_windows(lanes, e.x, e.y, cfg)
         base = slots["lanes"].start
-        for j, (_, lane, line, arc, s0) in enumerate(cand[: cfg.max_lanes]):
-            k = base + j
-            _fill_path(pts[k], pmask[k], fr.xy(_window(line, s0 - cfg.lane_behind, s0 + cfg.lane_ahead, N, arc)))
+        if len(sel):
+            k = base + np.arange(len(sel))
+            wxy = fr.xy(win)  # (L, N, 2)
+            d = np.diff(wxy, axis=1)
+            h = np.arctan2(d[..., 1], d[..., 0])
+            h = np.concatenate([h, h[:, -1:]], axis=1)
+            pts[k, :, 0:2] = wxy
+            pts[k, :, 2] = np.cos(h)
+            pts[k, :, 3] = np.sin(h)
+            pmask[k] = True
             polymask[k] = True
-            attrs[k, ATTR_WIDTH] = lane.width
-            attrs[k, ATTR_SPEED_LIMIT] = lane.speed_limit
-            attrs[k, ATTR_TYPE + 2] = 1.0
-            attrs[k, ATTR_ON_ROUTE] = float(lane.on_route)
-            attrs[k, ATTR_INTERNAL] = float(lane.is_internal)
-            attrs[k, ATTR_SIGNAL + lane_signal.get(lane.id, 0)] = 1.0
+            for j, li in enumerate(sel):
+                lane = lanes[li]
+                kk = base + j
+                attrs[kk, ATTR_WIDTH] = lane.width
+                attrs[kk, ATTR_SPEED_LIMIT] = lane.speed_limit
+                attrs[kk, ATTR_TYPE + 2] = 1.0
+                attrs[kk, ATTR_ON_ROUTE] = float(lane.on_route)
+                attrs[kk, ATTR_INTERNAL] = float(lane.is_internal)
+                attrs[kk, ATTR_SIGNAL + lane_signal.get(lane.id, 0)] = 1.0
 
     # crosswalks: outline, nearest first
     if obs.crosswalks and cfg.max_crosswalks:

@@ -37,12 +37,12 @@ def _default_limits() -> dict:
 class ModelConfig:
     """Network sizes and the decoder's kinematic limits. Stored in every checkpoint."""
 
-    subgraph_width: int = 64
+    subgraph_width: int = 32
     subgraph_layers: int = 3
-    d_model: int = 128
+    d_model: int = 96
     num_heads: int = 4
     global_layers: int = 2
-    ff_width: int = 256
+    ff_width: int = 192
     mlp_width: int = 256
     horizon: int = PLAN_HORIZON_STEPS  # T
     dt: float = PLAN_DT_S  # s
@@ -74,25 +74,30 @@ def _masked_max(h: torch.Tensor, mask: torch.Tensor, dim: int) -> torch.Tensor:
 
 
 class LocalSubgraph(nn.Module):
-    """PointNet over the points of each polyline (VectorNet's local subgraph)."""
+    """PointNet over the points of each polyline (VectorNet's local subgraph).
 
-    def __init__(self, in_dim: int, width: int, layers: int) -> None:
+    The first layer's Linear over ``[point features, polyline attributes]`` is split into a
+    per-point and a per-polyline part (the same linear map), so the attributes are never copied
+    to every point.
+    """
+
+    def __init__(self, point_dim: int, attr_dim: int, width: int, layers: int) -> None:
         super().__init__()
-        self.layers = nn.ModuleList()
-        d = in_dim
-        for _ in range(layers):
-            self.layers.append(nn.Sequential(nn.Linear(d, width), nn.LayerNorm(width), nn.ReLU()))
-            d = 2 * width
+        self.point_in = nn.Linear(point_dim, width)
+        self.attr_in = nn.Linear(attr_dim, width, bias=False)
+        self.first = nn.Sequential(nn.LayerNorm(width), nn.ReLU())
+        self.layers = nn.ModuleList(
+            nn.Sequential(nn.Linear(2 * width, width), nn.LayerNorm(width), nn.ReLU()) for _ in range(layers - 1)
+        )
         self.width = width
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """``x`` (B, P, N, D), ``mask`` (B, P, N) -> (B, P, width)."""
-        h = x
+    def forward(self, points: torch.Tensor, attrs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """``points`` (M, N, Dp), ``attrs`` (M, Da) of M polylines, ``mask`` (M, N) -> (M, width)."""
+        h = self.first(self.point_in(points) + self.attr_in(attrs).unsqueeze(1))
         for layer in self.layers:
-            h = layer(h)
-            pooled = _masked_max(h, mask, dim=2)  # (B, P, W)
-            h = torch.cat([h, pooled.unsqueeze(2).expand_as(h)], dim=-1)
-        return _masked_max(h[..., : self.width], mask, dim=2)
+            pooled = _masked_max(h, mask, dim=1)  # (M, W)
+            h = layer(torch.cat([h, pooled.unsqueeze(1).expand_as(h)], dim=-1))
+        return _masked_max(h, mask, dim=1)
 
 
 class SafetyNetModel(nn.Module):
@@ -102,12 +107,12 @@ class SafetyNetModel(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.limits = cfg.kinematic_limits
-        point_scale = torch.ones(POINT_DIM + ATTR_DIM)
-        point_scale[:POINT_DIM] = torch.tensor(POINT_SCALE)
-        point_scale[POINT_DIM : POINT_DIM + 3] = torch.tensor(ATTR_SCALE_HEAD)
-        self.register_buffer("input_scale", point_scale, persistent=False)
+        attr_scale = torch.ones(ATTR_DIM)
+        attr_scale[:3] = torch.tensor(ATTR_SCALE_HEAD)
+        self.register_buffer("point_scale", torch.tensor(POINT_SCALE), persistent=False)
+        self.register_buffer("attr_scale", attr_scale, persistent=False)
         self.register_buffer("ego_scale", torch.tensor(EGO_SCALE), persistent=False)
-        self.subgraph = LocalSubgraph(POINT_DIM + ATTR_DIM, cfg.subgraph_width, cfg.subgraph_layers)
+        self.subgraph = LocalSubgraph(POINT_DIM, ATTR_DIM, cfg.subgraph_width, cfg.subgraph_layers)
         self.project = nn.Linear(cfg.subgraph_width, cfg.d_model)
         layer = nn.TransformerEncoderLayer(
             cfg.d_model,
@@ -139,9 +144,16 @@ class SafetyNetModel(nn.Module):
         ego: torch.Tensor,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Raw (unclipped) jerk and curvature (B, T) each."""
-        n = points.shape[2]
-        x = torch.cat([points, attrs.unsqueeze(2).expand(-1, -1, n, -1)], dim=-1) * self.input_scale
-        poly = self.project(self.subgraph(x, point_mask))  # (B, P, D)
+        b, p, n, _ = points.shape
+        # run the subgraph on the real polylines only (padding is a third of the slots)
+        idx = poly_mask.reshape(-1).nonzero().squeeze(1)
+        emb = self.subgraph(
+            points.reshape(b * p, n, -1)[idx] * self.point_scale,
+            attrs.reshape(b * p, -1)[idx] * self.attr_scale,
+            point_mask.reshape(b * p, n)[idx],
+        )
+        flat = torch.zeros(b * p, emb.shape[-1], dtype=emb.dtype, device=emb.device).index_copy(0, idx, emb)
+        poly = self.project(flat.reshape(b, p, -1))  # (B, P, D)
         enc = self.global_graph(poly, src_key_padding_mask=~poly_mask)
         h = torch.cat([enc[:, 0], self.ego_embed(ego * self.ego_scale)], dim=-1)
         out = self.head(h)

@@ -1,0 +1,126 @@
+"""Checkpoints of the ML planner: weights + the FeatureConfig / ModelConfig they were trained with.
+
+A checkpoint is a ``torch.save`` dict (loaded with ``weights_only=True``, so no code runs on load)::
+
+    format          "sncosim-ml-checkpoint"
+    version         1
+    feature_config  FeatureConfig fields
+    model_config    ModelConfig fields
+    model           state_dict
+    train_state     optional: optimizer state, step, epoch, RNG states (for resume)
+    meta            optional: free-form numbers / strings (data hours, seed, timings)
+
+Every user-facing failure (missing, corrupt, foreign or mismatched file) raises
+:class:`CheckpointError`, a ``ValueError`` with a one-line message naming the file.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import fields
+from pathlib import Path
+
+import torch
+
+from sncosim.ml.features import FeatureConfig
+from sncosim.ml.model import ModelConfig, SafetyNetModel
+
+FORMAT = "sncosim-ml-checkpoint"
+VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file cannot be used (one-line message naming the file)."""
+
+
+def save_checkpoint(
+    path: str | os.PathLike,
+    model: SafetyNetModel,
+    feature_cfg: FeatureConfig,
+    train_state: dict | None = None,
+    meta: dict | None = None,
+) -> None:
+    """Write atomically (temp file + rename), so an interrupted save never leaves a torn file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = {
+        "format": FORMAT,
+        "version": VERSION,
+        "feature_config": feature_cfg.to_dict(),
+        "model_config": model.cfg.to_dict(),
+        "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "train_state": train_state,
+        "meta": meta or {},
+    }
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(blob, tmp)
+    os.replace(tmp, path)
+
+
+def read_checkpoint(path: str | os.PathLike) -> dict:
+    """The raw checkpoint dict, validated (raises CheckpointError)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint file not found")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any unpickling failure is a corrupt file
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(f"{path}: not a readable checkpoint ({reason[:120]})") from None
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not an sncosim ML checkpoint")
+    if blob.get("version") != VERSION:
+        raise CheckpointError(f"{path}: checkpoint version {blob.get('version')!r}, this sncosim reads {VERSION}")
+    for key in ("feature_config", "model_config", "model"):
+        if not isinstance(blob.get(key), dict):
+            raise CheckpointError(f"{path}: checkpoint lacks '{key}'")
+    return blob
+
+
+def _config(cls, data: dict, path: Path, what: str):
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise CheckpointError(f"{path}: {what} has unknown keys {unknown} (written by another sncosim version?)")
+    try:
+        return cls(**data)
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: bad {what}: {exc}") from None
+
+
+def _diff(a: dict, b: dict) -> list[str]:
+    return [f"{k}={a.get(k)!r} (checkpoint {b.get(k)!r})" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+
+
+def load_model(path: str | os.PathLike) -> tuple[SafetyNetModel, FeatureConfig, dict]:
+    """Build the model a checkpoint describes and load its weights (eval mode, CPU)."""
+    path = Path(path)
+    blob = read_checkpoint(path)
+    fcfg = _config(FeatureConfig, blob["feature_config"], path, "feature config")
+    mcfg = _config(ModelConfig, blob["model_config"], path, "model config")
+    model = SafetyNetModel(mcfg)
+    _load_state(model, blob, path)
+    model.eval()
+    return model, fcfg, blob.get("meta") or {}
+
+
+def load_into(path: str | os.PathLike, model: SafetyNetModel, feature_cfg: FeatureConfig) -> dict:
+    """Load weights into an existing model; refuse when the configs differ. Returns the blob."""
+    path = Path(path)
+    blob = read_checkpoint(path)
+    d = _diff(feature_cfg.to_dict(), blob["feature_config"])
+    if d:
+        raise CheckpointError(f"{path}: feature config differs from this model's: {', '.join(d)}")
+    d = _diff(model.cfg.to_dict(), blob["model_config"])
+    if d:
+        raise CheckpointError(f"{path}: model config differs from this model's: {', '.join(d)}")
+    _load_state(model, blob, path)
+    return blob
+
+
+def _load_state(model: SafetyNetModel, blob: dict, path: Path) -> None:
+    try:
+        model.load_state_dict(blob["model"], strict=True)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise CheckpointError(f"{path}: weights do not fit the model ({first[:160]})") from None

@@ -1,0 +1,292 @@
+"""Imitation training of the ML planner (paper eq. 5) with ChauffeurNet-style perturbations.
+
+    L = sum_t |p_t - p^_t|_1 + alpha * sum_t kappa_t^2 + beta * sum_t j_t^2
+
+``p`` = (x, y, theta) of the rolled-out rear axle, ``p^`` the demonstrator's. The loss lives here,
+not in the model. Perturbation (Bansal et al. 2018): with probability ``perturb_prob`` a sample's
+current ego pose is displaced laterally / longitudinally and rotated; the displacement fades out
+along the ego history (the past stays where it was) and the target stays the demonstrator's
+original future, so the model learns to recover. No pre-solver smoothing is needed: the
+kinematic decoder keeps the output feasible (as in the paper).
+
+Validation is split by scene (:func:`sncosim.ml.dataset.split_by_scene`). Seeds fix the
+initialisation, the shuffling and the perturbations; a resumed run continues the same sequence.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sncosim.ml.checkpoint import load_into, save_checkpoint
+from sncosim.ml.dataset import SampleSet
+from sncosim.ml.features import FEATURE_FIELDS, FeatureConfig
+from sncosim.ml.model import ModelConfig, Prediction, SafetyNetModel, count_parameters
+
+ADE_HORIZONS_S = (1.0, 2.0, 3.0, 4.0)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    epochs: int = 10
+    batch_size: int = 128
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    alpha_kappa: float = 1.0  # weight of sum kappa^2 (1/m^2)
+    beta_jerk: float = 0.01  # weight of sum jerk^2 (m^2/s^6)
+    seed: int = 0
+    val_fraction: float = 0.25
+    perturb_prob: float = 0.5
+    perturb_lateral_m: float = 1.0  # uniform in +-
+    perturb_longitudinal_m: float = 0.5
+    perturb_heading_rad: float = 0.1
+    perturb_fade_s: float = 1.0  # history displacement fades to 0 over this many seconds back
+    max_steps: int = 0  # stop after this many optimiser steps (0 = no limit)
+    time_budget_s: float = 0.0  # stop after this much wall time (0 = no limit)
+    device: str = "auto"  # auto | cpu | cuda
+    eval_each_epoch: bool = True  # False: validate only after the last epoch
+
+
+def to_tensors(ss: SampleSet, idx: np.ndarray, device: torch.device) -> dict[str, torch.Tensor]:
+    out = {n: torch.from_numpy(np.ascontiguousarray(getattr(ss.features, n)[idx])).to(device) for n in FEATURE_FIELDS}
+    out["target"] = torch.from_numpy(np.ascontiguousarray(ss.target[idx])).to(device)
+    return out
+
+
+def loss_fn(pred: Prediction, target: torch.Tensor, cfg: TrainConfig) -> tuple[torch.Tensor, dict[str, float]]:
+    """Eq. 5: L1 on (x, y, theta) summed over the horizon + alpha kappa^2 + beta jerk^2 (batch mean)."""
+    pose = pred.states[:, 1:, :3]
+    l1 = (pose - target[..., :3]).abs().sum(dim=(1, 2)).mean()
+    reg_k = (pred.kappa**2).sum(dim=1).mean()
+    reg_j = (pred.jerk**2).sum(dim=1).mean()
+    loss = l1 + cfg.alpha_kappa * reg_k + cfg.beta_jerk * reg_j
+    return loss, {"l1": float(l1.detach()), "kappa2": float(reg_k.detach()), "jerk2": float(reg_j.detach())}
+
+
+def perturb(batch: dict[str, torch.Tensor], cfg: TrainConfig, gen: torch.Generator) -> dict[str, torch.Tensor]:
+    """Displace the current ego pose of some samples (ChauffeurNet); see the module docstring."""
+    pts = batch["points"]
+    b = pts.shape[0]
+    dev = pts.device
+
+    def uni(scale: float) -> torch.Tensor:
+        return ((torch.rand(b, generator=gen) * 2 - 1) * scale).to(dev)
+
+    on = (torch.rand(b, generator=gen) < cfg.perturb_prob).to(dev).float()
+    dx = uni(cfg.perturb_longitudinal_m) * on
+    dy = uni(cfg.perturb_lateral_m) * on
+    dth = uni(cfg.perturb_heading_rad) * on
+    c, s = torch.cos(dth), torch.sin(dth)
+    p = pts.clone()
+    x, y, hc, hs = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
+    # every element: the world stays, the ego frame moves by (dx, dy) and turns by dth
+    cc, ss_ = c[:, None, None], s[:, None, None]
+    rx, ry = x - dx[:, None, None], y - dy[:, None, None]
+    nx, ny = cc * rx + ss_ * ry, -ss_ * rx + cc * ry
+    nhc, nhs = hc * cc + hs * ss_, hs * cc - hc * ss_
+    # ego history: its past was displaced less (fading with age), so it converges to the old path
+    t = p[:, 0, :, 5]
+    w = (1.0 + t / cfg.perturb_fade_s).clamp(0.0, 1.0)  # 1 now, 0 far back
+    ex, ey = p[:, 0, :, 0] + w * dx[:, None], p[:, 0, :, 1] + w * dy[:, None]
+    eth = torch.atan2(p[:, 0, :, 3], p[:, 0, :, 2]) + w * dth[:, None] - dth[:, None]
+    erx, ery = ex - dx[:, None], ey - dy[:, None]
+    nx[:, 0] = c[:, None] * erx + s[:, None] * ery
+    ny[:, 0] = -s[:, None] * erx + c[:, None] * ery
+    nhc[:, 0], nhs[:, 0] = torch.cos(eth), torch.sin(eth)
+    p[..., 0], p[..., 1], p[..., 2], p[..., 3] = nx, ny, nhc, nhs  # padding is masked anyway
+    tg = batch["target"].clone()
+    tx, ty = tg[..., 0] - dx[:, None], tg[..., 1] - dy[:, None]
+    tg[..., 0] = c[:, None] * tx + s[:, None] * ty
+    tg[..., 1] = -s[:, None] * tx + c[:, None] * ty
+    tg[..., 2] = tg[..., 2] - dth[:, None]
+    return {**batch, "points": p, "target": tg}
+
+
+def predict(model: SafetyNetModel, batch: dict[str, torch.Tensor]) -> Prediction:
+    return model(*(batch[n] for n in FEATURE_FIELDS))
+
+
+@torch.no_grad()
+def evaluate_ade(model: SafetyNetModel, data: dict[str, torch.Tensor], batch_size: int = 512) -> dict[str, float]:
+    """ADE@k s (mean displacement over steps 1..10k), FDE@4 s and the L1 pose loss, over ``data``."""
+    model.eval()
+    n = len(data["target"])
+    errs = []
+    for i in range(0, n, batch_size):
+        b = {k: v[i : i + batch_size] for k, v in data.items()}
+        pred = predict(model, b)
+        errs.append(torch.linalg.norm(pred.states[:, 1:, :2] - b["target"][..., :2], dim=-1).cpu())
+    e = torch.cat(errs) if errs else torch.zeros(0, model.cfg.horizon)
+    dt = model.cfg.dt
+    out = {}
+    for h in ADE_HORIZONS_S:
+        k = min(int(round(h / dt)), e.shape[1])
+        out[f"ade_{h:g}s"] = float(e[:, :k].mean()) if len(e) else math.nan
+    out["fde_4s"] = float(e[:, -1].mean()) if len(e) else math.nan
+    out["samples"] = int(len(e))
+    return out
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def train(
+    samples: SampleSet,
+    out: str | Path,
+    fcfg: FeatureConfig,
+    mcfg: ModelConfig | None = None,
+    tcfg: TrainConfig | None = None,
+    train_idx: np.ndarray | None = None,
+    val_idx: np.ndarray | None = None,
+    resume: bool = False,
+    meta: dict | None = None,
+    log=lambda s: print(s, file=sys.stderr),
+    progress: bool = True,
+) -> dict:
+    """Train and write the checkpoint ``out`` after every epoch; returns the final metrics."""
+    from sncosim.ml.dataset import split_by_scene
+
+    mcfg = mcfg or ModelConfig()
+    tcfg = tcfg or TrainConfig()
+    device = resolve_device(tcfg.device)
+    if train_idx is None or val_idx is None:
+        train_idx, val_idx = split_by_scene(samples, tcfg.val_fraction, tcfg.seed)
+    if len(train_idx) == 0:
+        raise ValueError("no training samples (every scene went to validation)")
+    torch.manual_seed(tcfg.seed)
+    np.random.seed(tcfg.seed)
+    model = SafetyNetModel(mcfg).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
+    start_epoch, step = 0, 0
+    out = Path(out)
+    if resume and out.is_file():
+        blob = load_into(out, model, fcfg)
+        ts = blob.get("train_state") or {}
+        if ts.get("optimizer"):
+            opt.load_state_dict(ts["optimizer"])
+        start_epoch, step = int(ts.get("epoch", 0)), int(ts.get("step", 0))
+        log(f"resumed {out} at epoch {start_epoch}, step {step}")
+    tr = to_tensors(samples, train_idx, device)
+    va = to_tensors(samples, val_idx, device)
+    n = len(train_idx)
+    steps_per_epoch = max(1, math.ceil(n / tcfg.batch_size))
+    total_steps = tcfg.epochs * steps_per_epoch
+    if tcfg.max_steps:
+        total_steps = min(total_steps, tcfg.max_steps)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda k: 0.5 * (1 + math.cos(math.pi * min(k, total_steps) / max(total_steps, 1)))
+    )
+    for _ in range(step):
+        sched.step()
+    log(f"training {count_parameters(model):,} parameters on {n} samples ({len(val_idx)} validation) on {device}")
+    t_start = time.perf_counter()
+    metrics: dict = {}
+    seen = 0
+    t_train = 0.0
+    stop = False
+    for epoch in range(start_epoch, tcfg.epochs):
+        model.train()
+        gen = torch.Generator().manual_seed(tcfg.seed * 100_003 + epoch)
+        order = torch.randperm(n, generator=gen)
+        bar = _bar(steps_per_epoch, f"epoch {epoch + 1}/{tcfg.epochs}", progress)
+        t0 = time.perf_counter()
+        ep_seen = 0
+        run_loss = 0.0
+        for i in range(steps_per_epoch):
+            idx = order[i * tcfg.batch_size : (i + 1) * tcfg.batch_size].to(device)
+            batch = {k: v[idx] for k, v in tr.items()}
+            if tcfg.perturb_prob > 0:
+                batch = perturb(batch, tcfg, gen)
+            pred = predict(model, batch)
+            loss, parts = loss_fn(pred, batch["target"], tcfg)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+            opt.step()
+            sched.step()
+            step += 1
+            ep_seen += len(idx)
+            lv = float(loss.detach())
+            run_loss = 0.9 * run_loss + 0.1 * lv if i else lv
+            bar.update(1, f"loss {run_loss:.2f} l1 {parts['l1']:.2f}")
+            if (tcfg.max_steps and step >= tcfg.max_steps) or (
+                tcfg.time_budget_s and time.perf_counter() - t_start > tcfg.time_budget_s
+            ):
+                stop = True
+                break
+        bar.close()
+        dt_ep = time.perf_counter() - t0
+        t_train += dt_ep
+        seen += ep_seen
+        last = stop or epoch + 1 == tcfg.epochs
+        val = evaluate_ade(model, va) if len(val_idx) and (tcfg.eval_each_epoch or last) else {}
+        metrics = {
+            "epoch": epoch + 1,
+            "step": step,
+            "train_loss": run_loss,
+            "samples_per_s": ep_seen / max(dt_ep, 1e-9),
+            **{f"val_{k}": v for k, v in val.items()},
+        }
+        log(
+            f"epoch {epoch + 1}: loss {run_loss:.3f}, {metrics['samples_per_s']:.0f} samples/s, "
+            + ", ".join(f"{k} {v:.3f}" for k, v in val.items() if k.startswith("ade"))
+        )
+        train_state = {
+            "optimizer": opt.state_dict(),
+            "epoch": epoch + 1,
+            "step": step,
+            "train_config": asdict(tcfg),
+        }
+        save_checkpoint(
+            out,
+            model,
+            fcfg,
+            train_state=train_state,
+            meta={
+                **(meta or {}),
+                "train_samples": int(n),
+                "val_samples": int(len(val_idx)),
+                "seed": tcfg.seed,
+                "train_wall_s": round(t_train, 1),
+                "samples_per_s": round(seen / max(t_train, 1e-9), 1),
+                **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in metrics.items()},
+            },
+        )
+        if stop:
+            break
+    metrics["train_wall_s"] = t_train
+    metrics["mean_samples_per_s"] = seen / max(t_train, 1e-9)
+    metrics["params"] = count_parameters(model)
+    return metrics
+
+
+class _bar:
+    """tqdm when available and wanted, else nothing."""
+
+    def __init__(self, total: int, desc: str, enabled: bool) -> None:
+        self.t = None
+        if enabled:
+            try:
+                from tqdm import tqdm
+
+                self.t = tqdm(total=total, desc=desc, file=sys.stderr, leave=False, mininterval=1.0)
+            except ImportError:  # pragma: no cover
+                self.t = None
+
+    def update(self, n: int, postfix: str) -> None:
+        if self.t is not None:
+            self.t.update(n)
+            self.t.set_postfix_str(postfix, refresh=False)
+
+    def close(self) -> None:
+        if self.t is not None:
+            self.t.close()

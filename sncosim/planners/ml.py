@@ -1,0 +1,57 @@
+"""The ML planner (SafetyNet's learned component) behind the Planner protocol.
+
+Each step: ``extract_features`` on the live Observation (the same function training used) →
+the network's jerk / curvature for T = 40 steps → the numpy kinematic rollout
+(:func:`sncosim.kinematics.rollout`, the model the network's decoder mirrors) from the ego's
+current state in the world frame, clipped by the ego's own limits.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sncosim.kinematics import KinematicLimits, rollout
+from sncosim.ml.checkpoint import load_model
+from sncosim.ml.features import FEATURE_FIELDS, extract_features
+from sncosim.planners.base import PLAN_DT_S, PlannerInit, PlannerOutput
+from sncosim.types import Observation, VehicleParams
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent.parent / "models" / "ml_planner.pt"
+
+
+class MLPlanner:
+    """``MLPlanner(checkpoint_path=None)``: the shipped model in ``models/`` unless a path is given.
+
+    Raises :class:`sncosim.ml.checkpoint.CheckpointError` (a ValueError, one line naming the file)
+    when the checkpoint is missing, corrupt or does not fit.
+    """
+
+    name = "ml"
+    sumo_drives_ego = False
+
+    def __init__(self, checkpoint_path: str | Path | None = None) -> None:
+        self.checkpoint_path = Path(checkpoint_path) if checkpoint_path else DEFAULT_CHECKPOINT
+        self.model, self.feature_cfg, self.meta = load_model(self.checkpoint_path)
+        self.model.eval()
+        self.limits = KinematicLimits.from_vehicle(VehicleParams())
+        self.dt = self.model.cfg.dt
+
+    def initialize(self, init: PlannerInit) -> None:
+        self.limits = KinematicLimits.from_vehicle(init.vehicle)
+        if abs(self.model.cfg.dt - PLAN_DT_S) > 1e-9:  # pragma: no cover - a checkpoint for another rate
+            raise ValueError(f"{self.checkpoint_path}: model step {self.model.cfg.dt} s, planner step {PLAN_DT_S} s")
+
+    def controls(self, observation: Observation) -> tuple[np.ndarray, np.ndarray]:
+        """The network's raw jerk (T,) and curvature (T,) for one observation."""
+        f = extract_features(observation, self.feature_cfg)
+        with torch.inference_mode():
+            args = [torch.from_numpy(np.ascontiguousarray(getattr(f, n)))[None] for n in FEATURE_FIELDS]
+            jerk, kappa = self.model.controls(*args)
+        return jerk[0].numpy().astype(float), kappa[0].numpy().astype(float)
+
+    def plan(self, observation: Observation) -> PlannerOutput:
+        jerk, kappa = self.controls(observation)
+        return PlannerOutput(trajectory=rollout(observation.ego, jerk, kappa, self.dt, self.limits))

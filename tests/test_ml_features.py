@@ -1,0 +1,74 @@
+"""Ego-centric feature extraction on hand-built observations."""
+
+import numpy as np
+
+from sncosim.ml.features import (
+    ATTR_DIM,
+    ATTR_KIND,
+    ATTR_ON_ROUTE,
+    ATTR_SIGNAL,
+    ATTR_TYPE,
+    POINT_DIM,
+    SIGNAL_CLASSES,
+    FeatureConfig,
+    extract_features,
+)
+from tests.ml_helpers import TINY_FEATURES, make_obs
+
+
+def test_shapes_dtypes_and_caps():
+    cfg = FeatureConfig()
+    f = extract_features(make_obs(), cfg)
+    P, N = cfg.num_polylines, cfg.points_per_polyline
+    assert f.points.shape == (P, N, POINT_DIM) and f.points.dtype == np.float32
+    assert f.attrs.shape == (P, ATTR_DIM) and f.attrs.dtype == np.float32
+    assert f.point_mask.shape == (P, N) and f.point_mask.dtype == bool
+    assert f.poly_mask.shape == (P,) and f.poly_mask[0]
+    sl = cfg.slots()
+    assert f.poly_mask[sl["agents"]].sum() == 2
+    assert f.poly_mask[sl["lanes"]].sum() == 2  # the far lane is beyond lane_radius
+    assert f.poly_mask[sl["crosswalks"]].sum() == 1 and f.poly_mask[sl["stop_lines"]].sum() == 1
+    assert f.poly_mask[sl["route"]].all()
+    assert not f.points[~f.point_mask].any()  # padding is zero
+
+
+def test_ego_frame_is_rear_axle_heading_x():
+    f = extract_features(make_obs(theta=1.1, agent_ahead=12.0), FeatureConfig())
+    np.testing.assert_allclose(f.points[0, -1, :4], [0, 0, 1, 0], atol=1e-5)  # ego now: origin, +x
+    np.testing.assert_allclose(f.points[0, 0, :2], [-0.8 * 9 / 1.0 * 0.1 * 10, 0], atol=1e-4)  # 0.9 s back at 8 m/s
+    a = FeatureConfig().slots()["agents"].start
+    np.testing.assert_allclose(f.points[a, -1, :2], [12.0, 0.0], atol=1e-4)
+    lane = FeatureConfig().slots()["lanes"].start
+    assert np.allclose(f.points[lane, :, 1], 0.0, atol=1e-4)  # ego lane along the x axis
+    assert f.points[lane, 0, 0] < 0 < f.points[lane, -1, 0]
+    assert np.allclose(f.points[lane + 1, :, 1], 3.2, atol=1e-4)  # left lane at +y
+
+
+def test_same_scene_rotated_gives_same_features():
+    a = extract_features(make_obs(x=0, y=0, theta=0.0), TINY_FEATURES)
+    b = extract_features(make_obs(x=-300, y=77, theta=2.5), TINY_FEATURES)
+    np.testing.assert_allclose(a.points, b.points, atol=2e-4)
+    np.testing.assert_array_equal(a.attrs, b.attrs)
+
+
+def test_attributes_kind_route_signal():
+    cfg = FeatureConfig()
+    sl = cfg.slots()
+    f = extract_features(make_obs(signal="r"), cfg)
+    a = sl["agents"].start
+    assert f.attrs[a, ATTR_KIND + 0] == 1 and f.attrs[a + 1, ATTR_KIND + 5] == 1  # car, pedestrian
+    assert f.attrs[a, ATTR_TYPE + 1] == 1
+    lane = sl["lanes"].start
+    assert f.attrs[lane, ATTR_ON_ROUTE] == 1 and f.attrs[lane + 1, ATTR_ON_ROUTE] == 0
+    red = ATTR_SIGNAL + SIGNAL_CLASSES.index("red")
+    assert f.attrs[lane, red] == 1 and f.attrs[sl["stop_lines"].start, red] == 1
+    g = extract_features(make_obs(signal="G"), cfg)
+    assert g.attrs[lane, ATTR_SIGNAL + SIGNAL_CLASSES.index("go_priority")] == 1
+    assert g.attrs[lane + 1, ATTR_SIGNAL + SIGNAL_CLASSES.index("none")] == 1
+
+
+def test_nearest_agents_kept_under_cap():
+    cfg = FeatureConfig(max_agents=1)
+    f = extract_features(make_obs(n_agents=3, agent_ahead=20.0), cfg)
+    a = cfg.slots()["agents"].start
+    np.testing.assert_allclose(f.points[a, -1, :2], [20.0, 0.0], atol=1e-4)

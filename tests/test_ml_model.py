@@ -1,0 +1,108 @@
+"""The network: shapes, masks, gradients, and that a tiny model overfits a tiny dataset."""
+
+import numpy as np
+import torch
+
+from sncosim.ml.features import FEATURE_FIELDS, Features, extract_features
+from sncosim.ml.model import SafetyNetModel, count_parameters
+from sncosim.ml.train import TrainConfig, loss_fn, perturb
+from tests.ml_helpers import TINY_FEATURES, TINY_MODEL, make_obs
+
+torch.set_num_threads(1)
+
+
+def _batch(n=4, seed=0):
+    rng = np.random.default_rng(seed)
+    feats = [extract_features(make_obs(v=float(rng.uniform(2, 12)), agent_ahead=float(rng.uniform(8, 40)),
+                                       signal="rG"[i % 2]), TINY_FEATURES) for i in range(n)]
+    f = Features.stack(feats)
+    return {k: torch.from_numpy(getattr(f, k)) for k in FEATURE_FIELDS}
+
+
+def test_forward_shapes_and_start_state():
+    torch.manual_seed(0)
+    m = SafetyNetModel(TINY_MODEL)
+    b = _batch()
+    pred = m(*(b[k] for k in FEATURE_FIELDS))
+    T = TINY_MODEL.horizon
+    assert pred.jerk.shape == (4, T) and pred.kappa.shape == (4, T) and pred.states.shape == (4, T + 1, 7)
+    np.testing.assert_allclose(pred.states[:, 0, :3].detach(), 0.0)
+    np.testing.assert_allclose(pred.states[:, 0, 3].detach(), b["ego"][:, 0])
+
+
+def test_padding_does_not_change_the_output():
+    torch.manual_seed(0)
+    m = SafetyNetModel(TINY_MODEL).eval()
+    b = _batch()
+    out = m(*(b[k] for k in FEATURE_FIELDS)).states
+    noisy = dict(b)
+    pts = b["points"].clone()
+    pts[~b["point_mask"]] = 123.0
+    noisy["points"] = pts
+    attrs = b["attrs"].clone()
+    attrs[~b["poly_mask"]] = -7.0
+    noisy["attrs"] = attrs
+    out2 = m(*(noisy[k] for k in FEATURE_FIELDS)).states
+    torch.testing.assert_close(out, out2)
+
+
+def test_gradients_reach_every_parameter():
+    torch.manual_seed(0)
+    m = SafetyNetModel(TINY_MODEL)
+    b = _batch()
+    pred = m(*(b[k] for k in FEATURE_FIELDS))
+    target = torch.randn(4, TINY_MODEL.horizon, 4)
+    loss, _ = loss_fn(pred, target, TrainConfig())
+    loss.backward()
+    for name, p in m.named_parameters():
+        assert p.grad is not None, name
+        assert torch.isfinite(p.grad).all(), name
+        assert p.grad.abs().sum() > 0, name
+
+
+def test_default_model_is_small():
+    from sncosim.ml.model import ModelConfig
+
+    n = count_parameters(SafetyNetModel(ModelConfig()))
+    assert 100_000 < n < 1_000_000  # a few hundred k: a checkpoint of a few MB
+
+
+def test_tiny_model_overfits_tiny_dataset():
+    torch.manual_seed(0)
+    b = _batch(n=8, seed=1)
+    # targets: constant-speed arcs whose curvature depends on the sample (signal / speed)
+    v = b["ego"][:, 0]
+    kap = torch.linspace(-0.02, 0.02, 8)
+    t = torch.arange(1, TINY_MODEL.horizon + 1) * TINY_MODEL.dt
+    th = kap[:, None] * v[:, None] * t
+    x = torch.where(kap[:, None].abs() > 0, torch.sin(th) / kap[:, None], v[:, None] * t)
+    y = torch.where(kap[:, None].abs() > 0, (1 - torch.cos(th)) / kap[:, None], 0 * t)
+    target = torch.stack([x, y, th, v[:, None].expand_as(x)], dim=-1)
+    m = SafetyNetModel(TINY_MODEL)
+    opt = torch.optim.Adam(m.parameters(), lr=3e-3)
+    cfg = TrainConfig(alpha_kappa=0.0, beta_jerk=0.0)
+    first = None
+    for _ in range(200):
+        pred = m(*(b[k] for k in FEATURE_FIELDS))
+        loss, parts = loss_fn(pred, target, cfg)
+        first = first or parts["l1"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    err = torch.linalg.norm(pred.states[:, 1:, :2] - target[..., :2], dim=-1).mean()
+    assert parts["l1"] < 0.1 * first
+    assert err < 0.3
+
+
+def test_perturbation_keeps_ego_at_origin_and_moves_world_consistently():
+    b = _batch(n=4)
+    b["target"] = torch.zeros(4, TINY_MODEL.horizon, 4)
+    b["target"][..., 0] = torch.arange(1, TINY_MODEL.horizon + 1) * 1.0
+    out = perturb(b, TrainConfig(perturb_prob=1.0), torch.Generator().manual_seed(0))
+    np.testing.assert_allclose(out["points"][:, 0, -1, :4], torch.tensor([[0, 0, 1, 0]] * 4).float(), atol=1e-5)
+    # the first agent's current point and the target moved by the same rigid transform
+    a = TINY_FEATURES.slots()["agents"].start
+    before = b["points"][:, a, -1, :2] - b["target"][:, 0, :2]
+    after = out["points"][:, a, -1, :2] - out["target"][:, 0, :2]
+    torch.testing.assert_close(before.norm(dim=-1), after.norm(dim=-1), rtol=1e-4, atol=1e-4)
+    assert not torch.allclose(out["target"], b["target"])
