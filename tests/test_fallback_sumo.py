@@ -42,3 +42,41 @@ def test_idm_that_ignores_red_lights_is_caught_at_the_red_light():
         assert d.label in ("fallback", "emergency")
         ex = d.executed
         assert not legality_failures(ex.states, ex.dt, obs, planner.roadmap)["red_light"][0] or d.label == "emergency"
+
+
+def _red_crossings(planner, scene) -> tuple[int, int]:
+    """(red lights met, red lights crossed) by ``planner`` in ``scene``: a red link ahead whose
+    stop line is behind the front bumper one step later while the link is still red."""
+    from sncosim.runner.episode import run_episode
+
+    firsts = []
+
+    class Spy(type(planner)):
+        def plan(self, obs, firsts=firsts):
+            firsts.append(next((lk for lk in obs.links_ahead if lk.tls_id), None))
+            return super().plan(obs)
+
+    spy = Spy.__new__(Spy)
+    spy.__dict__.update(planner.__dict__)
+    run_episode(scene, spy)
+    met, crossed = set(), 0
+    for prev, cur in zip(firsts, firsts[1:]):
+        if prev is None or prev.state not in "ru":
+            continue
+        met.add(prev.from_lane)
+        passed = cur is None or cur.from_lane != prev.from_lane
+        if passed:
+            crossed += 1
+    return len(met), crossed
+
+
+def test_fallback_catches_the_red_light_runner_at_every_red_light():
+    """The stress scenario puts the ego first at a red line with crossing traffic on green."""
+    from sncosim.planners.registry import make_planner
+    from sncosim.scenario import load_scenes
+
+    scenes = load_scenes(ROOT / "scenarios" / "intersection_redlight.toml")[::2]
+    base = [_red_crossings(make_planner("idm-redlight"), sc) for sc in scenes]
+    wrapped = [_red_crossings(make_planner("idm-redlight+fallback"), sc) for sc in scenes]
+    assert all(crossed >= 1 for _, crossed in base), base  # without the fallback it runs every red
+    assert all(met >= 1 and crossed == 0 for met, crossed in wrapped), wrapped
