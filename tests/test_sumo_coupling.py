@@ -245,3 +245,28 @@ def test_observation_links_match_sumo_next_tls_and_sees_all_kinds():
     assert all(ours == theirs for ours, theirs, _, _ in checked)
     assert max(abs(a - b) for _, _, a, b in checked) < 0.5
     assert {"car", "pedestrian"} <= kinds
+
+
+def test_context_subscription_variables_and_frames_agree_with_getters():
+    import libsumo
+
+    from sncosim.sumo import observe
+
+    assert observe._CONTEXT_VARS == (libsumo.VAR_POSITION, libsumo.VAR_ANGLE, libsumo.VAR_SPEED,
+                                     libsumo.VAR_ACCELERATION, libsumo.VAR_LANE_ID, libsumo.VAR_LANEPOSITION,
+                                     libsumo.VAR_WAITING_TIME)
+    sc = scene("intersection", 0, duration_s=4.0)
+    pairs = []
+
+    class Spy(RoutePlanner):
+        def plan(self, obs):
+            full = observe.FrameReader().read()  # every vehicle, plain getters
+            near = {a.id: a for a in obs.agents}
+            for k, vid in enumerate(full.ids):
+                if vid in near:
+                    pairs.append((near[vid].x - full.x[k], near[vid].v - full.v[k]))
+            return super().plan(obs)
+
+    run_episode(sc, Spy(lambda t, v: 10.0))
+    assert len(pairs) > 100
+    assert np.abs(np.array(pairs)).max() < 1e-9

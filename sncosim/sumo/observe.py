@@ -92,11 +92,25 @@ class RawFrame:
 
     def row_of(self, vehicle_id: str) -> int:
         """Row of ``vehicle_id``, or -1 when absent (cached lookup)."""
+        return self.index_map.get(vehicle_id, -1)
+
+    @property
+    def index_map(self) -> dict[str, int]:
+        """id -> row (cached)."""
         try:
-            return self._index.get(vehicle_id, -1)
+            return self._index
         except AttributeError:
             object.__setattr__(self, "_index", {v: i for i, v in enumerate(self.ids)})
-            return self._index.get(vehicle_id, -1)
+            return self._index
+
+    @property
+    def states4(self) -> np.ndarray:
+        """(N, 4) x, y, theta, v per row (cached)."""
+        try:
+            return self._states4
+        except AttributeError:
+            object.__setattr__(self, "_states4", np.column_stack([self.x, self.y, self.theta, self.v]))
+            return self._states4
 
     @property
     def rows(self) -> list[tuple[float, float, float, float, float]]:
@@ -117,6 +131,20 @@ class FrameReader:
     def __init__(self) -> None:
         self._static: dict[str, tuple[str, float, float]] = {}  # id -> (kind, length, width)
         self._tls_ids: tuple[str, ...] | None = None
+        self._subscribed: tuple[str, float] | None = None
+
+    def _context(self, around: str, radius: float) -> dict[str, tuple]:
+        """Vehicles within ``radius`` + 10 m of ``around`` through a libsumo context subscription
+        (results of the last step; the first call subscribes and reads with getters)."""
+        import libsumo as ls
+
+        key = (around, radius)
+        if self._subscribed != key:
+            ls.vehicle.subscribeContext(around, ls.CMD_GET_VEHICLE_VARIABLE, radius + 10.0, list(_CONTEXT_VARS))
+            self._subscribed = key
+            return {vid: _vehicle_values(ls.vehicle, vid) for vid in ls.vehicle.getIDList()}
+        res = ls.vehicle.getContextSubscriptionResults(around)
+        return {vid: tuple(r[k] for k in _CONTEXT_VARS) for vid, r in res.items()}
 
     def read(self, foes_for: tuple[str, ...] = (), around: str = "", radius: float = OBSERVATION_RADIUS_M) -> RawFrame:
         """Snapshot of all vehicles and persons, or (``around`` = a vehicle id) only of those
@@ -126,13 +154,20 @@ class FrameReader:
 
         veh = ls.vehicle
         per = ls.person
-        ids = list(veh.getIDList())
         per_ids = list(per.getIDList())
-        if around and around in ids:
-            cx, cy = veh.getPosition(around)
+        values: dict[str, tuple] = {}
+        if around and around in veh.getIDList():
+            # one C++-side spatial query per step instead of seven getters per vehicle
+            values = self._context(around, radius)
+            if around not in values:
+                values[around] = _vehicle_values(veh, around)
+            ids = list(values)
+            cx, cy = values[around][0]
             r2 = (radius + 10.0) ** 2  # + margin: box centres vs bumpers
-            ids = [v for v in ids if _near(veh.getPosition(v), cx, cy, r2)]
             per_ids = [p for p in per_ids if _near(per.getPosition(p), cx, cy, r2)]
+        else:
+            ids = list(veh.getIDList())
+            values = {vid: _vehicle_values(veh, vid) for vid in ids}
         n_v = len(ids)
         all_ids = ids + per_ids
         n = len(all_ids)
@@ -156,17 +191,13 @@ class FrameReader:
             kinds.append(st[0])
             ln[i] = st[1]
             wd[i] = st[2]
-            px, py = veh.getPosition(vid)
-            t = math.radians(90.0 - veh.getAngle(vid))
+            (px, py), angle, v[i], a[i], lane, lp[i], wt[i] = values[vid]
+            t = math.radians(90.0 - angle)
             half = st[1] / 2.0
             x[i] = px - half * math.cos(t)
             y[i] = py - half * math.sin(t)
             th[i] = t
-            v[i] = veh.getSpeed(vid)
-            a[i] = veh.getAcceleration(vid)
-            lanes.append(veh.getLaneID(vid))
-            lp[i] = veh.getLanePosition(vid)
-            wt[i] = veh.getWaitingTime(vid)
+            lanes.append(lane)
         for j, pid in enumerate(per_ids):
             i = n_v + j
             st = static.get(pid)
@@ -205,6 +236,17 @@ class FrameReader:
         )
 
 
+# libsumo's variable ids (VAR_POSITION, VAR_ANGLE, VAR_SPEED, VAR_ACCELERATION, VAR_LANE_ID, VAR_LANEPOSITION,
+# VAR_WAITING_TIME; a test checks them against libsumo)
+_CONTEXT_VARS = (0x42, 0x43, 0x40, 0x72, 0x51, 0x56, 0x7A)
+
+
+def _vehicle_values(veh, vid: str) -> tuple:
+    """The same seven values as _CONTEXT_VARS, through plain getters."""
+    return (veh.getPosition(vid), veh.getAngle(vid), veh.getSpeed(vid), veh.getAcceleration(vid), veh.getLaneID(vid),
+            veh.getLanePosition(vid), veh.getWaitingTime(vid))
+
+
 def _near(pos: tuple[float, float], cx: float, cy: float, r2: float) -> bool:
     return (pos[0] - cx) ** 2 + (pos[1] - cy) ** 2 <= r2
 
@@ -228,21 +270,29 @@ def _history(frames: list[RawFrame], vid: str) -> np.ndarray:
     return np.asarray(rows, dtype=float).reshape(-1, 5)
 
 
-_LANES: dict[tuple[str, tuple[str, ...], str], Lane] = {}
+_KINDS = {k.value: k for k in AgentKind}
+_LANES: dict[tuple[str, tuple[str, ...]], dict[str, Lane]] = {}
 
 
-def _lane(roadmap: RoadMap, route: Route, lane_id: str) -> Lane:
-    """The Lane record of ``lane_id`` for this route (memoised: both inputs are immutable)."""
-    key = (roadmap.path, route.lane_ids, lane_id)
-    lane = _LANES.get(key)
+def _lane_records(roadmap: RoadMap, route: Route) -> dict[str, Lane]:
+    """Lane records of this network for this route, built on demand (memoised: both inputs are
+    immutable)."""
+    key = (roadmap.path, route.lane_ids)
+    table = _LANES.get(key)
+    if table is None:
+        if len(_LANES) > 64:
+            _LANES.clear()
+        table = _LANES[key] = {}
+    return table
+
+
+def _lane(table: dict[str, Lane], roadmap: RoadMap, route: Route, lane_id: str) -> Lane:
+    lane = table.get(lane_id)
     if lane is None:
         lg = roadmap.lanes[lane_id]
         on_route = lane_id in route.lane_ids or lg.edge_id in route.edges
-        lane = Lane(id=lane_id, edge_id=lg.edge_id, centerline=lg.shape, width=lg.width, speed_limit=lg.speed_limit,
-                    on_route=on_route, is_internal=lg.is_internal)
-        if len(_LANES) > 100_000:
-            _LANES.clear()
-        _LANES[key] = lane
+        lane = table[lane_id] = Lane(id=lane_id, edge_id=lg.edge_id, centerline=lg.shape, width=lg.width,
+                                     speed_limit=lg.speed_limit, on_route=on_route, is_internal=lg.is_internal)
     return lane
 
 
@@ -254,11 +304,18 @@ def _histories(frames: list[RawFrame], ids: list[str]) -> list[np.ndarray]:
     if n == 0:
         return []
     stack = np.full((len(window), n, 4), np.nan)
+    complete = True
     for t, f in enumerate(window):
-        rows = np.fromiter((f.row_of(a) for a in ids), dtype=int, count=n)
+        index = f.index_map
+        rows = np.array([index.get(a, -1) for a in ids])
         ok = rows >= 0
-        r = rows[ok]
-        stack[t, ok] = np.stack([f.x[r], f.y[r], f.theta[r], f.v[r]], axis=-1)
+        if ok.all():
+            stack[t] = f.states4[rows]
+        else:
+            complete = False
+            stack[t, ok] = f.states4[rows[ok]]
+    if complete:
+        return list(stack.transpose(1, 0, 2))
     valid = ~np.isnan(stack[:, :, 0])
     return [stack[valid[:, j], j] for j in range(n)]
 
@@ -311,15 +368,16 @@ def build_observation(
     near = near[np.argsort(d2[near], kind="stable")]
     near = near[near != i]
     histories = _histories(frames, [cur.ids[k] for k in near])
+    cols = [c[near].tolist() for c in (cur.x, cur.y, cur.theta, cur.v, cur.a, cur.length, cur.width, cur.waiting_s)]
     agents = [
         AgentTrack(
-            id=cur.ids[k], kind=AgentKind(cur.kinds[k]), x=float(cur.x[k]), y=float(cur.y[k]),
-            theta=float(cur.theta[k]), v=float(cur.v[k]), a=float(cur.a[k]), length=float(cur.length[k]),
-            width=float(cur.width[k]), lane_id=cur.lanes[k], history=h, stopped_for_s=float(cur.waiting_s[k]),
+            id=cur.ids[k], kind=_KINDS[cur.kinds[k]], x=ax, y=ay, theta=ath, v=av, a=aa, length=al, width=aw,
+            lane_id=cur.lanes[k], history=h, stopped_for_s=wait,
         )
-        for k, h in zip(near.tolist(), histories)
+        for k, h, ax, ay, ath, av, aa, al, aw, wait in zip(near.tolist(), histories, *cols)
     ]
-    lanes = [_lane(roadmap, route, lid) for lid in roadmap.lanes_near(ex, ey, radius)]
+    table = _lane_records(roadmap, route)
+    lanes = [_lane(table, roadmap, route, lid) for lid in roadmap.lanes_near(ex, ey, radius)]
     ped_on = {}
     for k in near:
         if cur.kinds[k] == AgentKind.PEDESTRIAN.value and cur.lanes[k] in roadmap.crosswalks:
