@@ -98,15 +98,20 @@ def _type_name(types: tuple[type, ...]) -> str:
     return " or ".join(dict.fromkeys("number" if t in (int, float) else t.__name__ for t in types))
 
 
-def load_scenario(path: str | Path) -> ScenarioSpec:
-    """Read and validate a scenario TOML file (raises ConfigError with a one-line message)."""
-    path = Path(path)
+def read_toml(path: Path) -> dict:
+    """A TOML file as a dict (ConfigError naming the file when missing or malformed)."""
     if not path.is_file():
         raise ConfigError(f"{path}: file not found")
     try:
-        raw = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: malformed TOML: {e}") from None
+
+
+def load_scenario(path: str | Path) -> ScenarioSpec:
+    """Read and validate a scenario TOML file (raises ConfigError with a one-line message)."""
+    path = Path(path)
+    raw = read_toml(path)
     for key in raw:
         if key not in _SCHEMA:
             raise _fail(path, key, f"unknown key (allowed: {', '.join(sorted(_SCHEMA))})")

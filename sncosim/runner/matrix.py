@@ -39,9 +39,7 @@ from dataclasses import dataclass, field, replace
 from multiprocessing.connection import wait as mp_wait
 from pathlib import Path
 
-import tomllib
-
-from sncosim.scenario import ConfigError, ScenarioSpec, Scene, expand_scenes, load_scenario
+from sncosim.scenario import ConfigError, ScenarioSpec, Scene, expand_scenes, load_scenario, read_toml
 
 DEFAULT_MODEL_PLANNERS = ("ml",)
 MAX_TASKS_PER_CHILD = 25  # cells a local worker runs before it is replaced (bounds memory growth)
@@ -170,13 +168,7 @@ def parse_matrix(raw: dict, path: Path | str, base: Path, check_planners: bool =
 def load_matrix(path: str | Path, check_planners: bool = True) -> MatrixSpec:
     """Read and validate a matrix TOML file (raises ConfigError with a one-line message)."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: file not found")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: malformed TOML: {e}") from None
-    return parse_matrix(raw, path, path.parent, check_planners=check_planners)
+    return parse_matrix(read_toml(path), path, path.parent, check_planners=check_planners)
 
 
 # ------------------------------------------------------------------ cells
