@@ -397,6 +397,10 @@ def scene_data(root: Path, row, mp: dict | None) -> dict | None:
                                r2(ego["length"]), r2(ego["width"]), r2(ego["speed"])])
     decisions = ego["decision"].fillna("").astype(str).tolist() if "decision" in ego else [""] * len(ego)
     failed = ego["failed_checks"].fillna("").astype(str).tolist() if "failed_checks" in ego else [""] * len(ego)
+    signals = [None] * len(ego)
+    if "signal" in ego:
+        cols = ego[["signal", "stop_x0", "stop_y0", "stop_x1", "stop_y1"]].to_numpy(object)
+        signals = [[str(r[0]), *np.round([r[1], -r[2], r[3], -r[4]], 2).tolist()] if r[0] else None for r in cols]
     ids = sorted(agents["id"].astype(str).unique())
     id_index = {a: i for i, a in enumerate(ids)}
     kinds = {}
@@ -427,6 +431,7 @@ def scene_data(root: Path, row, mp: dict | None) -> dict | None:
         "ego": ego_arr.tolist(),
         "decision": decisions,
         "failed": failed,
+        "signal": signals,
         "agents": [per_step.get(int(s), []) for s in steps],
         "agent_kind": [kinds.get(a, 0) for a in ids],
         "agent_ids": ids,

@@ -97,7 +97,8 @@ def trace_frame(ep: Episode) -> pd.DataFrame:
     """Per-step trace: one row per (step, object); the ego's rows have kind 'ego'.
 
     Poses are box centres for every object (ego included) so anyone can rebuild the boxes;
-    ego rows also carry the rear-axle pose and the fallback decision of that step.
+    ego rows also carry the rear-axle pose, the fallback decision of that step and the ego's next
+    link: its SUMO state letter (``signal``), the distance to its stop line and the line's end points.
     """
     log = ep.log
     v = log.vehicle
@@ -105,6 +106,8 @@ def trace_frame(ep: Episode) -> pd.DataFrame:
     off = v.center_from_rear_axle
     n = len(log.times)
     dec = list(log.decisions) + [None] * (n - len(log.decisions))
+    links = list(ep.next_links) + [None] * (n - len(ep.next_links))
+    stop = np.array([lk[2].ravel() if lk is not None else np.full(4, np.nan) for lk in links]).reshape(n, 4)
     ego = pd.DataFrame(
         {
             "step": np.arange(n), "time": log.times, "id": "ego", "kind": "ego",
@@ -114,6 +117,9 @@ def trace_frame(ep: Episode) -> pd.DataFrame:
             "decision": [d.label if d else "" for d in dec],
             "failed_checks": [",".join(d.failed_checks) if d else "" for d in dec],
             "candidate": [d.candidate_family if d else "" for d in dec],
+            "signal": [lk[0] if lk is not None else "" for lk in links],
+            "signal_distance": [lk[1] if lk is not None else np.nan for lk in links],
+            "stop_x0": stop[:, 0], "stop_y0": stop[:, 1], "stop_x1": stop[:, 2], "stop_y1": stop[:, 3],
         }
     )
     a = log.agents

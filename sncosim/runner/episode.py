@@ -56,6 +56,8 @@ class Episode:
     timing: StepTiming
     wall_s: float
     proposals: tuple = field(default=(), repr=False)  # per step: (executed (T,7), proposal (T,7)) when kept
+    # per step: the ego's next link as (state letter, distance m, stop line (2, 2)), or None
+    next_links: tuple = field(default=(), repr=False)
 
 
 def run_episode(
@@ -102,7 +104,7 @@ def run_episode(
         if moved:
             ego_mod.hand_over()
         n_steps = int(round(scene.duration_s / scene.step_s))
-        times, ego_rows, decisions, plans = [], [], [], []
+        times, ego_rows, decisions, plans, next_links = [], [], [], [], []
         agent_chunks: list[tuple[int, np.ndarray, RawFrame]] = []  # (step, rows near the ego, frame)
         sumo_collisions = []
         vstate: VehicleState | None = None
@@ -126,6 +128,8 @@ def run_episode(
             row = obs.ego.as_row()
             times.append(obs.time)
             ego_rows.append(row)
+            lk = obs.links_ahead[0] if obs.links_ahead else None
+            next_links.append((lk.state, lk.distance, lk.stop_line) if lk is not None else None)
             cur = frames[-1]
             near = np.nonzero(((cur.x - row[0]) ** 2 + (cur.y - row[1]) ** 2 < LOG_RADIUS_M**2)
                               & (np.asarray(cur.ids, dtype=object) != ego_mod.EGO_ID))[0]
@@ -186,6 +190,7 @@ def run_episode(
         timing=StepTiming(1e3 * t_sumo / n, 1e3 * t_obs / n, 1e3 * t_plan / n, 1e3 * t_ctrl / n),
         wall_s=time.perf_counter() - wall0,
         proposals=tuple(plans),
+        next_links=tuple(next_links),
     )
 
 

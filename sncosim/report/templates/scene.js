@@ -34,6 +34,9 @@
   var path = S.ego.map(function (e) { return [e[0], e[1]]; });
   el("polyline", {points: pts(path), fill: "none", stroke: "#1565c0", "stroke-width": 0.3, "stroke-opacity": 0.35,
     id: "egopath"}, bev);
+  var gSignal = el("g", {id: "signal"}, bev);
+  var SIGNAL_COLORS = {r: "#d32f2f", u: "#d32f2f", y: "#fbc02d", Y: "#fbc02d", G: "#2e7d32", g: "#66bb6a",
+    s: "#d32f2f", w: "#d32f2f", "=": "#fb8c00", m: "#fb8c00", M: "#2e7d32", o: "#fbc02d", O: "#9e9e9e"};
   var gPlans = el("g", {id: "plans"}, bev), gAgents = el("g", {id: "agents"}, bev), gEgo = el("g", {id: "ego"}, bev);
   var planSteps = Object.keys(S.plans).map(Number).sort(function (a, b) { return a - b; });
   function box(parent, x, y, h, l, w, attrs) {
@@ -91,6 +94,10 @@
     while (gEgo.firstChild) gEgo.removeChild(gEgo.firstChild);
     box(gEgo, e[0], e[1], e[2], e[3], e[4], {fill: onFallback(i) ? "#c62828" : "#1565c0", stroke: "#0d2a52",
       "stroke-width": 0.15, "class": "ego"});
+    while (gSignal.firstChild) gSignal.removeChild(gSignal.firstChild);
+    var sg = S.signal ? S.signal[i] : null;
+    if (sg) el("line", {x1: sg[1], y1: sg[2], x2: sg[3], y2: sg[4], stroke: SIGNAL_COLORS[sg[0]] || "#9e9e9e",
+      "stroke-width": 1.0, "class": "stopline"}, gSignal);
     while (gPlans.firstChild) gPlans.removeChild(gPlans.firstChild);
     var ps = null;
     for (var j = 0; j < planSteps.length && planSteps[j] <= i; j++) ps = planSteps[j];
@@ -104,7 +111,7 @@
     cursor.setAttribute("x1", tx(S.times[i])); cursor.setAttribute("x2", tx(S.times[i]));
     clock.textContent = "t = " + S.times[i].toFixed(1) + " s (step " + i + "/" + (n - 1) + ")";
     var d = S.decision[i] || "(no decision)", f = S.failed[i];
-    status.textContent = "speed " + e[5].toFixed(1) + " m/s · decision: " + d + (f ? " · failed: " + f : "") +
+    status.textContent = "speed " + e[5].toFixed(1) + " m/s · next link: " + (sg ? sg[0] : "–") + " · decision: " + d + (f ? " · failed: " + f : "") +
       " · " + S.agents[i].length + " agents";
   }
   scrub.max = Math.max(0, n - 1);
