@@ -158,6 +158,17 @@ def score(ep: Episode, ref: np.ndarray | None) -> dict:
     return row
 
 
+def _one_thread_per_scene() -> None:
+    """A scene runs on one core (the matrix runs one scene per core): torch's intra-op threads
+    would only contend with the other workers (measured: ml plan 2.2 ms with 1 thread, 190 ms with
+    2 threads while another process kept both cores busy)."""
+    import sys
+
+    torch = sys.modules.get("torch")
+    if torch is not None and torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
+
+
 def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None = None) -> dict:
     """Run one (scene, planner) cell, write its trace, return its results row (never raises
     for a failing scene: the row gets status 'error' and the message)."""
@@ -168,6 +179,7 @@ def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None =
     }
     try:
         planner = make_planner(planner_name, model)
+        _one_thread_per_scene()
         ep = run_episode(scene, planner, keep_plans=not planner.sumo_drives_ego)
         if planner.sumo_drives_ego:
             ref = np.column_stack([ep.log.times, ep.log.ego])
