@@ -87,7 +87,7 @@ def project_to_polyline(points: np.ndarray, line: np.ndarray, arclength: np.ndar
     idx = np.arange(len(points))
     s = arclength[k] + u[idx, k] * np.sqrt(seg_len2[k])
     cross = seg[k, 0] * rel[idx, k, 1] - seg[k, 1] * rel[idx, k, 0]
-    d = np.sign(cross) * np.sqrt(dist2[idx, k])
+    d = np.where(cross >= 0.0, 1.0, -1.0) * np.sqrt(dist2[idx, k])  # collinear (beyond an end): + side
     return s, d, k
 
 

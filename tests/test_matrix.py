@@ -174,7 +174,7 @@ def test_resume_after_kill_gives_the_same_results(tmp_path):
 def test_failing_and_timed_out_cells_are_recorded_and_the_rest_finish(tmp_path):
     (tmp_path / "bad.rou.xml").write_text('<routes><vehicle id="x" depart=\n')
     scenario_file(tmp_path, "fast", egos=1, duration_s=1.0)
-    scenario_file(tmp_path, "slow", egos=1, duration_s=60.0)
+    scenario_file(tmp_path, "slow", egos=1, duration_s=25.0, warmup_s=3000.0)  # ~10 s of SUMO warm-up
     scenario_file(tmp_path, "broken", egos=1, routes=str(tmp_path / "bad.rou.xml"))
     mpath = matrix_file(tmp_path, 'name = "m"\nscenarios = ["fast.toml", "slow.toml", "broken.toml"]\n'
                                   'planners = ["idm"]\ntimeout_s = 1.5\n')
@@ -188,7 +188,7 @@ def test_failing_and_timed_out_cells_are_recorded_and_the_rest_finish(tmp_path):
 
 
 def test_sequential_timeout(tmp_path):
-    scenario_file(tmp_path, "slow", egos=1, duration_s=60.0)
+    scenario_file(tmp_path, "slow", egos=1, duration_s=25.0, warmup_s=3000.0)  # ~10 s of SUMO warm-up
     spec = parse_matrix({"name": "m", "scenarios": ["slow.toml"], "planners": ["idm"]}, "m", tmp_path)
     run = run_matrix(spec, tmp_path / "out", executor="sequential", timeout_s=0.5, progress=False, report=False)
     row = run.results.iloc[0]

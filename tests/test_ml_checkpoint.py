@@ -8,7 +8,7 @@ import torch
 from sncosim.ml.checkpoint import CheckpointError, load_into, load_model, save_checkpoint
 from sncosim.ml.features import FEATURE_FIELDS
 from sncosim.ml.model import SafetyNetModel
-from tests.ml_helpers import TINY_FEATURES, TINY_MODEL
+from tests.test_ml_helpers import TINY_FEATURES, TINY_MODEL
 from tests.test_ml_model import _batch
 
 torch.set_num_threads(1)

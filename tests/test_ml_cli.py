@@ -19,18 +19,17 @@ def test_missing_data_folder_exits_2(tmp_path, capsys):
         _run(["train", str(tmp_path / "nope"), "--out", str(tmp_path / "m.pt")])
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("sncosim: error:") and "\n" not in err and "nope" in err
+    assert err.startswith("sncosim: error:") and "\n" not in err and "nope" in err and "not found" in err
 
 
 def test_bad_checkpoint_exits_2(tmp_path, capsys):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"junk")
-    from sncosim.ml.record import DemoError  # noqa: F401
-
     with pytest.raises(SystemExit) as e:
         _run(["eval-open-loop", str(tmp_path), "--checkpoint", str(bad)])
     assert e.value.code == 2
-    assert "\n" not in capsys.readouterr().err.strip()
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("sncosim: error:") and "\n" not in err and "bad.pt" in err
 
 
 def test_missing_scenario_exits_2(tmp_path, capsys):

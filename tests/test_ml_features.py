@@ -13,7 +13,7 @@ from sncosim.ml.features import (
     FeatureConfig,
     extract_features,
 )
-from tests.ml_helpers import TINY_FEATURES, make_obs
+from tests.test_ml_helpers import TINY_FEATURES, make_obs
 
 
 def test_shapes_dtypes_and_caps():

@@ -6,7 +6,7 @@ import torch
 from sncosim.ml.features import FEATURE_FIELDS, Features, extract_features
 from sncosim.ml.model import SafetyNetModel, count_parameters
 from sncosim.ml.train import TrainConfig, loss_fn, perturb
-from tests.ml_helpers import TINY_FEATURES, TINY_MODEL, make_obs
+from tests.test_ml_helpers import TINY_FEATURES, TINY_MODEL, make_obs
 
 torch.set_num_threads(1)
 

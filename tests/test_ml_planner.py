@@ -9,7 +9,7 @@ from sncosim.ml.model import SafetyNetModel
 from sncosim.planners.base import PLAN_DT_S, PLAN_HORIZON_STEPS, Planner, PlannerInit
 from sncosim.planners.ml import MLPlanner
 from sncosim.types import VehicleParams
-from tests.ml_helpers import TINY_FEATURES, TINY_MODEL, make_obs
+from tests.test_ml_helpers import TINY_FEATURES, TINY_MODEL, make_obs
 
 torch.set_num_threads(1)
 

@@ -225,7 +225,7 @@ def test_scenario_schema(scn_path):
         assert _rel(scn_path, p).is_file(), p
     assert scn["seeds"] and all(isinstance(s, int) for s in scn["seeds"])
     assert scn["warmup_s"] >= 0 and scn["duration_s"] > 0 and scn["step_s"] == 0.1
-    assert set(scn.get("tags", [])) <= {"signalized", "unsignalized", "real"}
+    assert set(scn.get("tags", [])) <= {"signalized", "unsignalized", "real", "stress"}
     assert 2 <= len(scn["ego"]) <= 4
     for ego in scn["ego"]:
         assert set(ego) <= EGO_KEYS and len(set(ego) & EGO_KEYS) == 1

@@ -57,8 +57,11 @@ def _cmd_record(args: argparse.Namespace) -> int:
 def _samples(args):
     from sncosim.ml.dataset import SampleOptions, build_samples
     from sncosim.ml.features import FeatureConfig
+    from sncosim.ml.record import shard_meta, shard_paths
 
     fcfg = FeatureConfig()
+    for shard in shard_paths(args.data):  # fail fast on a missing folder or a foreign file
+        shard_meta(shard)
     print(f"building samples from {args.data} ...", file=sys.stderr)
     return fcfg, build_samples(args.data, fcfg, SampleOptions(stride_steps=args.stride), workers=args.workers)
 
@@ -92,6 +95,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from sncosim.ml.model import ModelConfig
 
     _threads(args.threads)
+    if args.checkpoint:
+        load_model(args.checkpoint)  # fail fast on a bad checkpoint
     fcfg, ss = _samples(args)
     tcfg = _train_config(args)
     out: dict = {}

@@ -30,7 +30,7 @@ from sncosim.types import AgentKind
 FORMAT = "sncosim-demos"
 VERSION = 1
 META_KEY = b"sncosim.demos"
-DEFAULT_SCENE_S = 300.0  # s recorded per scene (after the scenario's warm-up)
+DEFAULT_SCENE_S = 45.0  # s recorded per scene (after the scenario's warm-up)
 DEMONSTRATOR_KIND = AgentKind.CAR.value
 
 FLOAT_COLUMNS = ("x", "y", "theta", "v", "a", "length", "width", "lane_pos", "waiting_s")
