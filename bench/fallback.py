@@ -93,6 +93,33 @@ def main() -> None:
               f"n={args.n}: p50 {np.percentile(ms_, 50):.2f} ms  p99 {np.percentile(ms_, 99):.2f} ms  "
               f"max {ms_.max():.2f} ms | cpu p50 {np.percentile(cpu, 50):.2f} p99 {np.percentile(cpu, 99):.2f} ms "
               f"| labels {kinds}")
+    ml = ml_plan_ms(args.n)
+    if ml is not None:
+        print(f"{'ML planner (shipped model) plan() on the same scenes':50s} n={args.n}: "
+              f"p50 {np.percentile(ml, 50):.2f} ms  p99 {np.percentile(ml, 99):.2f} ms  max {ml.max():.2f} ms")
+
+
+def ml_plan_ms(n: int) -> np.ndarray | None:
+    """Wall ms of the ML planner's own plan() on the same red-light scenes (None without a model)."""
+    from pathlib import Path
+
+    from sncosim.planners.base import PlannerInit
+    from sncosim.planners.ml import MLPlanner
+
+    ckpt = Path(__file__).resolve().parent.parent / "models" / "ml_planner.pt"
+    if not ckpt.is_file():
+        return None
+    rng = np.random.default_rng(0)
+    scenes = [scene(rng, True) for _ in range(n)]
+    planner = MLPlanner(str(ckpt))
+    planner.initialize(PlannerInit(scenes[0].route, ms.roadmap(), scenes[0].vehicle, 0.1, 0))
+    planner.plan(scenes[0])
+    out = []
+    for obs in scenes:
+        t0 = time.perf_counter()
+        planner.plan(obs)
+        out.append(time.perf_counter() - t0)
+    return np.array(out) * 1e3
 
 
 if __name__ == "__main__":
