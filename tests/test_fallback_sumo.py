@@ -80,3 +80,38 @@ def test_fallback_catches_the_red_light_runner_at_every_red_light():
     wrapped = [_red_crossings(make_planner("idm-redlight+fallback"), sc) for sc in scenes]
     assert all(crossed >= 1 for _, crossed in base), base  # without the fallback it runs every red
     assert all(met >= 1 and crossed == 0 for met, crossed in wrapped), wrapped
+
+
+def _stop_line_speeds(planner, scene) -> tuple[float, int]:
+    """(lowest speed within 6 m before a stop-sign / all-way-stop line, steps whose proposal was
+    flagged 'stop_sign') over the scene; the link letters come from SUMO's network."""
+    from sncosim.runner.episode import run_episode
+
+    speeds, flagged = [], [0]
+    plan = planner.plan
+
+    def spy(obs):
+        out = plan(obs)
+        lk = obs.links_ahead[0] if obs.links_ahead else None
+        if lk is not None and lk.state in "sw" and lk.distance < 6.0:
+            speeds.append(obs.ego.v)
+        if out.decision is not None and "stop_sign" in out.decision.failed_checks:
+            flagged[0] += 1
+        return out
+
+    planner.plan = spy
+    run_episode(scene, planner)
+    return (min(speeds) if speeds else float("nan")), flagged[0]
+
+
+def test_fallback_makes_a_stop_sign_runner_stop_in_sumo():
+    """On the unsignalized network (stop sign at J_stop from SUMO's junction letters), an idm that
+    ignores signs drives through; wrapped in the fallback it comes to a full stop at the line."""
+    from sncosim.planners.registry import make_planner
+    from sncosim.scenario import load_scenes
+
+    scene = next(s for s in load_scenes(ROOT / "scenarios" / "unsignalized.toml") if s.ego_route[0] == "TS_T")
+    base_v, _ = _stop_line_speeds(make_planner("idm-redlight"), scene)
+    fb_v, flagged = _stop_line_speeds(make_planner("idm-redlight+fallback"), scene)
+    assert base_v > 3.0, "the base planner was expected to run the stop sign"
+    assert flagged > 0 and fb_v < 0.1
