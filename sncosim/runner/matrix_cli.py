@@ -107,6 +107,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from sncosim.runner.matrix import run_matrix
 
     spec = demo_spec(args.seeds or list(DEMO_SEEDS))
+    if args.out is None:  # the default folder: never refuse and never overwrite an earlier demo
+        args.out = str(_free_demo_folder(Path(DEMO_OUT), args.resume))
     t0 = time.perf_counter()
     print(f"demo: {', '.join(spec.planners)} on {len(spec.scenarios)} signalized scenarios -> {args.out}",
           file=sys.stderr)
@@ -116,6 +118,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     _print_done(run)
     print(f"demo finished in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return 0 if run.failed == 0 else 1
+
+
+def _free_demo_folder(base: Path, resume: bool) -> Path:
+    """``base`` unless it already holds results (then base-2, base-3, ...); with --resume: base."""
+    if resume or not (base / "cells").exists():
+        return base
+    n = 2
+    while (base.with_name(f"{base.name}-{n}") / "cells").exists():
+        n += 1
+    return base.with_name(f"{base.name}-{n}")
 
 
 def register(subparsers) -> None:
@@ -132,7 +144,8 @@ def register(subparsers) -> None:
     r.set_defaults(func=cmd_report)
 
     d = subparsers.add_parser("demo", help="the built-in matrix: ml vs ml+fallback (+ idm, expert), signalized")
-    d.add_argument("--out", default=str(DEMO_OUT), help=f"results folder (default: {DEMO_OUT})")
+    d.add_argument("--out", default=None,
+                   help=f"results folder (default: {DEMO_OUT}, or {DEMO_OUT}-2, -3, ... when it already holds results)")
     d.add_argument("--cell", action="append", default=None, metavar="ID", help="only the cell(s) with this id prefix")
     d.add_argument("--seeds", type=int, nargs="+", default=None,
                    help=f"seeds of the scenes (default: {' '.join(map(str, DEMO_SEEDS))}; the scenarios have 1 2 3 4)")
