@@ -74,34 +74,3 @@ def rollout(
         out[t + 1, :5] = [x, y, th, v, a]
     out[n, 5:] = out[n - 1, 5:] if n else out[0, 5:]
     return Trajectory(t0=start.time, dt=dt, states=out)
-
-
-def derive_controls(xy: np.ndarray, dt: float) -> np.ndarray:
-    """Finite-difference a (N, 2) path sampled every ``dt`` s into (N, 7) trajectory states.
-
-    Heading from the path direction (held when nearly at rest), v, a, jerk and curvature from
-    first/second/third differences. Used to turn logged positions into full states.
-    """
-    xy = np.asarray(xy, dtype=float)
-    n = len(xy)
-    out = np.zeros((n, 7))
-    out[:, :2] = xy
-    if n < 2:
-        return out
-    d = np.diff(xy, axis=0)
-    step = np.hypot(d[:, 0], d[:, 1])
-    heading = np.arctan2(d[:, 1], d[:, 0])
-    for i in range(1, len(heading)):  # hold heading while at rest
-        if step[i] < 1e-3:
-            heading[i] = heading[i - 1]
-    out[:-1, 2] = heading
-    out[-1, 2] = heading[-1]
-    v = np.concatenate([step / dt, step[-1:] / dt])
-    out[:, 3] = v
-    out[:, 4] = np.gradient(v, dt)
-    out[:, 6] = np.gradient(out[:, 4], dt)
-    dth = np.diff(np.unwrap(out[:, 2]))
-    kappa = np.where(step > 1e-3, dth / np.maximum(step, 1e-9), 0.0)
-    out[:-1, 5] = kappa
-    out[-1, 5] = kappa[-1]
-    return out

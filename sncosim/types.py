@@ -269,10 +269,6 @@ class AgentTable:
         none = np.zeros(0, dtype=object)
         return AgentTable(np.zeros(0, dtype=int), none, none, f, f, f, f, f, f)
 
-    def at_step(self, k: int) -> np.ndarray:
-        """Boolean mask of the rows logged at step ``k``."""
-        return self.step == k
-
 
 @dataclass(frozen=True)
 class EpisodeLog:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sncosim.geometry import polyline_arclength, project_to_polyline
+from sncosim.geometry import project_to_polyline
 from sncosim.sumo.roadmap import RoadMap
 from sncosim.types import (
     AgentKind,
@@ -48,15 +48,6 @@ _VCLASS_KIND = {
 
 def kind_of_vclass(vclass: str) -> AgentKind:
     return _VCLASS_KIND.get(vclass, AgentKind.CAR)
-
-
-def nav_deg_to_theta(angle_deg: float) -> float:
-    """SUMO's navigational degrees (0 = north, clockwise) → radians CCW from +x."""
-    return math.radians(90.0 - angle_deg)
-
-
-def theta_to_nav_deg(theta: float) -> float:
-    return (90.0 - math.degrees(theta)) % 360.0
 
 
 @dataclass(frozen=True)
@@ -454,12 +445,7 @@ def links_along_route(
     return tuple(out)
 
 
-def route_arclength_of(route: Route, xy: np.ndarray) -> np.ndarray:
-    """Arc length along the route centre line of points (M, 2)."""
-    return project_to_polyline(xy, route.centerline, route.arclength)[0]
-
-
 __all__ = [
-    "FrameReader", "RawFrame", "build_observation", "links_along_route", "nav_deg_to_theta", "theta_to_nav_deg",
-    "rear_axle_state", "polyline_arclength",
+    "FrameReader", "RawFrame", "build_observation", "links_along_route",
+    "rear_axle_state",
 ]
