@@ -59,7 +59,7 @@ def test_ego_needs_exactly_one_of_route_or_junction(tmp_path):
 
 
 def test_drivable_area_covers_lanes_and_junctions_on_bologna():
-    rm = load_roadmap(str(ROOT.parent / "shared" / "networks" / "bologna-acosta" / "acosta_buslanes.net.xml"))
+    rm = load_roadmap(str(ROOT / "networks" / "bologna" / "acosta_buslanes.net.xml"))
     import shapely
 
     car_lanes = [lg for lg in rm.lanes.values() if lg.allows_car and not lg.is_internal]
