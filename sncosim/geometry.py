@@ -35,24 +35,21 @@ def rear_axle_to_center(x, y, theta, center_offset: float):
     return x + center_offset * np.cos(theta), y + center_offset * np.sin(theta)
 
 
-def boxes_overlap(a: np.ndarray, b: np.ndarray, margin: float = 0.0) -> np.ndarray:
-    """Separating-axis test for oriented boxes given as corners (..., 4, 2); broadcasts.
-
-    ``margin`` (m) inflates the test: boxes closer than ``margin`` along every axis count as
-    overlapping (a conservative, axis-wise inflation). Returns a boolean array (...).
-    """
-    a, b = np.broadcast_arrays(a, b)
-    overlap = np.ones(a.shape[:-2], dtype=bool)
-    for poly in (a, b):
-        for i in range(2):  # two edge normals per rectangle suffice
-            edge = poly[..., i + 1, :] - poly[..., i, :]
-            axis = np.stack([-edge[..., 1], edge[..., 0]], axis=-1)
-            axis = axis / np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-12)
-            pa = np.einsum("...kd,...d->...k", a, axis)
-            pb = np.einsum("...kd,...d->...k", b, axis)
-            sep = (pa.min(-1) > pb.max(-1) + margin) | (pb.min(-1) > pa.max(-1) + margin)
-            overlap &= ~sep
-    return overlap
+def boxes_overlap(ax, ay, ath, a_half_length, a_half_width, bx, by, bth, b_half_length, b_half_width,
+                  margin: float = 0.0) -> np.ndarray:
+    """Separating-axis test for oriented boxes A and B given by centre (m), heading (rad) and half
+    extents (m); arrays that broadcast. Boxes closer than ``margin`` (m) along every one of the four
+    axes count as overlapping (a conservative, axis-wise inflation). Returns a boolean array."""
+    dx, dy = bx - ax, by - ay
+    ca, sa, cb, sb = np.cos(ath), np.sin(ath), np.cos(bth), np.sin(bth)
+    c_ab = np.abs(ca * cb + sa * sb)  # |u_a·u_b| = |v_a·v_b|
+    s_ab = np.abs(ca * sb - sa * cb)  # |u_a·v_b| = |v_a·u_b|
+    al, aw, bl, bw = a_half_length, a_half_width, b_half_length, b_half_width
+    sep = np.abs(dx * ca + dy * sa) > al + bl * c_ab + bw * s_ab + margin
+    sep |= np.abs(-dx * sa + dy * ca) > aw + bl * s_ab + bw * c_ab + margin
+    sep |= np.abs(dx * cb + dy * sb) > bl + al * c_ab + aw * s_ab + margin
+    sep |= np.abs(-dx * sb + dy * cb) > bw + al * s_ab + aw * c_ab + margin
+    return ~sep
 
 
 def polyline_arclength(points: np.ndarray) -> np.ndarray:
@@ -102,13 +99,3 @@ def interpolate_polyline(line: np.ndarray, arclength: np.ndarray, s: np.ndarray)
     hx, hy = np.cos(headings[k]), np.sin(headings[k])
     pts = line[k] + np.stack([hx * ds, hy * ds], axis=-1)
     return pts, headings[k]
-
-
-def resample_polyline(line: np.ndarray, n: int) -> np.ndarray:
-    """``n`` points equally spaced in arc length along a (N, 2) polyline."""
-    line = np.asarray(line, dtype=float)
-    if len(line) == 1:
-        return np.repeat(line, n, axis=0)
-    s = polyline_arclength(line)
-    t = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(t, s, line[:, 0]), np.interp(t, s, line[:, 1])], axis=-1)

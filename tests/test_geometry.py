@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sncosim.geometry import box_corners, boxes_overlap, interpolate_polyline, polyline_arclength, project_to_polyline
+from sncosim.geometry import boxes_overlap, interpolate_polyline, polyline_arclength, project_to_polyline
 
 
 def test_projection_signs_and_collinear_points_beyond_the_ends():
@@ -21,10 +21,10 @@ def test_interpolation_extrapolates_straight():
 
 
 def test_box_overlap_with_rotation_and_margin():
-    a = box_corners(0.0, 0.0, 0.0, 4.0, 2.0)
-    assert boxes_overlap(a, box_corners(3.9, 0.0, 0.0, 4.0, 2.0))
-    assert not boxes_overlap(a, box_corners(4.1, 0.0, 0.0, 4.0, 2.0))
-    assert boxes_overlap(a, box_corners(4.1, 0.0, 0.0, 4.0, 2.0), margin=0.2)
+    a = (0.0, 0.0, 0.0, 2.0, 1.0)  # centre x, y, heading, half length, half width
+    assert boxes_overlap(*a, 3.9, 0.0, 0.0, 2.0, 1.0)
+    assert not boxes_overlap(*a, 4.1, 0.0, 0.0, 2.0, 1.0)
+    assert boxes_overlap(*a, 4.1, 0.0, 0.0, 2.0, 1.0, margin=0.2)
     # a box rotated by 45 degrees whose corner pokes into the other
-    assert boxes_overlap(a, box_corners(2.0 + np.sqrt(2) - 0.1, 0.0, np.pi / 4, 2.0, 2.0))
-    assert not boxes_overlap(a, box_corners(2.0 + np.sqrt(2) + 0.1, 0.0, np.pi / 4, 2.0, 2.0))
+    assert boxes_overlap(*a, 2.0 + np.sqrt(2) - 0.1, 0.0, np.pi / 4, 1.0, 1.0)
+    assert not boxes_overlap(*a, 2.0 + np.sqrt(2) + 0.1, 0.0, np.pi / 4, 1.0, 1.0)

@@ -63,9 +63,10 @@ def test_drivable_area_covers_lanes_and_junctions_on_bologna():
     import shapely
 
     car_lanes = [lg for lg in rm.lanes.values() if lg.allows_car and not lg.is_internal]
-    from sncosim.geometry import resample_polyline
+    from sncosim.geometry import interpolate_polyline, polyline_arclength
 
-    mids = [resample_polyline(lg.shape, 3)[1] for lg in car_lanes]
+    arcs = [polyline_arclength(lg.shape) for lg in car_lanes]
+    mids = [interpolate_polyline(lg.shape, arc, 0.5 * arc[-1])[0] for lg, arc in zip(car_lanes, arcs)]
     inside = shapely.contains_xy(rm.drivable_area, np.array(mids)[:, 0], np.array(mids)[:, 1])
     assert inside.mean() > 0.99
     assert not shapely.contains_xy(rm.drivable_area, -1e4, -1e4)
