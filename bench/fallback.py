@@ -1,7 +1,7 @@
 """Fallback decision latency on one core: p50 / p99 (ms) with >= 30 agents, >= 50 candidates, 4 s at 0.1 s.
 
 Run: ``python bench/fallback.py [--n 300] [--predictor ctrv|lane]``. Threads are pinned to 1
-before numpy / torch load. Scenes are micro-scenes (sncosim.fallback.microscenes) with 30
+before numpy / torch load. Scenes are micro-scenes (tests/junction_microscenes.py) with 30
 agents within 60 m (a leader, queued and parked cars, oncoming and crossing traffic,
 pedestrians on a crosswalk) and a red light ahead, so the proposal fails and every candidate is
 generated and checked (the worst case); the feasible-proposal path (green light, the proposal is
@@ -16,15 +16,19 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXP
     os.environ[_v] = "1"
 
 import argparse  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from sncosim.fallback import microscenes as ms  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # this checkout's sncosim and the tests' micro-scenes
+
+from sncosim.fallback import FallbackConfig, FallbackContext, decide  # noqa: E402
 from sncosim.fallback.candidates import generate_candidates  # noqa: E402
-from sncosim.fallback.layer import FallbackConfig, decide  # noqa: E402
-from sncosim.fallback.prediction import make_predictor  # noqa: E402
 from sncosim.types import AgentKind, Observation  # noqa: E402
+from tests import junction_microscenes as ms  # noqa: E402
 
 
 def scene(rng: np.random.Generator, red: bool) -> Observation:
@@ -54,16 +58,16 @@ def scene(rng: np.random.Generator, red: bool) -> Observation:
 def timings(n: int, red: bool, config: FallbackConfig, rm) -> tuple[np.ndarray, np.ndarray, list[str], int]:
     """Wall and process-CPU milliseconds per decision, the labels, and the candidate count."""
     rng = np.random.default_rng(0)
-    predictor = make_predictor(config.predictor, rm)
+    context = FallbackContext.build(rm, config)
     out, cpu, labels = [], [], []
     scenes = [scene(rng, red) for _ in range(n)]
-    decide(scenes[0], ms.constant(scenes[0]), rm, config, predictor=predictor)  # warm caches (raster tiles)
+    decide(scenes[0], ms.constant(scenes[0]), context)  # warm the context's raster tiles
     for obs in scenes:
         prop = ms.constant(obs)
         if not red:  # a proposal that passes: the candidate the layer itself would choose
-            prop = decide(obs, prop, rm, config, predictor=predictor).executed
+            prop = decide(obs, prop, context).executed
         t0, c0 = time.perf_counter(), time.process_time()
-        d = decide(obs, prop, rm, config, predictor=predictor)
+        d = decide(obs, prop, context)
         out.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
         labels.append(d.label)
@@ -101,12 +105,10 @@ def main() -> None:
 
 def ml_plan_ms(n: int) -> np.ndarray | None:
     """Wall ms of the ML planner's own plan() on the same red-light scenes (None without a model)."""
-    from pathlib import Path
-
     from sncosim.planners.base import PlannerInit
     from sncosim.planners.ml import MLPlanner
 
-    ckpt = Path(__file__).resolve().parent.parent / "models" / "ml_planner.pt"
+    ckpt = ROOT / "models" / "ml_planner.pt"
     if not ckpt.is_file():
         return None
     rng = np.random.default_rng(0)

@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from sncosim.fallback import microscenes as ms
+from sncosim.fallback import FallbackConfig, FallbackContext, failed_checks
 from sncosim.fallback.candidates import emergency_profile, generate_candidates, quartic_speed, quintic
 from sncosim.fallback.feasibility import feasibility_failures
-from sncosim.fallback.layer import FallbackConfig, evaluate
 from sncosim.fallback.limits import COMFORT, PHYSICAL
 from sncosim.fallback.prediction import ConstantVelocityTurnRate
 from sncosim.geometry import wrap_angle
 from sncosim.types import EgoState, Observation
+from tests import junction_microscenes as ms
 
 RM = ms.roadmap()
 T = np.arange(41) * 0.1
@@ -82,7 +82,7 @@ def test_at_least_one_candidate_is_feasible_in_free_driving():
     obs = _ego_offset()
     c, _ = generate_candidates(obs, 40, 0.1)
     pred = ConstantVelocityTurnRate().predict(obs.agents, 40, 0.1)
-    fails = evaluate(c.states, 0.1, obs, RM, FallbackConfig(), pred)
+    fails = failed_checks(c.states, 0.1, obs, pred, FallbackConfig(), FallbackContext.build(RM).legality_map)
     bad = np.zeros(len(c.states), bool)
     for m in fails.values():
         bad |= m

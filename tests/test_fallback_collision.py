@@ -5,9 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sncosim.fallback import microscenes as ms
 from sncosim.fallback.collision import CollisionConfig, collision_failures, rss_safe_distance
-from sncosim.fallback.limits import AD_RSS_EGO
+from sncosim.fallback.limits import RssParams
 from sncosim.fallback.prediction import (
     ConstantVelocityTurnRate,
     LaneFollowing,
@@ -15,8 +14,11 @@ from sncosim.fallback.prediction import (
     make_predictor,
 )
 from sncosim.sumo.roadmap import LaneGeom
+from tests import junction_microscenes as ms
 
 RM = ms.roadmap()
+# ad-rss-lib's suggested values for the ego (ρ 1 s, a_acc 3.5, b_min 4, b_max 8)
+AD_RSS_EGO = RssParams(response_time=1.0, max_accel_response=3.5, min_brake_rear=4.0, max_brake_front=8.0)
 CTRV = ConstantVelocityTurnRate()
 
 

@@ -3,10 +3,16 @@
 import numpy as np
 import pytest
 
-from sncosim.fallback import microscenes as ms
-from sncosim.fallback.feasibility import check_feasibility
+from sncosim.fallback.feasibility import CAUSES, feasibility_failures
 from sncosim.fallback.limits import COMFORT, PHYSICAL
 from sncosim.types import KAPPA, EgoState, Trajectory
+from tests import junction_microscenes as ms
+
+
+def check_feasibility(trajectory: Trajectory, ego: EgoState, limits) -> tuple[str, ...]:
+    """Names of the feasibility causes one trajectory fails (empty when feasible)."""
+    fails = feasibility_failures(trajectory.states, trajectory.dt, ego, limits)
+    return tuple(c for c in CAUSES if fails[c][0])
 
 
 def test_constant_speed_is_feasible_under_both_presets():

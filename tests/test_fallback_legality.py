@@ -3,15 +3,17 @@
 import numpy as np
 import pytest
 
-from sncosim.fallback import microscenes as ms
-from sncosim.fallback.legality import legality_failures
+from sncosim.fallback.legality import OFF_DRIVABLE_TOL_M, legality_failures
+from sncosim.fallback.legality_map import LegalityMap
 from sncosim.types import AgentKind, Observation
+from tests import junction_microscenes as ms
 
 RM = ms.roadmap()
+RM_LEGALITY = LegalityMap.build(RM, OFF_DRIVABLE_TOL_M)
 
 
 def fails(obs, traj, **kw):
-    out = legality_failures(traj.states, traj.dt, obs, RM, **kw)
+    out = legality_failures(traj.states, traj.dt, obs, RM_LEGALITY, **kw)
     return {k for k, v in out.items() if v[0]}
 
 
@@ -141,7 +143,7 @@ def test_sumo_route_footprints_stay_on_the_drivable_area():
     """A real network: boxes along the centre line of a turning route pass, a 3 m offset fails."""
     from pathlib import Path
 
-    from sncosim.fallback.legality import drivable_raster, footprint_corners
+    from sncosim.fallback.legality import footprint_corners
     from sncosim.sumo.roadmap import load_roadmap
 
     net = Path(__file__).resolve().parents[1] / "networks" / "grid" / "grid.net.xml"
@@ -162,7 +164,7 @@ def test_sumo_route_footprints_stay_on_the_drivable_area():
     from sncosim.types import VehicleParams
 
     corners = footprint_corners(states, VehicleParams())
-    ras = drivable_raster(rm)
+    ras = LegalityMap.build(rm, OFF_DRIVABLE_TOL_M).drivable
     assert ras.contains(corners[..., 0], corners[..., 1]).all()
     off = states.copy()  # 15 m to the side: between the grid's roads
     off[0, :, 0] -= 15.0 * np.sin(th)

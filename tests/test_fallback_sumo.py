@@ -6,8 +6,8 @@ import pytest
 
 pytest.importorskip("libsumo")
 
-from sncosim.fallback.layer import FallbackPlanner  # noqa: E402
 from sncosim.fallback.legality import legality_failures  # noqa: E402
+from sncosim.planners.fallback import FallbackPlanner  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,7 +41,8 @@ def test_idm_that_ignores_red_lights_is_caught_at_the_red_light():
     for obs, d in planner.red:
         assert d.label in ("fallback", "emergency")
         ex = d.executed
-        assert not legality_failures(ex.states, ex.dt, obs, planner.roadmap)["red_light"][0] or d.label == "emergency"
+        legality = legality_failures(ex.states, ex.dt, obs, planner.context.legality_map)
+        assert not legality["red_light"][0] or d.label == "emergency"
 
 
 def _red_crossings(planner, scene) -> tuple[int, int]:

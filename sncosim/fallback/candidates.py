@@ -37,6 +37,7 @@ REF_DS_M = 0.5  # m, reference-line resampling
 REF_SMOOTH_M = 4.0  # m, moving-average window on the reference heading
 EMERGENCY_SUBSTEP_S = 0.02
 EMERGENCY_MARGIN = 0.95  # jerk used below the limit: the Frenet -> Cartesian scaling adds a little
+EMERGENCY_STOP = "emergency_stop"  # the family name of the emergency stops
 
 
 @dataclass(frozen=True)
@@ -214,7 +215,7 @@ def generate_candidates(obs: Observation, steps: int, dt: float) -> tuple[Candid
         TT, DS = np.meshgrid(STOP_T_S, STOP_DS_M, indexing="ij")
         target = s0 + stop.distance - STOP_LINE_GAP_M + DS.ravel()
         lon.append(("stopping", *quintic(s0, sd0, sdd0, target, 0.0, 0.0, TT.ravel(), t)))
-    lon.append(("emergency_stop", *emergency_profile(s0, sd0, sdd0, t)))
+    lon.append((EMERGENCY_STOP, *emergency_profile(s0, sd0, sdd0, t)))
 
     fam = np.concatenate([np.full(len(x[1]), x[0], dtype=object) for x in lon])
     S = np.concatenate([x[1] for x in lon])

@@ -2,7 +2,7 @@
 
 Everything is vectorised over candidates × time × agent modes: agent modes that never come
 near the candidates' envelope are dropped, a bounding-circle prefilter keeps only near pairs,
-which then get the separating-axis test (``obb_overlap``, equal to geometry.boxes_overlap).
+which then get the separating-axis test (``geometry.boxes_overlap``).
 Along the trajectory, the leader in the ego's path at each state (an agent ahead inside the
 ego's corridor, bent by the ego's curvature) gives the bumper gap for the RSS safe distance,
 time-to-collision (gap / closing speed) and time headway (gap / ego speed). State 0 (now) is
@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from sncosim.fallback.limits import PAPER_CLOSE_CALL_M, PAPER_HEADWAY_S, PAPER_TTC_S, PLAN_RSS, RssParams
-from sncosim.fallback.prediction import Prediction
+from sncosim.fallback.prediction import AgentForecast
+from sncosim.geometry import boxes_overlap
 from sncosim.types import KAPPA, THETA, A, V, VehicleParams, X, Y
 
 CAUSES = ("collision_agent", "collision_static", "unsafe_distance", "ttc", "headway")
@@ -55,21 +56,6 @@ def rss_safe_distance(v_rear, v_front, params: RssParams, accel_rear=None):
     return np.maximum(d, 0.0)
 
 
-def obb_overlap(ax, ay, ath, al, aw, bx, by, bth, bl, bw, margin: float = 0.0) -> np.ndarray:
-    """Separating-axis test for oriented boxes given by centre, heading and half extents (arrays
-    that broadcast); boxes closer than ``margin`` (m) along every axis count as overlapping.
-    Same answer as geometry.boxes_overlap on the corners, in a handful of array operations."""
-    dx, dy = bx - ax, by - ay
-    ca, sa, cb, sb = np.cos(ath), np.sin(ath), np.cos(bth), np.sin(bth)
-    c_ab = np.abs(ca * cb + sa * sb)  # |u_a·u_b| = |v_a·v_b|
-    s_ab = np.abs(ca * sb - sa * cb)  # |u_a·v_b| = |v_a·u_b|
-    sep = np.abs(dx * ca + dy * sa) > al + bl * c_ab + bw * s_ab + margin
-    sep |= np.abs(-dx * sa + dy * ca) > aw + bl * s_ab + bw * c_ab + margin
-    sep |= np.abs(dx * cb + dy * sb) > bl + al * c_ab + aw * s_ab + margin
-    sep |= np.abs(-dx * sb + dy * cb) > bw + al * s_ab + aw * c_ab + margin
-    return ~sep
-
-
 def _ego_centres(states: np.ndarray, vehicle: VehicleParams):
     off = vehicle.center_from_rear_axle
     th = states[..., THETA]
@@ -77,7 +63,7 @@ def _ego_centres(states: np.ndarray, vehicle: VehicleParams):
 
 
 def collision_failures(
-    states: np.ndarray, vehicle: VehicleParams, pred: Prediction, config: CollisionConfig = CollisionConfig()
+    states: np.ndarray, vehicle: VehicleParams, pred: AgentForecast, config: CollisionConfig = CollisionConfig()
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Masks (N,) for each cause in CAUSES, and the first colliding state index (N,) (T if none).
 
@@ -122,7 +108,7 @@ def collision_failures(
     near[:, 0, :] = False
     ni, ti, mi = np.nonzero(near)
     if len(ni):
-        hit = obb_overlap(
+        hit = boxes_overlap(
             ex[ni, ti], ey[ni, ti], eth[ni, ti], 0.5 * vehicle.length, 0.5 * vehicle.width,
             ax[mi, ti], ay[mi, ti], ath[mi, ti], 0.5 * p_len[mi], 0.5 * p_wid[mi], config.margin,
         )
@@ -188,3 +174,29 @@ def collision_failures(
     out["headway"] = ((headway[:, 1:] < config.headway_s) & (headway[:, 1:] < headway[:, :1] - tol)).any(1)
     out["unsafe_distance"] = ((deficit[:, 1:] > 0) & (deficit[:, 1:] > deficit[:, :1] + tol)).any(1)
     return out, first
+
+
+class LazyCollisionCheck:
+    """The collision checks of one fixed candidate set (N, T, 7), run on demand: each candidate is
+    checked at most once, the first time an index of it is passed to ``check``."""
+
+    def __init__(self, states: np.ndarray, vehicle: VehicleParams, forecast: AgentForecast,
+                 config: CollisionConfig) -> None:
+        self.states, self.vehicle, self.forecast, self.config = states, vehicle, forecast, config
+        count, steps = states.shape[:2]
+        self.collides = np.zeros(count, bool)  # (N,) fails any collision-likelihood cause
+        self.first_hit = np.full(count, steps)  # (N,) first colliding state index (T if none)
+        self.checked = np.zeros(count, bool)
+
+    def check(self, indices: np.ndarray) -> None:
+        """Run the checks on the candidates ``indices`` (int array) not checked yet."""
+        todo = indices[~self.checked[indices]]
+        if not len(todo):
+            return
+        masks, first_hit = collision_failures(self.states[todo], self.vehicle, self.forecast, self.config)
+        collides = np.zeros(len(todo), bool)
+        for mask in masks.values():
+            collides |= mask
+        self.collides[todo] = collides
+        self.first_hit[todo] = first_hit
+        self.checked[todo] = True

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString
 
+from sncosim.fallback.legality_map import LegalityMap
 from sncosim.geometry import project_to_polyline
 from sncosim.types import THETA, AgentKind, Observation, V, X, Y
 
@@ -46,8 +46,6 @@ PED_CLEARANCE_M = 2.0  # m, pedestrian to ego footprint while the ego is on the 
 # cross it (docs/sumo.md); 0.5 m leaves room for that plus the 0.2 m raster cell, while a
 # corner cut with a wheel on the sidewalk (netconvert sidewalks are 2 m wide) is still caught.
 OFF_DRIVABLE_TOL_M = 0.5
-RASTER_CELL_M = 0.2
-RASTER_TILE_CELLS = 256  # 51.2 m tiles
 
 
 @dataclass(frozen=True)
@@ -57,65 +55,6 @@ class LegalityConfig:
     stop_zone: float = STOP_ZONE_M
     minor_time_gap: float = MINOR_TIME_GAP_S
     ped_clearance: float = PED_CLEARANCE_M
-
-
-# ------------------------------------------------------------------ drivable-area raster
-
-class DrivableRaster:
-    """Lazily rasterised, tolerance-buffered drivable area: O(1) point lookups in numpy."""
-
-    def __init__(self, area, tol: float, cell: float = RASTER_CELL_M, tile: int = RASTER_TILE_CELLS) -> None:
-        self.area, self.tol, self.cell, self.tile = area, tol, cell, tile
-        self.tiles: dict[tuple[int, int], np.ndarray] = {}
-
-    def _tile(self, ix: int, iy: int) -> np.ndarray:
-        key = (ix, iy)
-        if key not in self.tiles:
-            size = self.cell * self.tile
-            x0, y0 = ix * size, iy * size
-            local = shapely.clip_by_rect(self.area, x0 - 2 * self.tol - 1, y0 - 2 * self.tol - 1,
-                                         x0 + size + 2 * self.tol + 1, y0 + size + 2 * self.tol + 1)
-            if local.is_empty:
-                self.tiles[key] = np.zeros((self.tile, self.tile), bool)
-            else:
-                local = local.buffer(self.tol)
-                shapely.prepare(local)
-                c = (np.arange(self.tile) + 0.5) * self.cell
-                gx, gy = np.meshgrid(x0 + c, y0 + c, indexing="ij")
-                self.tiles[key] = shapely.contains_xy(local, gx, gy)
-        return self.tiles[key]
-
-    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Boolean array like ``x``: the point lies in the buffered area."""
-        gx = np.floor(np.ravel(x) / self.cell).astype(np.int64)
-        gy = np.floor(np.ravel(y) / self.cell).astype(np.int64)
-        tx0, tx1 = int(gx.min()) // self.tile, int(gx.max()) // self.tile
-        ty0, ty1 = int(gy.min()) // self.tile, int(gy.max()) // self.tile
-        if (tx1 - tx0 + 1) * (ty1 - ty0 + 1) > 16:  # spread far apart: tile by tile
-            out = np.zeros(gx.shape, bool)
-            tx, ty = gx // self.tile, gy // self.tile
-            for kx, ky in set(zip(tx.tolist(), ty.tolist())):
-                m = (tx == kx) & (ty == ky)
-                out[m] = self._tile(kx, ky)[gx[m] - kx * self.tile, gy[m] - ky * self.tile]
-            return out.reshape(np.shape(x))
-        mosaic = np.block([[self._tile(kx, ky) for ky in range(ty0, ty1 + 1)] for kx in range(tx0, tx1 + 1)])
-        out = mosaic[gx - tx0 * self.tile, gy - ty0 * self.tile]
-        return out.reshape(np.shape(x))
-
-
-_RASTERS: dict[tuple[int, float], tuple[object, DrivableRaster]] = {}
-
-
-def drivable_raster(roadmap, tol: float = OFF_DRIVABLE_TOL_M) -> DrivableRaster:
-    """The cached raster of ``roadmap.drivable_area`` buffered by ``tol`` (one per roadmap and tol)."""
-    key = (id(roadmap.drivable_area), tol)
-    hit = _RASTERS.get(key)
-    if hit is None or hit[0] is not roadmap.drivable_area:
-        if len(_RASTERS) > 8:
-            _RASTERS.clear()
-        hit = (roadmap.drivable_area, DrivableRaster(roadmap.drivable_area, tol))
-        _RASTERS[key] = hit
-    return hit[1]
 
 
 def footprint_corners(states: np.ndarray, vehicle) -> np.ndarray:
@@ -158,43 +97,10 @@ def _arrival_time(dist: float, v: float, a: float) -> float:
 
 # --------------------------------------------------------------- geometric conflicts
 
-_CROSS: dict[int, tuple[object, dict]] = {}  # id(roadmap) -> (roadmap, {(a, b): crossing})
-
-
-def lane_crossing(roadmap, a: str, b: str) -> tuple[float, float] | None:
-    """Arc lengths (along a, along b) of the first crossing of two lane centre lines, or None."""
-    owner = _CROSS.get(id(roadmap))
-    if owner is None or owner[0] is not roadmap:
-        if len(_CROSS) > 8:
-            _CROSS.clear()
-        owner = _CROSS[id(roadmap)] = (roadmap, {})
-    cache = owner[1]
-    key = (a, b)
-    if key in cache:
-        return cache[key]
-    la, lb = roadmap.lanes.get(a), roadmap.lanes.get(b)
-    res = None
-    if la is not None and lb is not None and a != b and len(la.shape) >= 2 and len(lb.shape) >= 2:
-        ga, gb = LineString(la.shape), LineString(lb.shape)
-        inter = ga.intersection(gb)
-        if not inter.is_empty:
-            pts = [p for p in getattr(inter, "geoms", [inter]) if p.geom_type == "Point"]
-            best = None
-            for p in pts:
-                sa, sb = ga.project(p), gb.project(p)
-                # lanes that merge (share their end) or diverge (share their start) do not cross
-                merge = sa > ga.length - 0.5 and sb > gb.length - 0.5
-                diverge = sa < 0.5 and sb < 0.5
-                if not (merge or diverge) and (best is None or sa < best[0]):
-                    best = (float(sa), float(sb))
-            res = best
-    cache[key] = res
-    return res
-
-
-def _geometric_foes(obs: Observation, roadmap, link, approaching: bool):
+def _geometric_foes(obs: Observation, legality_map: LegalityMap, link, approaching: bool):
     """(ego_dist, ego_exit, foe_dist, foe_exit, v, a) of vehicles on lanes crossing ``link.via_lane``."""
     out = []
+    roadmap = legality_map.roadmap
     via = link.via_lane
     if not via or via not in roadmap.lanes:
         return out
@@ -213,7 +119,7 @@ def _geometric_foes(obs: Observation, roadmap, link, approaching: bool):
                 if c.via and roadmap.edge_to_node.get(lane.edge_id, "") == link.junction_id:
                     cands.append((c.via, seg - s_ag))
         for foe_lane, pre in cands:
-            cr = lane_crossing(roadmap, via, foe_lane)
+            cr = legality_map.crossings.between(via, foe_lane)
             if cr is None:
                 continue
             s_ego, s_foe = cr
@@ -237,7 +143,7 @@ def legality_failures(
     states: np.ndarray,
     dt: float,
     obs: Observation,
-    roadmap=None,
+    legality_map: LegalityMap | None = None,
     config: LegalityConfig = LegalityConfig(),
     stopped_at: frozenset[str] = frozenset(),
 ) -> dict[str, np.ndarray]:
@@ -273,7 +179,7 @@ def legality_failures(
         if not crosses.any():
             continue
         if st in MINOR_STATES:
-            foes = _geometric_foes(obs, roadmap, lk, approaching=(st == "g")) if roadmap is not None else []
+            foes = [] if legality_map is None else _geometric_foes(obs, legality_map, lk, approaching=(st == "g"))
             for ed, ex, fd, fe, fv, fa in foes:
                 out["right_of_way"] |= _yield_violation(travel, times, ed, ex, fd, fe, fv, fa, config)
     for jf in obs.junction_foes:
@@ -288,8 +194,8 @@ def legality_failures(
     corners = footprint_corners(s, veh)
     if any(cw.pedestrians for cw in obs.crosswalks):
         out["pedestrian_crosswalk"] = _crosswalk_violation(s, corners, obs, dt, config)
-    if roadmap is not None and getattr(roadmap, "drivable_area", None) is not None:
-        inside = drivable_raster(roadmap, config.off_drivable_tol).contains(corners[..., 0], corners[..., 1])
+    if legality_map is not None and legality_map.drivable is not None:
+        inside = legality_map.drivable.contains(corners[..., 0], corners[..., 1])
         out["off_drivable"] = ~inside[:, 1:].all(axis=(1, 2))
     return out
 

@@ -100,10 +100,9 @@ class RssParams:
     max_brake_front: float  # m/s^2, b_max the front vehicle may brake with
 
 
-# ad-rss-lib suggested values for the ego (ρ 1 s, a_acc 3.5, b_min 4, b_max 8).
-AD_RSS_EGO = RssParams(response_time=1.0, max_accel_response=3.5, min_brake_rear=4.0, max_brake_front=8.0)
 # What the fallback checks: the ego's own plan is known, so a_acc during ρ is the plan's
-# acceleration (not the worst case) and the ego brakes with its physical maximum (8 m/s²).
+# acceleration (not the worst case, ad-rss-lib's 3.5 m/s²) and the ego brakes with its physical
+# maximum (8 m/s², ad-rss-lib's b_min for the ego is 4).
 PLAN_RSS = RssParams(response_time=1.0, max_accel_response=0.0, min_brake_rear=8.0, max_brake_front=8.0)
 
 # Surrogate safety thresholds: the paper's close-call definition (TTC < 1.5 s, headway < 1 s).

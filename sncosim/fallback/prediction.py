@@ -1,6 +1,6 @@
 """Agent motion prediction for the collision checks, behind one interface.
 
-A predictor maps the observed agents to ``Prediction``: box-centre poses (M, T+1) of M modes
+A predictor maps the observed agents to ``AgentForecast``: box-centre poses (M, T+1) of M modes
 (each mode belongs to one agent; lane following gives one mode per branch at junctions).
 
 - ``ConstantVelocityTurnRate``: constant speed and yaw rate (yaw rate from the last 0.4 s of
@@ -32,7 +32,7 @@ STATIC_AFTER_S = 2.0  # Observation.static_obstacles threshold
 
 
 @dataclass(frozen=True)
-class Prediction:
+class AgentForecast:
     """Predicted boxes: poses (M, T+1) at ``dt``; ``agent_index`` (M,) into the observed agents."""
 
     agent_ids: tuple[str, ...]
@@ -53,10 +53,10 @@ class Prediction:
         return self.x.shape[1] - 1 if self.x.ndim == 2 else 0
 
     @staticmethod
-    def empty(steps: int, dt: float) -> Prediction:
+    def empty(steps: int, dt: float) -> AgentForecast:
         z = np.zeros((0, steps + 1))
         e = np.zeros(0)
-        return Prediction((), np.zeros(0, dtype=int), z, z, z, z, e, e, e, np.zeros(0, bool), np.zeros(0, bool), dt)
+        return AgentForecast((), np.zeros(0, dtype=int), z, z, z, z, e, e, e, np.zeros(0, bool), np.zeros(0, bool), dt)
 
 
 class Predictor(Protocol):
@@ -64,7 +64,7 @@ class Predictor(Protocol):
 
     name: str
 
-    def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> Prediction: ...
+    def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> AgentForecast: ...
 
 
 def _yaw_rates(agents: tuple[AgentTrack, ...], dt: float) -> np.ndarray:
@@ -106,16 +106,16 @@ class ConstantVelocityTurnRate:
 
     name = "ctrv"
 
-    def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> Prediction:
+    def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> AgentForecast:
         if not agents:
-            return Prediction.empty(steps, dt)
+            return AgentForecast.empty(steps, dt)
         t = dt * np.arange(steps + 1)
         x0, y0, th0, v = _agent_arrays(agents)
         static, ped = _meta(agents)
         v = np.where(static, 0.0, v)
         xs, ys, th = _ctrv(x0, y0, th0, v, _yaw_rates(agents, dt), t)
         n = len(agents)
-        return Prediction(
+        return AgentForecast(
             agent_ids=tuple(a.id for a in agents), agent_index=np.arange(n), x=xs, y=ys, theta=th,
             v=np.repeat(v[:, None], steps + 1, axis=1), length=np.array([a.length for a in agents], float),
             width=np.array([a.width for a in agents], float), probability=np.ones(n), static=static,
@@ -160,9 +160,9 @@ class LaneFollowing:
         self._paths[lane_id] = paths
         return paths
 
-    def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> Prediction:
+    def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> AgentForecast:
         if not agents:
-            return Prediction.empty(steps, dt)
+            return AgentForecast.empty(steps, dt)
         base = self._fallback.predict(agents, steps, dt)
         t = dt * np.arange(steps + 1)
         fade = np.clip(1.0 - t / LATERAL_FADE_S, 0.0, 1.0)
@@ -188,7 +188,7 @@ class LaneFollowing:
                 py = pts[k, 1] + hy * u + hx * d0[0] * fade
                 rows.append((i, px, py, head[k], 1.0 / len(paths)))
         idx = np.array([r[0] for r in rows])
-        return Prediction(
+        return AgentForecast(
             agent_ids=tuple(agents[i].id for i in idx), agent_index=idx,
             x=np.stack([r[1] for r in rows]), y=np.stack([r[2] for r in rows]), theta=np.stack([r[3] for r in rows]),
             v=base.v[idx], length=base.length[idx], width=base.width[idx],
@@ -220,7 +220,7 @@ class DisplacementErrors:
     per_agent_fde: dict[str, float]
 
 
-def displacement_errors(prediction: Prediction, actual: dict[str, np.ndarray]) -> DisplacementErrors:
+def displacement_errors(prediction: AgentForecast, actual: dict[str, np.ndarray]) -> DisplacementErrors:
     """ADE / FDE of ``prediction`` against ``actual`` box-centre positions id -> (T+1, 2).
 
     Rows aligned with the prediction's times (row 0 = now, excluded from the average); NaN rows

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from sncosim.planners.base import Planner
+from sncosim.planners.fallback import FALLBACK_SUFFIX, FallbackPlanner
 
 
 class UnknownPlannerError(ValueError):
@@ -41,7 +42,6 @@ PLANNERS: dict[str, Callable[[str | None], Planner]] = {
     "idm-redlight": _idm_red_runner,
     "ml": _ml,
 }
-FALLBACK_SUFFIX = "+fallback"
 
 
 def planner_names() -> list[str]:
@@ -56,7 +56,5 @@ def make_planner(name: str, model: str | None = None) -> Planner:
         raise UnknownPlannerError(f"unknown planner '{name}' (known: {', '.join(planner_names())})")
     planner = PLANNERS[base](model)
     if base != name:
-        from sncosim.fallback.layer import FallbackPlanner
-
         planner = FallbackPlanner(planner)
     return planner

@@ -1,4 +1,4 @@
-"""Hand-built micro-scenes (no SUMO) for the fallback tests and bench.
+"""Hand-built micro-scenes (no SUMO) for the fallback tests and bench: a two-way road and a crossing road.
 
 A straight two-way road along +x: the ego's lane 'e_0' (centre y = 0, 3.2 m wide) from x = -100
 to x = 400, the oncoming lane 'w_0' (centre y = 3.2) and, optionally, a crossing road along +y

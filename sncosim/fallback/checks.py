@@ -1,0 +1,52 @@
+"""Every check of the fallback layer on a batch of trajectories: feasibility, legality, collision.
+
+``failed_checks`` is what stage 2 of ``decide`` runs on the proposal: cause name -> (N,) mask of
+failures, for every cause in ALL_CAUSES (the order reports use).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sncosim.fallback.collision import CAUSES as COLLISION_CAUSES
+from sncosim.fallback.collision import collision_failures
+from sncosim.fallback.config import FallbackConfig
+from sncosim.fallback.feasibility import CAUSES as FEASIBILITY_CAUSES
+from sncosim.fallback.feasibility import feasibility_failures
+from sncosim.fallback.legality import CAUSES as LEGALITY_CAUSES
+from sncosim.fallback.legality import legality_failures
+from sncosim.fallback.legality_map import LegalityMap
+from sncosim.fallback.limits import FeasibilityLimits
+from sncosim.fallback.prediction import AgentForecast
+from sncosim.types import Observation
+
+ALL_CAUSES = FEASIBILITY_CAUSES + LEGALITY_CAUSES + COLLISION_CAUSES
+
+
+def failed_checks(
+    states: np.ndarray,
+    dt: float,
+    observation: Observation,
+    forecast: AgentForecast,
+    config: FallbackConfig,
+    legality_map: LegalityMap | None,
+    *,
+    limits: FeasibilityLimits | None = None,
+    stopped_at: frozenset[str] = frozenset(),
+) -> dict[str, np.ndarray]:
+    """Every check on ``states`` (N, T, 7) at ``dt`` (s): cause -> (N,) failure mask.
+
+    ``limits`` defaults to the config's feasibility preset (COMFORT); ``stopped_at`` are the
+    from-lanes of stop links where the ego already made its full stop."""
+    out = feasibility_failures(states, dt, observation.ego, limits or config.feasibility)
+    out.update(legality_failures(states, dt, observation, legality_map, config.legality, stopped_at))
+    out.update(collision_failures(states, observation.vehicle, forecast, config.collision)[0])
+    return out
+
+
+def any_failure(masks: dict[str, np.ndarray], count: int) -> np.ndarray:
+    """(count,) True where any of the (count,) ``masks`` is."""
+    failing = np.zeros(count, bool)
+    for mask in masks.values():
+        failing |= mask
+    return failing

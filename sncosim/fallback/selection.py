@@ -1,0 +1,48 @@
+"""Stage 5 of the fallback layer: the paper's eq. 6, the feasible candidate closest to the proposal.
+
+Distance is L2 over x, y of all states (the common prefix when lengths differ). Candidates that
+pass the cheap checks (filters.py) are walked in order of distance and collision-checked lazily,
+``chunk_size`` at a time, until one is collision-free: the result equals the full argmin, only the
+collision checks of farther candidates are skipped. Comfort-feasible candidates are tried first,
+then physically feasible ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sncosim.fallback.collision import LazyCollisionCheck
+from sncosim.fallback.filters import CandidateScreen
+
+COLLISION_CHUNK = 16  # candidates per collision-check batch while searching for the closest feasible one
+
+
+def l2_distances(candidate_states: np.ndarray, proposal_states: np.ndarray) -> np.ndarray:
+    """Squared L2 distance (N,) in m² over x, y of the common states of (N, T, 7) and (T', 7)."""
+    common = min(len(proposal_states), candidate_states.shape[1])
+    diff = candidate_states[:, :common, :2] - proposal_states[None, :common, :2]
+    return (diff**2).sum(axis=(1, 2))
+
+
+@dataclass(frozen=True)
+class ClosestFeasibleSelector:
+    """Eq. 6: the closest candidate that passes every check, comfort tier before physical tier."""
+
+    chunk_size: int = COLLISION_CHUNK
+
+    def select(self, proposal_states: np.ndarray, screen: CandidateScreen,
+               collisions: LazyCollisionCheck) -> int | None:
+        """Index of the chosen candidate (of ``collisions.states``), or None when none passes."""
+        distance = l2_distances(collisions.states, proposal_states)
+        for feasible in (screen.comfort_ok, screen.physical_ok):
+            order = np.flatnonzero(feasible & screen.legal_ok)
+            order = order[np.argsort(distance[order], kind="stable")]
+            for start in range(0, len(order), self.chunk_size):
+                chunk = order[start : start + self.chunk_size]
+                collisions.check(chunk)
+                collision_free = chunk[~collisions.collides[chunk]]
+                if len(collision_free):
+                    return int(collision_free[0])
+        return None

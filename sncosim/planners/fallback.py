@@ -1,0 +1,59 @@
+"""``<base>+fallback``: any planner whose every trajectory passes through the fallback layer.
+
+The wrapper builds the layer's ``FallbackContext`` once per episode in ``initialize`` and keeps
+the one piece of state the layer needs across steps: where the ego has already made its full
+stop at a stop sign (the observation holds only 1 s of history).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sncosim.fallback import FallbackConfig, FallbackContext, decide
+from sncosim.fallback.config import DEFAULT_CONFIG
+from sncosim.fallback.legality import FULL_STOP_SPEED, STOP_STATES
+from sncosim.planners.base import Planner, PlannerInit, PlannerOutput
+from sncosim.types import Observation
+
+FALLBACK_SUFFIX = "+fallback"
+
+
+@dataclass(frozen=True)
+class StopMemory:
+    """From-lanes of the stop links ahead where the ego has made its full stop."""
+
+    lanes: frozenset[str] = frozenset()
+
+    def after(self, observation: Observation, stop_zone: float) -> StopMemory:
+        """The memory after ``observation``: links no longer ahead are forgotten; a stop (speed
+        below FULL_STOP_SPEED) within ``stop_zone`` m of a stop link's line is remembered."""
+        links = observation.links_ahead
+        lanes = self.lanes & {link.from_lane for link in links}
+        if observation.ego.v < FULL_STOP_SPEED:
+            lanes |= {link.from_lane for link in links
+                      if link.state in STOP_STATES and 0 <= link.distance <= stop_zone}
+        return StopMemory(frozenset(lanes))
+
+
+class FallbackPlanner:
+    """Wraps any Planner: its trajectory goes through ``fallback.decide`` every step."""
+
+    sumo_drives_ego = False
+
+    def __init__(self, base: Planner, config: FallbackConfig = DEFAULT_CONFIG) -> None:
+        self.base = base
+        self.config = config
+        self.name = f"{base.name}{FALLBACK_SUFFIX}"
+        self.context: FallbackContext | None = None
+        self.stop_memory = StopMemory()
+
+    def initialize(self, init: PlannerInit) -> None:
+        self.base.initialize(init)
+        self.context = FallbackContext.build(init.roadmap, self.config)
+        self.stop_memory = StopMemory()
+
+    def plan(self, observation: Observation) -> PlannerOutput:
+        out = self.base.plan(observation)
+        self.stop_memory = self.stop_memory.after(observation, self.config.legality.stop_zone)
+        decision = decide(observation, out.trajectory, self.context, stopped_at=self.stop_memory.lanes)
+        return PlannerOutput(trajectory=decision.executed, decision=decision)
