@@ -35,6 +35,8 @@ def _user_error_types() -> tuple[type[BaseException], ...]:
 def cmd_run(args: argparse.Namespace) -> int:
     import pandas as pd
 
+    from sncosim.metrics.distance import METERS_PER_MILE
+    from sncosim.metrics.registry import EVENT_NAMES
     from sncosim.planners.registry import make_planner
     from sncosim.runner.cell import RESULT_COLUMNS, atomic_write_parquet, run_cell
     from sncosim.scenario import load_scenes
@@ -55,10 +57,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         row = run_cell(scene, args.planner, out, args.model)
         rows.append(row)
         status = "ok" if row["status"] == "ok" else f"ERROR {row['error']}"
-        events = " ".join(e for e in ("collision", "close_call", "discomfort_braking", "passiveness", "off_route")
-                          if row.get(e) is True)
+        events = " ".join(e for e in EVENT_NAMES if row.get(e) is True)
+        driven_m = row.get("miles", 0) * METERS_PER_MILE
         print(f"[{i + 1}/{len(scenes)}] {scene.scene_id} {args.planner}: {status} "
-              f"{row.get('miles', 0) * 1609.344:.0f} m {events or 'no events'} ({time.perf_counter() - t0:.0f} s)",
+              f"{driven_m:.0f} m {events or 'no events'} ({time.perf_counter() - t0:.0f} s)",
               file=sys.stderr, flush=True)
         # keep what finished so far on disk at every scene
         df = pd.DataFrame(rows)
@@ -71,8 +73,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def print_summary(df) -> None:
     """Event counts and rates per 1,000 miles by planner."""
-    from sncosim.metrics.events import EVENT_NAMES
     from sncosim.metrics.rates import event_rates
+    from sncosim.metrics.registry import EVENT_NAMES
 
     ok = df[df["status"] == "ok"]
     if ok.empty:

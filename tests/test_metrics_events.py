@@ -9,88 +9,18 @@ import pytest
 import shapely
 
 from sncosim.metrics import events as ev
-from sncosim.metrics import registry
-from sncosim.types import JERK, AgentTable, EpisodeLog, VehicleParams
-
-VEH = VehicleParams()  # length 4.8, width 1.9, rear overhang 1.0 -> front bumper 3.8 m ahead of the axle
-DT = 0.1
-HALF_W = VEH.width / 2.0  # 0.95
-AG_L, AG_W = 4.5, 1.8
-
-
-# ------------------------------------------------------------------------------------ helpers
-def straight(n: int = 51, v: float = 10.0, x0: float = 0.0, y0: float = 0.0, theta: float = 0.0) -> np.ndarray:
-    """(n, 7) rear-axle states moving at constant speed v along heading theta."""
-    t = DT * np.arange(n)
-    s = np.zeros((n, 7))
-    s[:, 0] = x0 + v * t * math.cos(theta)
-    s[:, 1] = y0 + v * t * math.sin(theta)
-    s[:, 2] = theta
-    s[:, 3] = v
-    return s
-
-
-def agent(aid, n=51, x0=0.0, y0=0.0, theta=0.0, v=0.0, length=AG_L, width=AG_W, kind="car") -> dict:
-    """One agent (box centre) moving straight at constant speed, one row per step."""
-    st = straight(n, v, x0, y0, theta)
-    return dict(
-        step=np.arange(n),
-        id=np.full(n, aid, dtype=object),
-        kind=np.full(n, kind, dtype=object),
-        x=st[:, 0],
-        y=st[:, 1],
-        theta=st[:, 2],
-        length=np.full(n, length),
-        width=np.full(n, width),
-        v=st[:, 3],
-    )
-
-
-def table(*agents: dict) -> AgentTable:
-    if not agents:
-        return AgentTable.empty()
-    cols = {k: np.concatenate([a[k] for a in agents]) for k in agents[0]}
-    return AgentTable(**cols)
-
-
-ROUTE = np.array([[-100.0, 0.0], [500.0, 0.0]])
-
-
-def lane_area(y_lo: float = -1.6, y_hi: float = 1.6):
-    """A straight 3.2 m lane (x from -100 to 500) as the drivable area."""
-    return shapely.box(-100.0, y_lo, 500.0, y_hi)
-
-
-def make_log(ego, agents=(), reference="same", drivable=None, route=ROUTE) -> EpisodeLog:
-    ego = np.asarray(ego, dtype=float)
-    n = len(ego)
-    ref = ego.copy() if isinstance(reference, str) and reference == "same" else reference
-    return EpisodeLog(
-        scene_id="test",
-        planner="unit",
-        seed=0,
-        dt=DT,
-        times=DT * np.arange(n),
-        ego=ego,
-        vehicle=VEH,
-        agents=table(*agents),
-        route_centerline=route,
-        reference_ego=ref,
-        drivable_area=drivable,
-    )
-
-
-def lead_x(gap: float, ego_x: float = 0.0) -> float:
-    """Box-centre x of an aligned agent whose rear edge is ``gap`` ahead of the ego's front bumper."""
-    return ego_x + VEH.front_from_rear_axle + gap + AG_L / 2.0
+from sncosim.metrics import footprints as fp
+from sncosim.metrics.registry import EVENT_NAMES, score_events
+from sncosim.types import JERK
+from tests.episode_logs import AG_W, DT, HALF_W, VEH, agent, lane_area, lead_x, make_log, one_step, straight
 
 
 # ------------------------------------------------------------------------------------ clean
 def test_clean_episode_fires_nothing():
     ego = straight()
     log = make_log(ego, [agent("lead", x0=lead_x(25.0), v=10.0)], drivable=lane_area())
-    res = ev.evaluate_all(log)
-    assert tuple(res) == ev.EVENT_NAMES
+    res = score_events(log)
+    assert tuple(res) == EVENT_NAMES
     assert not any(r.fired for r in res.values()), {k: r.detail for k, r in res.items()}
     assert all(r.first_time is None for r in res.values())
 
@@ -133,7 +63,7 @@ def test_side_by_side_lateral_gaps(lateral_gap, collides, close):
     if close:
         assert cc.other == "side" and "distance" in cc.detail
     # a side-by-side car is not ahead: no leader, no TTC / headway
-    ttc, hw, leader = ev.ttc_and_headway(log)
+    ttc, hw, leader = fp.ttc_and_headway(log)
     assert np.isinf(ttc).all() and np.isinf(hw).all() and (leader == "").all()
 
 
@@ -146,7 +76,7 @@ def test_road_boundary_inside_lane_is_clean():
     r = ev.collision(make_log(straight(), drivable=lane_area()))
     assert not r.fired
     # kerb at 1.6 + 0.5 m, footprint edge at 0.95 m
-    assert r.value == pytest.approx(1.6 + ev.CURB_TOLERANCE_M - HALF_W, abs=1e-6)
+    assert r.value == pytest.approx(1.6 + fp.CURB_TOLERANCE_M - HALF_W, abs=1e-6)
 
 
 def test_road_boundary_touching_lane_edge_is_clean_thanks_to_curb():
@@ -158,14 +88,14 @@ def test_road_boundary_touching_lane_edge_is_clean_thanks_to_curb():
 
 def test_road_boundary_within_5cm_of_kerb_fires():
     # footprint edge 3 cm inside the kerb: "< 5 cm from the road boundary"
-    log = make_log(straight(y0=1.6 + ev.CURB_TOLERANCE_M - 0.03 - HALF_W), drivable=lane_area())
+    log = make_log(straight(y0=1.6 + fp.CURB_TOLERANCE_M - 0.03 - HALF_W), drivable=lane_area())
     r = ev.collision(log)
     assert r.fired and r.other == "road_boundary"
     assert r.value == pytest.approx(0.03, abs=1e-6)
 
 
 def test_road_boundary_one_metre_outside_kerb_fires():
-    kerb = 1.6 + ev.CURB_TOLERANCE_M
+    kerb = 1.6 + fp.CURB_TOLERANCE_M
     log = make_log(straight(y0=kerb + 1.0 + HALF_W), drivable=lane_area())
     r = ev.collision(log)
     assert r.fired and r.other == "road_boundary" and r.first_time == 0.0
@@ -183,7 +113,7 @@ def test_road_boundary_cutting_a_corner_fires():
 
 def test_road_boundary_skipped_without_drivable_area():
     log = make_log(straight(y0=30.0), drivable=None, route=np.array([[-100.0, 30.0], [500.0, 30.0]]))
-    assert ev.road_boundary_clearance(log) is None
+    assert fp.road_boundary_clearance(log) is None
     assert not ev.collision(log).fired
 
 
@@ -198,35 +128,22 @@ def test_road_boundary_with_a_median_hole():
 
 
 # ------------------------------------------------------------------------------------ close call
-def one_step(gap: float, ego_v: float = 10.0, lead_v: float = 0.0, lead_theta: float = 0.0, lead_y: float = 0.0):
-    lead = agent("lead", n=1, x0=lead_x(gap), y0=lead_y, theta=lead_theta, v=lead_v)
-    return make_log(straight(n=1, v=ego_v), [lead])
-
-
 def test_ttc_just_under_and_over_threshold():
     # stopped car ahead, ego at 10 m/s: TTC = gap / 10; headway = gap / 10 as well (> 1 s here)
     under, over = one_step(14.8), one_step(15.2)
-    ttc, hw, leader = ev.ttc_and_headway(under)
+    ttc, hw, leader = fp.ttc_and_headway(under)
     assert ttc[0] == pytest.approx(1.48) and hw[0] == pytest.approx(1.48) and leader[0] == "lead"
     r = ev.close_call(under)
     assert r.fired and r.detail.startswith("ttc") and r.other == "lead" and r.value == pytest.approx(1.48)
     assert not ev.close_call(over).fired
-    assert ev.ttc_and_headway(over)[0][0] == pytest.approx(1.52)
-
-
-def test_ttc_uses_closing_speed_along_ego_heading():
-    ttc, _, _ = ev.ttc_and_headway(one_step(10.0, ego_v=10.0, lead_v=6.0))
-    assert ttc[0] == pytest.approx(10.0 / 4.0)
-    # leader faster than the ego: not closing, TTC undefined
-    ttc, hw, _ = ev.ttc_and_headway(one_step(10.0, ego_v=10.0, lead_v=12.0))
-    assert np.isinf(ttc[0]) and hw[0] == pytest.approx(1.0)
+    assert fp.ttc_and_headway(over)[0][0] == pytest.approx(1.52)
 
 
 @pytest.mark.parametrize("gap, fires", [(9.5, True), (10.5, False)])
 def test_headway_under_and_over_one_second(gap, fires):
     # leader at the ego's speed: gap constant, TTC undefined, headway = gap / v
     log = make_log(straight(), [agent("lead", x0=lead_x(gap), v=10.0)])
-    ttc, hw, leader = ev.ttc_and_headway(log)
+    ttc, hw, leader = fp.ttc_and_headway(log)
     assert np.isinf(ttc).all()
     np.testing.assert_allclose(hw, gap / 10.0)
     assert (leader == "lead").all()
@@ -236,15 +153,10 @@ def test_headway_under_and_over_one_second(gap, fires):
         assert r.detail.startswith("headway") and r.other == "lead" and r.first_time == 0.0
 
 
-def test_headway_undefined_at_low_ego_speed():
-    _, hw, leader = ev.ttc_and_headway(one_step(2.0, ego_v=ev.HEADWAY_MIN_SPEED_MPS * 0.9, lead_v=0.45))
-    assert np.isinf(hw[0]) and leader[0] == "lead"
-
-
 def test_closing_on_slower_leader_first_time():
     # ego 15 m/s, leader 5 m/s, gap 30.5 m: TTC = 3.05 - t, headway = (30.5 - 10 t) / 15 (2 s, no contact)
     log = make_log(straight(n=21, v=15.0), [agent("slow", n=21, x0=lead_x(30.5), v=5.0)])
-    ttc, hw, _ = ev.ttc_and_headway(log)
+    ttc, hw, _ = fp.ttc_and_headway(log)
     np.testing.assert_allclose(ttc, 3.05 - log.times, atol=1e-9)
     np.testing.assert_allclose(hw, (30.5 - 10.0 * log.times) / 15.0, atol=1e-9)
     r = ev.close_call(log)
@@ -255,7 +167,7 @@ def test_oncoming_in_other_lane_is_not_a_leader():
     ego = straight(n=51, v=10.0)
     onc = agent("onc", n=51, x0=60.0, y0=3.2, theta=math.pi, v=10.0)  # passes the ego at t ~ 3 s
     log = make_log(ego, [onc])
-    ttc, hw, leader = ev.ttc_and_headway(log)
+    ttc, hw, leader = fp.ttc_and_headway(log)
     assert np.isinf(ttc).all() and np.isinf(hw).all() and (leader == "").all()
     assert not ev.close_call(log).fired
     assert not ev.collision(log).fired
@@ -263,47 +175,18 @@ def test_oncoming_in_other_lane_is_not_a_leader():
 
 def test_oncoming_head_on_counts_for_ttc_but_is_no_leader():
     log = one_step(30.0, ego_v=10.0, lead_v=10.0, lead_theta=math.pi)
-    ttc, hw, leader = ev.ttc_and_headway(log)
+    ttc, hw, leader = fp.ttc_and_headway(log)
     assert ttc[0] == pytest.approx(30.0 / 20.0) and np.isinf(hw[0]) and leader[0] == ""
     r = ev.close_call(one_step(28.0, ego_v=10.0, lead_v=10.0, lead_theta=math.pi))
     assert r.fired and r.other == "lead"
-
-
-def test_leader_in_neighbour_lane_ahead_is_not_in_path():
-    # car ahead, 30 cm lateral clearance from the ego's side (beyond the 20 cm path margin)
-    y = HALF_W + AG_W / 2.0 + 0.30
-    log = one_step(5.0, lead_y=y)
-    ttc, hw, leader = ev.ttc_and_headway(log)
-    assert np.isinf(ttc[0]) and np.isinf(hw[0]) and leader[0] == ""
-    # 10 cm lateral clearance: inside the margin, it is the leader
-    y = HALF_W + AG_W / 2.0 + 0.10
-    assert ev.ttc_and_headway(one_step(5.0, lead_y=y))[2][0] == "lead"
-
-
-def test_nearest_leader_is_chosen():
-    near = agent("near", x0=lead_x(20.0), v=10.0)
-    far = agent("far", x0=lead_x(40.0), v=10.0)
-    _, hw, leader = ev.ttc_and_headway(make_log(straight(), [far, near]))
-    assert (leader == "near").all()
-    np.testing.assert_allclose(hw, 2.0)
 
 
 def test_following_at_safe_gap_is_clean():
     log = make_log(straight(), [agent("lead", x0=lead_x(25.0), v=10.0)])
     r = ev.close_call(log)
     assert not r.fired
-    _, hw, _ = ev.ttc_and_headway(log)
+    _, hw, _ = fp.ttc_and_headway(log)
     np.testing.assert_allclose(hw, 2.5)
-
-
-def test_ttc_in_rotated_frame():
-    # the same following situation rotated by 2 rad: identical TTC / headway
-    th = 2.0
-    ego = straight(n=1, v=10.0, theta=th)
-    d = lead_x(14.0)
-    lead = agent("lead", n=1, x0=d * math.cos(th), y0=d * math.sin(th), theta=th, v=0.0)
-    ttc, hw, leader = ev.ttc_and_headway(make_log(ego, [lead]))
-    assert ttc[0] == pytest.approx(1.4) and hw[0] == pytest.approx(1.4) and leader[0] == "lead"
 
 
 # ------------------------------------------------------------------------------------ discomfort
@@ -372,52 +255,8 @@ def test_off_route_drift_first_time():
     assert r.fired and r.first_time == pytest.approx(2.6)
 
 
-# ------------------------------------------------------------------------------------ distance
-def test_distance_and_miles():
-    log = make_log(straight(n=51, v=10.0))
-    assert ev.ego_distance_m(log) == pytest.approx(50.0)
-    assert ev.miles(log) == pytest.approx(50.0 / 1609.344)
-    assert ev.ego_distance_m(make_log(straight(n=1))) == 0.0
-
-
-def test_summary_row():
-    log = make_log(straight(), [agent("lead", x0=lead_x(9.0), v=10.0)])
-    row = ev.summary_row(log)
-    assert row["planner"] == "unit" and row["close_call"] is True and row["collision"] is False
-    assert row["close_call_other"] == "lead" and row["close_call_time"] == 0.0
-    assert math.isnan(row["collision_time"])
-    assert row["miles"] == pytest.approx(50.0 / 1609.344)
-
-
-# ------------------------------------------------------------------------------------ registry
-def test_registry_lists_the_paper_events():
-    assert registry.registered_names() == ev.EVENT_NAMES
-    assert registry.get_event("collision") is ev.collision
-    with pytest.raises(KeyError):
-        registry.get_event("nope")
-    log = make_log(straight())
-    assert registry.evaluate(log) == ev.evaluate_all(log)
-
-
-def test_registry_register_extra_event():
-    def always(log):
-        return ev.EventResult(True, 0.0, 1.0, "always")
-
-    registry.register_event("always", always)
-    try:
-        assert registry.registered_names() == (*ev.EVENT_NAMES, "always")
-        with pytest.raises(KeyError):
-            registry.register_event("always", always)
-        assert registry.evaluate(make_log(straight()), ["always"])["always"].fired
-    finally:
-        registry.unregister_event("always")
-    assert registry.registered_names() == ev.EVENT_NAMES
-    with pytest.raises(KeyError):
-        registry.unregister_event("collision")
-
-
 def test_empty_agent_table():
     log = make_log(straight())
-    d, who = ev.min_agent_distance(log)
+    d, who = fp.min_agent_distance(log)
     assert np.isinf(d).all() and (who == "").all()
     assert not ev.collision(log).fired and not ev.close_call(log).fired

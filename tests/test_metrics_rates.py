@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sncosim.metrics.events import EVENT_NAMES
 from sncosim.metrics.rates import change_rate, event_rates, gamma_p, gamma_quantile, poisson_interval
+from sncosim.metrics.registry import EVENT_NAMES
 
 
 def poisson_cdf(k: int, mu: float) -> float:

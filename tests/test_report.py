@@ -13,8 +13,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from sncosim.metrics.events import EVENT_NAMES
 from sncosim.metrics.rates import change_rate, event_rates
+from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.report.html import table_one_text, write_report
 from sncosim.runner.store import ResultStore
 

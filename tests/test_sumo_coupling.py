@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from sncosim.geometry import interpolate_polyline
-from sncosim.metrics.events import collision, ttc_and_headway
+from sncosim.metrics.events import collision
+from sncosim.metrics.footprints import ttc_and_headway
 from sncosim.planners.base import PLAN_DT_S, PLAN_HORIZON_STEPS, PlannerInit, PlannerOutput
 from sncosim.planners.registry import make_planner
 from sncosim.runner.episode import run_episode

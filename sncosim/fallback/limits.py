@@ -9,6 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+# Surrogate safety thresholds of the collision check: the paper's close-call definition (TTC < 1.5 s,
+# headway < 1 s) and its close-call distance (25 cm) as the collision margin of the predicted boxes.
+from sncosim.paper import CLOSE_CALL_DISTANCE_M as PAPER_CLOSE_CALL_M  # noqa: F401 (used by collision.py)
+from sncosim.paper import CLOSE_CALL_HEADWAY_S as PAPER_HEADWAY_S  # noqa: F401
+from sncosim.paper import CLOSE_CALL_TTC_S as PAPER_TTC_S  # noqa: F401
 from sncosim.types import VehicleParams
 
 _DEFAULT_VEHICLE = VehicleParams()
@@ -105,9 +110,3 @@ AD_RSS_EGO = RssParams(response_time=1.0, max_accel_response=3.5, min_brake_rear
 # What the fallback checks: the ego's own plan is known, so a_acc during ρ is the plan's
 # acceleration (not the worst case) and the ego brakes with its physical maximum (8 m/s²).
 PLAN_RSS = RssParams(response_time=1.0, max_accel_response=0.0, min_brake_rear=8.0, max_brake_front=8.0)
-
-# Surrogate safety thresholds: the paper's close-call definition (TTC < 1.5 s, headway < 1 s).
-PAPER_TTC_S = 1.5
-PAPER_HEADWAY_S = 1.0
-# The paper's close call distance (25 cm) used as the collision margin of the predicted boxes.
-PAPER_CLOSE_CALL_M = 0.25

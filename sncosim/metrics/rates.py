@@ -3,8 +3,8 @@ change rate (Vitelli et al. 2022, SafetyNet: "All metrics are reported as the to
 events per 1000 miles"; Table I "Change Rate").
 
 Pure functions over a pandas DataFrame of results rows, one row per episode, with columns
-``planner`` (or whatever ``by`` names), ``miles`` and one bool column per event name (see
-:func:`sncosim.metrics.events.summary_row`).
+``planner`` (or whatever ``by`` names), ``miles`` and one bool column per event name (the rows
+:func:`sncosim.metrics.score.score_episode` makes).
 
 Confidence interval: the event count k over the total miles is treated as Poisson; the exact
 (Garwood 1936) interval for its mean is ``[G^-1(alpha/2; k), G^-1(1 - alpha/2; k + 1)]`` where
@@ -25,9 +25,9 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from sncosim.metrics.events import EVENT_NAMES
+from sncosim.metrics.registry import EVENT_NAMES
+from sncosim.paper import RATE_PER_MILES
 
-PER_MILES = 1000.0  # paper: "events per 1000 miles"
 CONFIDENCE = 0.95
 
 _EPS = 1e-15
@@ -106,7 +106,7 @@ def event_rates(
     df: pd.DataFrame,
     by: Sequence[str] = ("planner",),
     events: Iterable[str] | None = None,
-    per_miles: float = PER_MILES,
+    per_miles: float = RATE_PER_MILES,
     confidence: float = CONFIDENCE,
 ) -> pd.DataFrame:
     """Events per ``per_miles`` miles for each group of ``by`` and each event (tidy, long format).

@@ -1,21 +1,32 @@
-"""A small name -> event-function registry (after waymax's metric registry), so the runner and
-the report iterate one list.
+"""The metric registry: event name -> event function (after waymax's ``metrics/metric_factory.py``).
 
-The paper's five events are registered at import time under EVENT_NAMES; extra events (e.g. a
-project-specific red-light metric) can be added with :func:`register_event` and then show up in
-:func:`registered_names` and :func:`evaluate`.
+It is the one way an episode is scored: the runner calls :func:`score_events` (through
+:func:`sncosim.metrics.score.score_episode`), and the result columns of the events are named
+after :data:`EVENT_NAMES` / :func:`registered_names`. The paper's five events are registered
+here; extra events (e.g. a project-specific red-light metric) are added with
+:func:`register_event` and are then scored and stored with them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 
-from sncosim.metrics.events import EVENT_FUNCTIONS, EVENT_NAMES, EventResult
+from sncosim.metrics import events
+from sncosim.metrics.events import EventResult
 from sncosim.types import EpisodeLog
 
 EventFn = Callable[[EpisodeLog], EventResult]
 
-_REGISTRY: dict[str, EventFn] = dict(EVENT_FUNCTIONS)
+# The paper's five events (section IV-B "Metrics"), in the paper's order: the results columns.
+EVENT_NAMES = ("collision", "close_call", "discomfort_braking", "passiveness", "off_route")
+
+_REGISTRY: dict[str, EventFn] = {
+    "collision": events.collision,
+    "close_call": events.close_call,
+    "discomfort_braking": events.discomfort_braking,
+    "passiveness": events.passiveness,
+    "off_route": events.off_route,
+}
 
 
 def register_event(name: str, fn: EventFn, *, overwrite: bool = False) -> None:
@@ -46,7 +57,7 @@ def registered_names() -> tuple[str, ...]:
     return EVENT_NAMES + extra
 
 
-def evaluate(log: EpisodeLog, names: Iterable[str] | None = None) -> dict[str, EventResult]:
-    """Run the named events (default: all registered) on ``log``."""
+def score_events(log: EpisodeLog, names: Iterable[str] | None = None) -> dict[str, EventResult]:
+    """Each named event (default: all registered, in :func:`registered_names` order) on ``log``."""
     names = registered_names() if names is None else tuple(names)
     return {name: get_event(name)(log) for name in names}

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sncosim.metrics.events import EVENT_NAMES
 from sncosim.metrics.rates import change_rate, event_rates
+from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.report import plots
 from sncosim.report.plots import _num
 

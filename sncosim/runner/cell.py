@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sncosim.metrics.events import EVENT_NAMES, evaluate_all, miles
+from sncosim.metrics.registry import EVENT_NAMES
+from sncosim.metrics.score import score_episode
 from sncosim.planners.registry import make_planner
-from sncosim.runner.episode import Episode, decisions_summary, run_episode
+from sncosim.runner.episode import Episode, run_episode
 from sncosim.scenario import Scene
 from sncosim.types import STATE_COLUMNS, EpisodeLog
 
@@ -135,27 +136,9 @@ def trace_frame(ep: Episode) -> pd.DataFrame:
 
 def score(ep: Episode, ref: np.ndarray | None) -> dict:
     """Events and bookkeeping of an episode (a results row without the scene identity)."""
-    log = ep.log
-    if ref is not None:
-        log = replace(log, reference_ego=align_reference(log, ref))
-    events = evaluate_all(log)
-    fb_fraction, causes = decisions_summary(log.decisions)
-    row = {
-        "miles": miles(log),
-        "duration_s": float(len(log.times) * log.dt),
-        **{name: bool(events[name].fired) for name in EVENT_NAMES},
-        "fallback_fraction": fb_fraction,
-        "route_completion": min(ep.route_progress_m / max(ep.route_length_m, 1e-9), 1.0),
-        "end_reason": ep.end_reason,
-        "sumo_collision": bool(log.sumo_collisions),
-        "wall_s": ep.wall_s,
-    }
-    for name in EVENT_NAMES:
-        row[f"{name}_time"] = events[name].first_time if events[name].first_time is not None else math.nan
-        row[f"{name}_detail"] = events[name].detail
-    for cause, count in sorted(causes.items()):
-        row[f"cause_{cause}"] = count
-    return row
+    log = ep.log if ref is None else replace(ep.log, reference_ego=align_reference(ep.log, ref))
+    return score_episode(log, route_progress_m=ep.route_progress_m, route_length_m=ep.route_length_m,
+                         end_reason=ep.end_reason, wall_s=ep.wall_s)
 
 
 def _one_thread_per_scene() -> None:

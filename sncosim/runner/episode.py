@@ -24,7 +24,7 @@ from sncosim.sumo import ego as ego_mod
 from sncosim.sumo.observe import HISTORY_STEPS, FrameReader, RawFrame, build_observation
 from sncosim.sumo.roadmap import load_roadmap
 from sncosim.sumo.session import SumoSession
-from sncosim.types import AgentTable, Decision, EpisodeLog, VehicleParams
+from sncosim.types import AgentTable, EpisodeLog, VehicleParams
 
 INSERTION_TIMEOUT_S = 60.0  # s the ego may wait for a free insertion spot
 ROUTE_END_MARGIN_M = 3.0  # m before the route's end where the episode counts as completed
@@ -218,16 +218,3 @@ def _with_finite_difference_controls(log: EpisodeLog) -> EpisodeLog:
     dth = np.diff(np.unwrap(ego[:, 2]))
     ego[1:, 5] = np.where(ds > 1e-3, dth / np.maximum(ds, 1e-9), 0.0)
     return replace(log, ego=ego)
-
-
-def decisions_summary(decisions: tuple[Decision | None, ...]) -> tuple[float, dict[str, int]]:
-    """(share of steps on fallback, count of steps per failed-check cause). NaN share without a fallback."""
-    real = [d for d in decisions if d is not None]
-    if not real:
-        return float("nan"), {}
-    on_fb = sum(1 for d in real if d.label != "feasible")
-    causes: dict[str, int] = {}
-    for d in real:
-        for c in d.failed_checks:
-            causes[c] = causes.get(c, 0) + 1
-    return on_fb / len(decisions), causes

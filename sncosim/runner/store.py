@@ -26,9 +26,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.runner.cell import RESULT_COLUMNS, atomic_write_parquet
 
-BOOL_COLUMNS = ("collision", "close_call", "discomfort_braking", "passiveness", "off_route", "sumo_collision")
+BOOL_COLUMNS = (*EVENT_NAMES, "sumo_collision")
 TEXT_COLUMNS = ("scenario", "scene_id", "planner", "model", "status", "error", "end_reason", "trace", "plans", "cell")
 MANIFEST_FORMAT = "sncosim-results"
 MANIFEST_VERSION = 1
