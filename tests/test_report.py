@@ -15,7 +15,8 @@ import pytest
 
 from sncosim.metrics.rates import change_rate, event_rates
 from sncosim.metrics.registry import EVENT_NAMES
-from sncosim.report.html import table_one_text, write_report
+from sncosim.report.html import write_report
+from sncosim.report.text import table_one_text
 from sncosim.runner.store import ResultStore
 
 REPO = Path(__file__).resolve().parent.parent
@@ -189,3 +190,30 @@ def test_moved_folder_re_reports_without_the_sources(results_dir, tmp_path):
     assert str(results_dir) not in (moved / "report.html").read_text()
     manifest = json.loads((moved / "manifest.json").read_text())
     assert manifest["status"] == "complete"
+
+
+def test_tables_are_plain_frames(tmp_path):
+    from sncosim.report.tables import fallback_causes, fallback_rows, fallback_table, scenario_table
+
+    df = pd.read_parquet(synthetic(tmp_path / "syn") / "results.parquet")
+    sc = scenario_table(df)
+    idm = sc[sc["planner"] == "idm"].iloc[0]
+    assert idm["scenes"] == 11 and idm["errors"] == 1 and math.isnan(idm["fallback_mean"])
+    ok = df[df["status"] == "ok"]
+    assert sc["collision"].sum() == int(ok["collision"].sum())
+    fb = fallback_rows(df)
+    table = fallback_table(fb)
+    assert list(table["planner"]) == ["ml+fallback"] and table["scenes"].iloc[0] == 24
+    causes = fallback_causes(fb, "ml+fallback")
+    assert causes[0][0] == "collision_agent" and dict(causes)["red_light"] == 2 * 24
+
+
+def test_scene_data_stays_inside_the_results_folder(tmp_path):
+    from sncosim.report.scene_data import inside
+
+    root = tmp_path / "res"
+    root.mkdir()
+    assert inside(root, "traces/a.parquet") == (root / "traces" / "a.parquet").resolve()
+    for rel in ("../outside.parquet", str(tmp_path / "abs.parquet"), "traces/../../x.parquet"):
+        with pytest.raises(FileNotFoundError, match="outside the results folder"):
+            inside(root, rel)

@@ -6,9 +6,11 @@
                                      timeline of speed, fallback decisions and events,
                                      the command that reproduces the scene
 
-Everything is read from the results folder only (results.parquet, manifest.json, maps/, traces/,
-plans/), so a moved or copied folder re-reports without a rerun. Figures carry ``data-*``
-attributes with the exact numbers (tests compare them with results.parquet).
+This module only renders: the numbers come from :mod:`sncosim.report.tables` (pandas) and
+everything is read from the results folder only, through :mod:`sncosim.report.scene_data`
+(results.parquet, manifest.json, maps/, traces/, plans/), so a moved or copied folder re-reports
+without a rerun. Figures carry ``data-*`` attributes with the exact numbers (tests compare them
+with results.parquet).
 """
 
 from __future__ import annotations
@@ -16,28 +18,34 @@ from __future__ import annotations
 import html
 import json
 import math
-import re
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
-from sncosim.metrics.rates import change_rate, event_rates
+from sncosim.metrics.distance import METERS_PER_MILE
 from sncosim.metrics.registry import EVENT_NAMES
+from sncosim.planners.registry import FALLBACK_SUFFIX
 from sncosim.report import plots
+from sncosim.report.formatting import fmt, pct
 from sncosim.report.plots import _num
+from sncosim.report.reproduce import reproduce_command
+from sncosim.report.scene_data import read_manifest, read_map, read_results, scene_data
+from sncosim.report.tables import (
+    EVENT_TITLES,
+    REFERENCE_PLANNER,
+    checkpoint_table,
+    failed_cells,
+    fallback_causes,
+    fallback_rows,
+    fallback_table,
+    pair_change_rates,
+    planner_order,
+    rate_of,
+    scenario_table,
+    table_one,
+)
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
-EVENT_TITLES = {
-    "collision": "Collisions",
-    "close_call": "Close calls",
-    "discomfort_braking": "Discomfort braking",
-    "passiveness": "Passiveness",
-    "off_route": "Deviation from route",
-}
-FALLBACK_SUFFIX = "+fallback"
-REFERENCE_PLANNER = "expert"
-MAP_MARGIN_M = 60.0  # m of road kept around a scene's ego path on its page
 
 
 def esc(v) -> str:
@@ -48,97 +56,27 @@ def _template(name: str) -> str:
     return (TEMPLATES / name).read_text()
 
 
-def _fmt(v: float, digits: int = 1) -> str:
-    return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:,.{digits}f}"
-
-
-def _pct(v: float, digits: int = 1) -> str:
-    return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:+.{digits}f}%"
-
-
-def ok_rows(df: pd.DataFrame) -> pd.DataFrame:
-    return df[df["status"] == "ok"] if len(df) else df
-
-
 # ------------------------------------------------------------------ Table I
-
-
-def planner_order(planners) -> list[str]:
-    """X, X+fallback pairs first (in name order), then the rest, the expert reference last."""
-    planners = sorted(set(planners))
-    out = []
-    for p in planners:
-        if p.endswith(FALLBACK_SUFFIX) or p == REFERENCE_PLANNER:
-            continue
-        out.append(p)
-        if p + FALLBACK_SUFFIX in planners:
-            out.append(p + FALLBACK_SUFFIX)
-    out += [p for p in planners if p.endswith(FALLBACK_SUFFIX) and p not in out]
-    if REFERENCE_PLANNER in planners:
-        out.append(REFERENCE_PLANNER)
-    return out
-
-
-def table_one(df: pd.DataFrame) -> tuple[pd.DataFrame, list[tuple[str, str]]]:
-    """Rates of the successful cells by planner (event_rates rows) and the (X, X+fallback) pairs."""
-    ok = ok_rows(df)
-    if ok.empty:
-        return pd.DataFrame(columns=["planner", "event", "count", "miles", "episodes", "rate", "ci_low", "ci_high"]), []
-    rates = event_rates(ok, by=("planner",))
-    present = set(ok["planner"])
-    pairs = [(p, p + FALLBACK_SUFFIX) for p in sorted(present) if p + FALLBACK_SUFFIX in present]
-    return rates, pairs
-
-
-def _rate(rates: pd.DataFrame, planner: str, event: str) -> pd.Series:
-    return rates[(rates["planner"] == planner) & (rates["event"] == event)].iloc[0]
-
-
-def table_one_text(df: pd.DataFrame) -> str:
-    """Table I as plain text (events per 1,000 miles, change rate of X+fallback vs X)."""
-    rates, pairs = table_one(df)
-    if rates.empty:
-        return "Table I: no successful cells"
-    planners = planner_order(rates["planner"].unique())
-    w = 21
-    lines = ["Table I - events per 1,000 miles (count)",
-             f"{'planner':<22}{'scenes':>7}{'miles':>8}" + "".join(f"{EVENT_TITLES[e]:>{w}}" for e in EVENT_NAMES)]
-
-    def row(p):
-        first = _rate(rates, p, EVENT_NAMES[0])
-        cells = "".join(f"{_fmt(_rate(rates, p, e)['rate']):>{w - 6}} ({int(_rate(rates, p, e)['count']):>3})"
-                        for e in EVENT_NAMES)
-        label = p + (" (reference)" if p == REFERENCE_PLANNER else "")
-        return f"{label:<22}{int(first['episodes']):>7}{first['miles']:>8.2f}" + cells
-
-    for p in planners:
-        lines.append(row(p))
-        for a, b in pairs:
-            if p == b:
-                ch = "".join(f"{_pct(change_rate(_rate(rates, a, e)['rate'], _rate(rates, b, e)['rate'])):>{w}}"
-                             for e in EVENT_NAMES)
-                lines.append(f"{'  change rate':<22}{'':>7}{'':>8}" + ch)
-    return "\n".join(lines)
 
 
 def table_one_html(df: pd.DataFrame) -> str:
     rates, pairs = table_one(df)
     if rates.empty:
         return "<p class='warn'>No successful cells: nothing to tabulate.</p>"
-    failed = df[df["status"] != "ok"].groupby("planner").size().to_dict() if len(df) else {}
+    failed = failed_cells(df)
     head = "".join(f"<th>{EVENT_TITLES[e]}</th>" for e in EVENT_NAMES)
     body = []
     for p in planner_order(rates["planner"].unique()):
-        first = _rate(rates, p, EVENT_NAMES[0])
+        first = rate_of(rates, p, EVENT_NAMES[0])
         label = esc(p) + (" <span class='muted'>(expert reference)</span>" if p == REFERENCE_PLANNER else "")
         tds = []
         for e in EVENT_NAMES:
-            r = _rate(rates, p, e)
+            r = rate_of(rates, p, e)
             tds.append(
                 f"<td class='num' data-planner='{esc(p)}' data-event='{e}' data-rate='{_num(r['rate'])}' "
                 f"data-count='{int(r['count'])}' data-miles='{_num(r['miles'])}' data-ci-low='{_num(r['ci_low'])}' "
-                f"data-ci-high='{_num(r['ci_high'])}'><b class='rate'>{_fmt(r['rate'])}</b>"
-                f"<div class='ci'>[{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]</div>"
+                f"data-ci-high='{_num(r['ci_high'])}'><b class='rate'>{fmt(r['rate'])}</b>"
+                f"<div class='ci'>[{fmt(r['ci_low'])}, {fmt(r['ci_high'])}]</div>"
                 f"<div class='cnt'>{int(r['count'])} in {r['miles']:.2f} mi</div></td>"
             )
         nfail = failed.get(p, 0)
@@ -149,12 +87,13 @@ def table_one_html(df: pd.DataFrame) -> str:
         for a, b in pairs:
             if p != b:
                 continue
+            change = pair_change_rates(rates, a, b)
             tds = []
             for e in EVENT_NAMES:
-                c = change_rate(_rate(rates, a, e)["rate"], _rate(rates, b, e)["rate"])
+                c = change[e]
                 cls = "" if math.isnan(c) else ("good" if c < 0 else ("bad" if c > 0 else ""))
                 tds.append(f"<td class='num change {cls}' data-change-base='{esc(a)}' data-event='{e}' "
-                           f"data-change='{_num(c)}'>{_pct(c)}</td>")
+                           f"data-change='{_num(c)}'>{pct(c)}</td>")
             body.append(f"<tr class='changerow'><th class='rowh'><i>Change rate</i> <span class='muted'>"
                         f"{esc(b)} vs {esc(a)}</span></th><td></td>{''.join(tds)}</tr>")
     return (
@@ -171,29 +110,21 @@ def table_one_html(df: pd.DataFrame) -> str:
 
 
 def fallback_section(df: pd.DataFrame) -> str:
-    ok = ok_rows(df)
-    if ok.empty or "fallback_fraction" not in ok:
+    fb = fallback_rows(df)
+    if fb is None:
         return ""
-    fb = ok[pd.to_numeric(ok["fallback_fraction"], errors="coerce").notna()]
     if fb.empty:
         return "<p class='muted'>No planner with a fallback layer in these results.</p>"
-    cause_cols = sorted(c for c in fb.columns if c.startswith("cause_"))
     parts = []
     rows = []
-    for p in planner_order(fb["planner"].unique()):
-        g = fb[fb["planner"] == p]
-        dur = pd.to_numeric(g["duration_s"], errors="coerce").fillna(0.0)
-        frac = pd.to_numeric(g["fallback_fraction"], errors="coerce").fillna(0.0)
-        share = float((frac * dur).sum() / dur.sum()) if dur.sum() > 0 else math.nan
-        scenes_on = int((frac > 0).sum())
+    for t in fallback_table(fb).itertuples(index=False):
+        p = t.planner
         rows.append(f"<tr><th class='rowh'>{esc(p)}</th><td class='num' data-fallback-share='{esc(p)}' "
-                    f"data-value='{_num(share)}'>{_fmt(100 * share)}%</td><td class='num'>{scenes_on} / {len(g)}</td>"
-                    f"<td class='num'>{_fmt(float(dur.sum()), 0)} s</td></tr>")
-        counts = {c[len("cause_"):]: int(pd.to_numeric(g[c], errors="coerce").fillna(0).sum()) for c in cause_cols}
-        counts = {k: v for k, v in counts.items() if v > 0}
-        total = sum(counts.values())
+                    f"data-value='{_num(t.share)}'>{fmt(100 * t.share)}%</td><td class='num'>{t.scenes_on} / "
+                    f"{t.scenes}</td><td class='num'>{fmt(t.driving_s, 0)} s</td></tr>")
+        items = fallback_causes(fb, p)
+        total = sum(v for _, v in items)
         if total:
-            items = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
             parts.append(
                 f"<div class='figure' data-causes='{esc(p)}'><h4>{esc(p)}: {total} failed checks</h4>"
                 + plots.hbar([(k, v / total) for k, v in items], value_fmt=lambda v: f"{100 * v:.1f}%",
@@ -211,113 +142,49 @@ def fallback_section(df: pd.DataFrame) -> str:
 
 # ------------------------------------------------------------------ Fig. 3: checkpoints
 
-SIZE_KEYS = ("train_hours", "data_hours", "dataset_hours", "hours", "train_samples", "n_samples", "samples",
-             "train_scenes", "dataset_size", "training_set_size")
-
-
-def _model_size(info: dict) -> tuple[float | None, str]:
-    for src in ("card", "meta"):
-        d = info.get(src) or {}
-        for k in SIZE_KEYS:
-            v = d.get(k)
-            if isinstance(v, (int, float)) and not isinstance(v, bool):
-                return float(v), k
-    return None, ""
-
-
-def _ade(info: dict) -> dict[str, float]:
-    out = {}
-    for src in ("meta", "card"):
-        d = info.get(src) or {}
-        for k, v in d.items():
-            if re.match(r"^(val_|test_)?ade", str(k), re.I) and isinstance(v, (int, float)) and not isinstance(v, bool):
-                out[str(k)] = float(v)
-    return out
-
-
 def checkpoint_section(df: pd.DataFrame, manifest: dict) -> str:
-    ok = ok_rows(df)
-    models = [m for m in sorted(set(df["model"])) if m] if len(df) else []
-    if len(set(df["model"])) < 2 if len(df) else True:
+    ck = checkpoint_table(df, manifest)
+    if ck is None:
         return ""
-    info = manifest.get("models", {})
-    sizes = {m: _model_size(info.get(m, {})) for m in models}
-    all_sized = all(s is not None for s, _ in sizes.values())
-    order = sorted(models, key=lambda m: (sizes[m][0] if all_sized else 0, m))
-    if "" in set(df["model"]):
-        order = ["", *order]
-    xs = {m: (sizes[m][0] if all_sized and m else float(i)) for i, m in enumerate(order)}
-    unit = next((k for _, k in sizes.values() if k), "") if all_sized else "checkpoint"
-    labels = {m: (m or "default") for m in order}
-    base_planners = sorted({p for p in ok["planner"] if not p.endswith(FALLBACK_SUFFIX)
-                            and ok.loc[ok["planner"] == p, "model"].nunique() > 1})
-    if not base_planners:
-        return ""
-    rates = event_rates(ok, by=("planner", "model"))
     figs = []
     for e in EVENT_NAMES:
         series = []
-        for bp in base_planners:
+        for bp in ck.base_planners:
             for p, dash in ((bp, True), (bp + FALLBACK_SUFFIX, False)):
-                r = rates[(rates["planner"] == p) & (rates["event"] == e)]
-                pts = [(xs[m], float(r[r["model"] == m]["rate"].iloc[0])) for m in order if (r["model"] == m).any()]
+                pts = ck.series(e, p)
                 if pts:
                     series.append((p + (" (w/o fallback)" if dash else ""), pts, dash))
+        xticks = [(ck.x[m], ck.labels[m] if not ck.all_sized else fmt(ck.x[m], 0)) for m in ck.order]
         figs.append(f"<div class='figure' data-fig3='{e}'><h4>{EVENT_TITLES[e]} per 1k miles</h4>"
-                    + plots.lines(series, xlabel=unit.replace("_", " "),
-                                  xticks=[(xs[m], labels[m] if not all_sized else _fmt(xs[m], 0)) for m in order])
+                    + plots.lines(series, xlabel=ck.unit.replace("_", " "), xticks=xticks)
                     + "</div>")
-    ade_rows = []
-    for m in order:
-        a = _ade(info.get(m, {}))
-        if a:
-            ade_rows.append((m, a))
-    if ade_rows:
-        keys = sorted({k for _, a in ade_rows for k in a})
+    if ck.ade:
+        keys = sorted({k for _, a in ck.ade for k in a})
         ade = ("<h3>Open-loop ADE (from the checkpoints' metadata)</h3><table class='small'><thead><tr><th>Checkpoint"
                "</th><th>Training set</th>" + "".join(f"<th>{esc(k)} [m]</th>" for k in keys) + "</tr></thead><tbody>"
-               + "".join(f"<tr><td>{esc(labels[m])}</td><td class='num'>{_fmt(sizes[m][0] or math.nan, 0)}</td>"
-                         + "".join(f"<td class='num'>{_fmt(a.get(k, math.nan), 2)}</td>" for k in keys) + "</tr>"
-                         for m, a in ade_rows) + "</tbody></table>")
+               + "".join(f"<tr><td>{esc(ck.labels[m])}</td><td class='num'>{fmt(ck.sizes.get(m) or math.nan, 0)}</td>"
+                         + "".join(f"<td class='num'>{fmt(a.get(k, math.nan), 2)}</td>" for k in keys) + "</tr>"
+                         for m, a in ck.ade) + "</tbody></table>")
     else:
         ade = "<p class='muted'>No ADE in the checkpoints' metadata or model cards: ADE table skipped.</p>"
-    note = "" if all_sized else ("<p class='muted'>Training-set size not found in the checkpoints' metadata: "
-                                 "checkpoints are shown in name order.</p>")
+    note = "" if ck.all_sized else ("<p class='muted'>Training-set size not found in the checkpoints' metadata: "
+                                    "checkpoints are shown in name order.</p>")
     return note + "<div class='figs'>" + "".join(figs) + "</div>" + ade
 
 
 # ------------------------------------------------------------------ per scenario / per scene
 
 
-def reproduce_command(row, manifest: dict, out_hint: str = "out/rerun") -> str:
-    """`sncosim run <scenario> --planner P --scene K` when the scene is one of the scenario file's
-    own (run_scene >= 0, or no run_scene column), else the matrix (or demo) restricted to the cell."""
-    m = manifest.get("matrix", {})
-    run_scene = row.get("run_scene", None)
-    run_scene = int(row["scene"]) if run_scene is None or pd.isna(run_scene) else int(run_scene)
-    if run_scene < 0:
-        if m.get("file") and m.get("file") != "demo":
-            return f"sncosim matrix {m['file']} --cell {row['cell']} --out {out_hint}"
-        seeds = m.get("as_written", {}).get("seeds")
-        seeds = f" --seeds {' '.join(map(str, seeds))}" if seeds else ""
-        return f"sncosim demo{seeds} --cell {row['cell']} --out {out_hint}"
-    files = m.get("scenario_files", {})
-    scenario_file = files.get(row["scenario"], f"scenarios/{row['scenario']}.toml")
-    model = f" --model {row['model']}" if row.get("model") else ""
-    return f"sncosim run {scenario_file} --planner {row['planner']}{model} --scene {run_scene} --out {out_hint}"
-
-
 def scenario_section(df: pd.DataFrame) -> str:
     rows = []
-    for (sc, p), g in df.groupby(["scenario", "planner"], sort=True):
-        okg = ok_rows(g)
-        fb = pd.to_numeric(okg["fallback_fraction"], errors="coerce")
-        cells = "".join(f"<td class='num'>{int(okg[e].fillna(False).astype(bool).sum())}</td>" for e in EVENT_NAMES)
-        err = len(g) - len(okg)
-        rows.append(f"<tr><td><a href='#scn-{esc(sc)}'>{esc(sc)}</a></td><td>{esc(p)}</td><td class='num'>{len(okg)}"
-                    f"{f' <span class=bad>+{err} err</span>' if err else ''}</td>"
-                    f"<td class='num'>{okg['miles'].sum():.2f}</td>{cells}"
-                    f"<td class='num'>{_fmt(100 * fb.mean()) + '%' if fb.notna().any() else '–'}</td></tr>")
+    for t in scenario_table(df).to_dict("records"):
+        sc, err = t["scenario"], t["errors"]
+        cells = "".join(f"<td class='num'>{t[e]}</td>" for e in EVENT_NAMES)
+        fb = t["fallback_mean"]
+        rows.append(f"<tr><td><a href='#scn-{esc(sc)}'>{esc(sc)}</a></td><td>{esc(t['planner'])}</td>"
+                    f"<td class='num'>{t['scenes']}{f' <span class=bad>+{err} err</span>' if err else ''}</td>"
+                    f"<td class='num'>{t['miles']:.2f}</td>{cells}"
+                    f"<td class='num'>{'–' if math.isnan(fb) else fmt(100 * fb) + '%'}</td></tr>")
     head = "".join(f"<th>{EVENT_TITLES[e]}</th>" for e in EVENT_NAMES)
     return ("<table class='small sortable'><thead><tr><th>Scenario</th><th>Planner</th><th>Scenes</th><th>Miles</th>"
             f"{head}<th>Mean fallback share</th></tr></thead><tbody>{''.join(rows)}</tbody></table>"
@@ -339,7 +206,7 @@ def scenes_section(df: pd.DataFrame, manifest: dict, pages: dict[str, str]) -> s
             link = f"<a href='{esc(pages[r['cell']])}'>view</a>" if r["cell"] in pages else ""
             fb = r.get("fallback_fraction")
             fbs = "–" if fb is None or pd.isna(fb) else f"{100 * float(fb):.1f}%"
-            miles_ = "–" if pd.isna(r["miles"]) else f"{float(r['miles']) * 1609.344:.0f} m"
+            miles_ = "–" if pd.isna(r["miles"]) else f"{float(r['miles']) * METERS_PER_MILE:.0f} m"
             rc = "–" if pd.isna(r["route_completion"]) else f"{100 * float(r['route_completion']):.0f}%"
             rows.append(
                 f"<tr data-cell='{esc(r['cell'])}'><td>{esc(r['scene_id'])}</td><td class='num'>{int(r['seed'])}</td>"
@@ -358,89 +225,6 @@ def scenes_section(df: pd.DataFrame, manifest: dict, pages: dict[str, str]) -> s
 # ------------------------------------------------------------------ scene pages
 
 
-def _clip_map(mp: dict | None, xs: np.ndarray, ys: np.ndarray) -> dict:
-    if not mp or not len(xs):
-        return {"lanes": [], "crosswalks": [], "junctions": []}
-    x0, x1 = float(np.nanmin(xs)) - MAP_MARGIN_M, float(np.nanmax(xs)) + MAP_MARGIN_M
-    y0, y1 = float(np.nanmin(ys)) - MAP_MARGIN_M, float(np.nanmax(ys)) + MAP_MARGIN_M
-
-    def inside(pts) -> bool:
-        a = np.asarray(pts, dtype=float)
-        return bool(((a[:, 0] >= x0) & (a[:, 0] <= x1) & (a[:, 1] >= y0) & (a[:, 1] <= y1)).any())
-
-    def flip(pts):
-        return [[p[0], -p[1]] for p in pts]
-
-    return {
-        "lanes": [{"w": ln["w"], "car": ln["car"], "pts": flip(ln["pts"])} for ln in mp.get("lanes", [])
-                  if len(ln["pts"]) >= 2 and inside(ln["pts"])],
-        "crosswalks": [flip(c["pts"]) for c in mp.get("crosswalks", []) if len(c["pts"]) >= 3 and inside(c["pts"])],
-        "junctions": [flip(j["pts"]) for j in mp.get("junctions", []) if inside(j["pts"])],
-        "bbox": [x0, -y1, x1 - x0, y1 - y0],
-    }
-
-
-KIND_CODES = {"car": 0, "truck": 1, "bus": 2, "cyclist": 3, "pedestrian": 4}
-
-
-def scene_data(root: Path, row, mp: dict | None) -> dict | None:
-    """The JSON a scene page draws (y negated for SVG), or None without a trace."""
-    trace = root / str(row["trace"]) if row.get("trace") else None
-    if trace is None or not trace.is_file():
-        return None
-    t = pd.read_parquet(trace)
-    ego = t[t["kind"] == "ego"].sort_values("step")
-    agents = t[t["kind"] != "ego"]
-    steps = ego["step"].to_numpy()
-    r2 = lambda a: np.round(np.asarray(a, dtype=float), 2)  # noqa: E731
-    ego_arr = np.column_stack([r2(ego["x"]), -r2(ego["y"]), np.round(-ego["heading"].to_numpy(float), 3),
-                               r2(ego["length"]), r2(ego["width"]), r2(ego["speed"])])
-    decisions = ego["decision"].fillna("").astype(str).tolist() if "decision" in ego else [""] * len(ego)
-    failed = ego["failed_checks"].fillna("").astype(str).tolist() if "failed_checks" in ego else [""] * len(ego)
-    signals = [None] * len(ego)
-    if "signal" in ego:
-        cols = ego[["signal", "stop_x0", "stop_y0", "stop_x1", "stop_y1"]].to_numpy(object)
-        signals = [[str(r[0]), *np.round([r[1], -r[2], r[3], -r[4]], 2).tolist()] if r[0] else None for r in cols]
-    ids = sorted(agents["id"].astype(str).unique())
-    id_index = {a: i for i, a in enumerate(ids)}
-    kinds = {}
-    per_step: dict[int, list] = {int(s): [] for s in steps}
-    if len(agents):
-        arr = np.column_stack([agents["step"].to_numpy(int), agents["id"].astype(str).map(id_index).to_numpy(int),
-                               r2(agents["x"]), -r2(agents["y"]), np.round(-agents["heading"].to_numpy(float), 3),
-                               r2(agents["length"]), r2(agents["width"])])
-        for i, k in zip(agents["id"].astype(str), agents["kind"].astype(str)):
-            kinds.setdefault(i, KIND_CODES.get(k, 0))
-        for rec in arr.tolist():
-            per_step.setdefault(int(rec[0]), []).append([int(rec[1]), *rec[2:]])
-    plans: dict[int, dict] = {}
-    ppath = root / str(row["plans"]) if row.get("plans") else None
-    if ppath is not None and ppath.is_file():
-        p = pd.read_parquet(ppath).sort_values(["step", "which", "k"])
-        for (s, which), g in p.groupby(["step", "which"], sort=True):
-            plans.setdefault(int(s), {})[str(which)] = np.column_stack([r2(g["x"]), -r2(g["y"])]).tolist()
-    events = []
-    for e in EVENT_NAMES:
-        if bool(row.get(e)) is True:
-            tm = row.get(e + "_time")
-            events.append({"name": EVENT_TITLES[e], "key": e,
-                           "time": None if tm is None or pd.isna(tm) else float(tm),
-                           "detail": str(row.get(e + "_detail", ""))})
-    return {
-        "times": np.round(ego["time"].to_numpy(float), 2).tolist(),
-        "ego": ego_arr.tolist(),
-        "decision": decisions,
-        "failed": failed,
-        "signal": signals,
-        "agents": [per_step.get(int(s), []) for s in steps],
-        "agent_kind": [kinds.get(a, 0) for a in ids],
-        "agent_ids": ids,
-        "plans": {str(k): v for k, v in plans.items()},
-        "events": events,
-        "map": _clip_map(mp, ego["x"].to_numpy(float), ego["y"].to_numpy(float)),
-    }
-
-
 def scene_page(root: Path, row, manifest: dict, mp: dict | None) -> str | None:
     data = scene_data(root, row, mp)
     if data is None:
@@ -448,13 +232,13 @@ def scene_page(root: Path, row, manifest: dict, mp: dict | None) -> str | None:
     title = f"{row['scene_id']} · {row['planner']}" + (f" · {row['model']}" if row.get("model") else "")
     info = [("Scenario", row["scenario"]), ("Scene", int(row["scene"])), ("Seed", int(row["seed"])),
             ("Planner", row["planner"]), ("Model", row.get("model") or "default"), ("End", row.get("end_reason", "")),
-            ("Driven", f"{float(row['miles']) * 1609.344:.0f} m"),
+            ("Driven", f"{float(row['miles']) * METERS_PER_MILE:.0f} m"),
             ("Route completion", f"{100 * float(row['route_completion']):.0f}%"),
             ("Fallback share", "–" if pd.isna(row.get("fallback_fraction")) else
              f"{100 * float(row['fallback_fraction']):.1f}%"), ("Cell", row["cell"])]
     events = "".join(
         f"<li class='{'ev-' + e if bool(row.get(e)) is True else ''}'><b>{EVENT_TITLES[e]}</b>: "
-        + ("no" if bool(row.get(e)) is not True else f"at t = {_fmt(float(row.get(e + '_time')), 1)} s")
+        + ("no" if bool(row.get(e)) is not True else f"at t = {fmt(float(row.get(e + '_time')), 1)} s")
         + f" <span class='muted'>{esc(row.get(e + '_detail', ''))}</span></li>"
         for e in EVENT_NAMES
     )
@@ -506,12 +290,8 @@ def _meta_section(df: pd.DataFrame, manifest: dict) -> str:
 def write_report(root: str | Path) -> Path:
     """Write DIR/report.html and DIR/report/scenes/*.html from the folder's files; return the path."""
     root = Path(root)
-    results = root / "results.parquet"
-    if not results.is_file():
-        raise FileNotFoundError(f"{results}: no results.parquet (not a results folder?)")
-    df = pd.read_parquet(results)
-    manifest_path = root / "manifest.json"
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {}
+    df = read_results(root)
+    manifest = read_manifest(root)
     if "cell" not in df:
         df["cell"] = [f"row{i}" for i in range(len(df))]
     scenes_dir = root / "report" / "scenes"
@@ -523,8 +303,7 @@ def write_report(root: str | Path) -> Path:
             continue
         sc = r["scenario"]
         if sc not in maps:
-            mp = root / "maps" / f"{''.join(c if c.isalnum() or c in '-_+.' else '_' for c in sc)}.json"
-            maps[sc] = json.loads(mp.read_text()) if mp.is_file() else None
+            maps[sc] = read_map(root, sc)
         page = scene_page(root, r, manifest, maps[sc])
         if page is None:
             continue

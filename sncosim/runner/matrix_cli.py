@@ -55,7 +55,7 @@ def cmd_matrix(args: argparse.Namespace) -> int:
 
 
 def _print_done(run) -> None:
-    from sncosim.report.html import table_one_text
+    from sncosim.report.text import table_one_text
 
     print(table_one_text(run.results))
     errors = run.results[run.results["status"] != "ok"] if len(run.results) else run.results
@@ -68,7 +68,8 @@ def _print_done(run) -> None:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from sncosim.report.html import table_one_text, write_report
+    from sncosim.report.html import write_report
+    from sncosim.report.text import table_one_text
     from sncosim.runner.store import ResultStore
 
     df = ResultStore(args.dir).results()
