@@ -29,8 +29,8 @@ def main() -> None:
 
     from sncosim.ml.record import RecordJob, frames_from_table, record_scene
     from sncosim.planners.ml import MLPlanner
+    from sncosim.sumo.network import load_roadmap
     from sncosim.sumo.observe import build_observation
-    from sncosim.sumo.roadmap import load_roadmap
     from sncosim.types import VehicleParams
 
     _, table, meta = record_scene(RecordJob(args.scenario, 1, 3.0))

@@ -16,8 +16,8 @@ class UserError(Exception):
 
 def _user_error_types() -> tuple[type[BaseException], ...]:
     from sncosim.planners.registry import UnknownPlannerError
+    from sncosim.roadmap import RouteError
     from sncosim.scenario import ConfigError
-    from sncosim.sumo.roadmap import RouteError
 
     types: list[type[BaseException]] = [UserError, ConfigError, UnknownPlannerError, RouteError, FileNotFoundError]
     try:

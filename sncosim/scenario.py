@@ -191,7 +191,8 @@ def expand_scenes(spec: ScenarioSpec) -> list[Scene]:
 
     Raises ConfigError when an ego route cannot be driven (names the file and the entry).
     """
-    from sncosim.sumo.roadmap import RouteError, load_roadmap
+    from sncosim.roadmap import RouteError
+    from sncosim.sumo.network import load_roadmap
 
     roadmap = load_roadmap(str(spec.network))
     scenes = []
@@ -241,7 +242,7 @@ MIN_EXIT_M = 250.0  # m of road after it
 def draw_route_via_junction(roadmap, junction: str, seed: int) -> tuple[str, ...]:
     """A car route through ``junction``: a random approach and exit (no turnaround), extended
     upstream and downstream with random non-turnaround edges. Deterministic in ``seed``."""
-    from sncosim.sumo.roadmap import RouteError
+    from sncosim.roadmap import RouteError
 
     rng = random.Random(seed)
     incoming = sorted(e for e, n in roadmap.edge_to_node.items() if n == junction and _car_edge(roadmap, e))

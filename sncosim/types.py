@@ -139,15 +139,21 @@ class AgentTrack:
 
 @dataclass(frozen=True)
 class Lane:
-    """A lane near the ego. ``centerline`` is (N, 2); width (m); speed limit (m/s)."""
+    """One lane of the road map (an Observation lists the map's lanes near the ego).
+
+    ``centerline`` (N, 2) m; ``width`` m; ``speed_limit`` m/s; ``index`` 0 = rightmost lane of
+    its edge; ``length`` m as the network states it (may differ from the centre line's).
+    """
 
     id: str
     edge_id: str
+    index: int
     centerline: np.ndarray
     width: float
     speed_limit: float
-    on_route: bool
+    allows_car: bool
     is_internal: bool
+    length: float
 
 
 @dataclass(frozen=True)
@@ -204,6 +210,10 @@ class Route:
     centerline: np.ndarray
     arclength: np.ndarray
     lane_ids: tuple[str, ...] = ()
+
+    def covers(self, lane: Lane) -> bool:
+        """True when ``lane`` is one of the route's lanes or lies on one of its edges."""
+        return lane.id in self.lane_ids or lane.edge_id in self.edges
 
 
 @dataclass(frozen=True)

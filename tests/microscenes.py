@@ -32,7 +32,8 @@ def observation(v: float = 10.0, a: float = 0.0, agents=(), links=(), x: float =
     route = straight_route()
     ego = EgoState(time, x, y, theta, v, a)
     hist = np.array([[time - 0.1 * k, x - v * 0.1 * k, y, theta, v] for k in range(10, -1, -1)])
-    lane = Lane("e0_0", "e0", route.centerline, 3.2, speed_limit, True, False)
+    lane = Lane(id="e0_0", edge_id="e0", index=0, centerline=route.centerline, width=3.2, speed_limit=speed_limit,
+                allows_car=True, is_internal=False, length=float(route.arclength[-1]))
     return Observation(time=time, ego=ego, ego_history=hist, agents=tuple(agents), lanes=(lane,), crosswalks=(),
                        links_ahead=tuple(links), junction_foes=(), route=route, route_progress=x, ego_lane_id="e0_0",
                        speed_limit=speed_limit)

@@ -14,7 +14,7 @@ from sncosim.fallback.prediction import (
     displacement_errors,
     make_predictor,
 )
-from sncosim.sumo.roadmap import LaneGeom
+from sncosim.types import Lane
 
 RM = ms.roadmap()
 CTRV = ConstantVelocityTurnRate()
@@ -40,7 +40,7 @@ def test_ctrv_straight_and_turning():
 
 def test_lane_following_branches_at_junctions():
     jx = ms.JUNCTION_X
-    left = LaneGeom(":j_0_1", ":j_0", 0, np.array([(jx - 6.4, 0.0), (jx, 2.0), (jx + 1.6, 8.0)]), 3.2, 13.89,
+    left = Lane(":j_0_1", ":j_0", 0, np.array([(jx - 6.4, 0.0), (jx, 2.0), (jx + 1.6, 8.0)]), 3.2, 13.89,
                     True, True, 15.0)
     rm = dataclasses.replace(RM, lanes={**RM.lanes, ":j_0_1": left},
                              successors={**RM.successors, "e_0": (":j_0_0", ":j_0_1"), ":j_0_1": ("n2_0",)})

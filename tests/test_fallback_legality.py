@@ -142,7 +142,7 @@ def test_sumo_route_footprints_stay_on_the_drivable_area():
     from pathlib import Path
 
     from sncosim.fallback.legality import drivable_raster, footprint_corners
-    from sncosim.sumo.roadmap import load_roadmap
+    from sncosim.sumo.network import load_roadmap
 
     net = Path(__file__).resolve().parents[1] / "networks" / "grid" / "grid.net.xml"
     if not net.is_file():

@@ -40,11 +40,11 @@ def make_obs(x=100.0, y=50.0, theta=0.3, v=8.0, agent_ahead=12.0, signal="r", n_
     line = np.stack([p0 - fwd * 100, p0 + fwd * 100])
     side = np.stack([p0 - fwd * 100 + left * 3.2, p0 + fwd * 100 + left * 3.2])
     far = np.stack([p0 + left * 500, p0 + left * 500 + fwd * 10])
-    lanes = (
-        Lane("L0", "E0", line, 3.2, 13.9, True, False),
-        Lane("L1", "E0", side, 3.2, 13.9, False, False),
-        Lane("Lfar", "E9", far, 3.2, 13.9, False, False),
-    )
+    def lane(lid, edge, centerline):
+        return Lane(id=lid, edge_id=edge, index=0, centerline=centerline, width=3.2, speed_limit=13.9, allows_car=True,
+                    is_internal=False, length=float(polyline_arclength(centerline)[-1]))
+
+    lanes = (lane("L0", "E0", line), lane("L1", "E1", side), lane("Lfar", "E9", far))  # only L0 is on the route
     cw_c = p0 + fwd * 60
     cw = Crosswalk("c0", np.stack([cw_c - left * 5 - fwd, cw_c + left * 5 - fwd, cw_c + left * 5 + fwd,
                                    cw_c - left * 5 + fwd, cw_c - left * 5 - fwd]))

@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sncosim.roadmap import RouteError
 from sncosim.scenario import ConfigError, draw_route_via_junction, load_scenario, load_scenes
-from sncosim.sumo.roadmap import RouteError, load_roadmap
+from sncosim.sumo.network import load_roadmap
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml"))
@@ -28,7 +29,7 @@ def test_shipped_scenarios_expand_to_drivable_scenes(path):
         for a, b in zip(route.lane_ids, route.lane_ids[1:]):
             la, lb = roadmap.lanes[a], roadmap.lanes[b]
             if la.edge_id != lb.edge_id:
-                assert np.hypot(*(la.shape[-1] - lb.shape[0])) < 1.0, (a, b)
+                assert np.hypot(*(la.centerline[-1] - lb.centerline[0])) < 1.0, (a, b)
         assert route.arclength[-1] > 150.0
 
 
@@ -65,7 +66,7 @@ def test_drivable_area_covers_lanes_and_junctions_on_bologna():
     car_lanes = [lg for lg in rm.lanes.values() if lg.allows_car and not lg.is_internal]
     from sncosim.geometry import resample_polyline
 
-    mids = [resample_polyline(lg.shape, 3)[1] for lg in car_lanes]
+    mids = [resample_polyline(lg.centerline, 3)[1] for lg in car_lanes]
     inside = shapely.contains_xy(rm.drivable_area, np.array(mids)[:, 0], np.array(mids)[:, 1])
     assert inside.mean() > 0.99
     assert not shapely.contains_xy(rm.drivable_area, -1e4, -1e4)

@@ -25,6 +25,7 @@ from sncosim.fallback.legality import LegalityConfig, legality_failures
 from sncosim.fallback.limits import COMFORT, PHYSICAL, FeasibilityLimits
 from sncosim.fallback.prediction import Prediction, Predictor, make_predictor
 from sncosim.planners.base import PlannerInit, PlannerOutput
+from sncosim.roadmap import RoadMap
 from sncosim.types import Decision, Observation, Trajectory
 
 ALL_CAUSES = _feas.CAUSES + _leg.CAUSES + _col.CAUSES
@@ -83,7 +84,7 @@ def _any(masks: dict[str, np.ndarray], n: int) -> np.ndarray:
 def decide(
     observation: Observation,
     proposal: Trajectory,
-    roadmap=None,
+    roadmap: RoadMap | None = None,
     config: FallbackConfig = FallbackConfig(),
     *,
     predictor: Predictor | None = None,
@@ -155,8 +156,6 @@ def _traj(proposal: Trajectory, states: np.ndarray) -> Trajectory:
 
 class FallbackPlanner:
     """Wraps any Planner: its trajectory goes through ``decide`` every step."""
-
-    sumo_drives_ego = False
 
     def __init__(self, base, config: FallbackConfig = FallbackConfig()) -> None:
         self.base = base

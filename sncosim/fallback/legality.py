@@ -29,6 +29,7 @@ import shapely
 from shapely.geometry import LineString
 
 from sncosim.geometry import project_to_polyline
+from sncosim.roadmap import RoadMap
 from sncosim.types import THETA, AgentKind, Observation, V, X, Y
 
 CAUSES = ("red_light", "stop_sign", "right_of_way", "pedestrian_crosswalk", "off_drivable")
@@ -174,8 +175,8 @@ def lane_crossing(roadmap, a: str, b: str) -> tuple[float, float] | None:
         return cache[key]
     la, lb = roadmap.lanes.get(a), roadmap.lanes.get(b)
     res = None
-    if la is not None and lb is not None and a != b and len(la.shape) >= 2 and len(lb.shape) >= 2:
-        ga, gb = LineString(la.shape), LineString(lb.shape)
+    if la is not None and lb is not None and a != b and len(la.centerline) >= 2 and len(lb.centerline) >= 2:
+        ga, gb = LineString(la.centerline), LineString(lb.centerline)
         inter = ga.intersection(gb)
         if not inter.is_empty:
             pts = [p for p in getattr(inter, "geoms", [inter]) if p.geom_type == "Point"]
@@ -206,7 +207,7 @@ def _geometric_foes(obs: Observation, roadmap, link, approaching: bool):
         if lane.is_internal:
             cands.append((ag.lane_id, 0.0))
         elif approaching:
-            ls = np.asarray(lane.shape)
+            ls = np.asarray(lane.centerline)
             seg = np.hypot(*np.diff(ls, axis=0).T).sum()
             s_ag = project_to_polyline(np.array([[ag.x, ag.y]]), ls)[0][0]
             for c in roadmap.connections.get(ag.lane_id, ()):
@@ -218,7 +219,7 @@ def _geometric_foes(obs: Observation, roadmap, link, approaching: bool):
                 continue
             s_ego, s_foe = cr
             if lane.is_internal:
-                s_ag = project_to_polyline(np.array([[ag.x, ag.y]]), roadmap.lanes[foe_lane].shape)[0][0]
+                s_ag = project_to_polyline(np.array([[ag.x, ag.y]]), roadmap.lanes[foe_lane].centerline)[0][0]
                 fd = s_foe - s_ag - 0.5 * ag.length
             else:
                 fd = pre + s_foe - 0.5 * ag.length
@@ -237,7 +238,7 @@ def legality_failures(
     states: np.ndarray,
     dt: float,
     obs: Observation,
-    roadmap=None,
+    roadmap: RoadMap | None = None,
     config: LegalityConfig = LegalityConfig(),
     stopped_at: frozenset[str] = frozenset(),
 ) -> dict[str, np.ndarray]:

@@ -15,13 +15,14 @@ from shapely.geometry import LineString, box
 
 from sncosim.geometry import polyline_arclength
 from sncosim.kinematics import KinematicLimits, rollout
-from sncosim.sumo.roadmap import Connection, LaneGeom, RoadMap
+from sncosim.roadmap import Connection, RoadMap
 from sncosim.types import (
     AgentKind,
     AgentTrack,
     Crosswalk,
     EgoState,
     JunctionFoe,
+    Lane,
     LinkAhead,
     Observation,
     Route,
@@ -35,7 +36,7 @@ JUNCTION_X = 60.0
 
 def _lane(lid, edge, pts, internal=False, speed=13.89):
     pts = np.asarray(pts, float)
-    return LaneGeom(id=lid, edge_id=edge, index=0, shape=pts, width=LANE_W, speed_limit=speed, allows_car=True,
+    return Lane(id=lid, edge_id=edge, index=0, centerline=pts, width=LANE_W, speed_limit=speed, allows_car=True,
                     is_internal=internal, length=float(polyline_arclength(pts)[-1]))
 
 
@@ -56,7 +57,7 @@ def roadmap(junction_x: float = JUNCTION_X) -> RoadMap:
         "n_0": (Connection("n_0", "n2_0", ":j_1_0", "", -1, "s", "M"),),
     }
     successors = {"e_0": (":j_0_0",), ":j_0_0": ("e2_0",), "n_0": (":j_1_0",), ":j_1_0": ("n2_0",)}
-    polys = [LineString(lg.shape).buffer(LANE_W / 2, cap_style="flat") for lg in lanes.values()]
+    polys = [LineString(lg.centerline).buffer(LANE_W / 2, cap_style="flat") for lg in lanes.values()]
     polys.append(box(jx - h, -h, jx + h, h + LANE_W))
     area = shapely.unary_union(polys)
     shapely.prepare(area)
@@ -65,8 +66,8 @@ def roadmap(junction_x: float = JUNCTION_X) -> RoadMap:
         path="<microscene>", lanes=lanes, connections=conns, successors=successors, drivable_area=area,
         crosswalks={}, junction_shapes={}, edge_lanes={lg.edge_id: (lid,) for lid, lg in lanes.items()},
         edge_to_node={"e": "j", "n": "j", "w": "j0"}, edge_from_node={"e2": "j", "n2": "j"},
-        lane_tree=shapely.STRtree([LineString(lanes[i].shape) for i in ids]), lane_tree_ids=ids,
-        stop_lines={lid: _stop_line(lg.shape) for lid, lg in lanes.items()},
+        lane_tree=shapely.STRtree([LineString(lanes[i].centerline) for i in ids]), lane_tree_ids=ids,
+        stop_lines={lid: _stop_line(lg.centerline) for lid, lg in lanes.items()},
     )
     known = {f.name for f in dataclasses.fields(RoadMap)}
     return RoadMap(**{k: v for k, v in fields.items() if k in known})

@@ -20,6 +20,7 @@ from typing import Protocol
 import numpy as np
 
 from sncosim.geometry import polyline_arclength, project_to_polyline, wrap_angle
+from sncosim.roadmap import RoadMap
 from sncosim.types import AgentKind, AgentTrack
 
 YAW_RATE_WINDOW = 5  # history rows (0.4 s at 0.1 s) used for the yaw rate
@@ -128,7 +129,7 @@ class LaneFollowing:
 
     name = "lane"
 
-    def __init__(self, roadmap) -> None:
+    def __init__(self, roadmap: RoadMap) -> None:
         self.roadmap = roadmap
         self._paths: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
         self._lane_s: dict[str, np.ndarray] = {}
@@ -152,7 +153,7 @@ class LaneFollowing:
                 frontier.append((seq + [n], length + lanes[n].length))
         paths = []
         for seq in done[:MAX_BRANCHES]:
-            pts = np.concatenate([lanes[lid].shape for lid in seq])
+            pts = np.concatenate([lanes[lid].centerline for lid in seq])
             keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-3])
             pts = pts[keep]
             if len(pts) >= 2:
@@ -173,7 +174,7 @@ class LaneFollowing:
             if ag.kind == AgentKind.PEDESTRIAN or base.static[i] or not paths:
                 rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0))
                 continue
-            s0, d0, _ = project_to_polyline(np.array([[ag.x, ag.y]]), lane.shape)
+            s0, d0, _ = project_to_polyline(np.array([[ag.x, ag.y]]), lane.centerline)
             if abs(d0[0]) > MAX_LANE_OFFSET_M:
                 rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0))
                 continue
@@ -199,7 +200,7 @@ class LaneFollowing:
 PREDICTORS = {"ctrv": ConstantVelocityTurnRate, "lane": LaneFollowing}
 
 
-def make_predictor(name: str, roadmap=None) -> Predictor:
+def make_predictor(name: str, roadmap: RoadMap | None = None) -> Predictor:
     """The predictor called ``name`` ('ctrv' | 'lane'); 'lane' needs the RoadMap."""
     if name == "ctrv":
         return ConstantVelocityTurnRate()

@@ -69,8 +69,9 @@ def samples_from_scene(
     scene: RecordedScene, fcfg: FeatureConfig, opts: SampleOptions
 ) -> tuple[list[Features], list[np.ndarray]]:
     """Features and targets of every demonstrator sample of one recorded scene."""
+    from sncosim.roadmap import RouteError
+    from sncosim.sumo.network import load_roadmap
     from sncosim.sumo.observe import HISTORY_STEPS, build_observation, rear_axle_state
-    from sncosim.sumo.roadmap import RouteError, load_roadmap
 
     roadmap = load_roadmap(scene.network)
     frames = scene.frames

@@ -326,7 +326,7 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
                 attrs[kk, ATTR_WIDTH] = lane.width
                 attrs[kk, ATTR_SPEED_LIMIT] = lane.speed_limit
                 attrs[kk, ATTR_TYPE + 2] = 1.0
-                attrs[kk, ATTR_ON_ROUTE] = float(lane.on_route)
+                attrs[kk, ATTR_ON_ROUTE] = float(obs.route.covers(lane))
                 attrs[kk, ATTR_INTERNAL] = float(lane.is_internal)
                 attrs[kk, ATTR_SIGNAL + lane_signal.get(lane.id, 0)] = 1.0
 

@@ -140,7 +140,7 @@ class ResultStore:
         path = self.map_path(scenario)
         if path.is_file():
             return
-        from sncosim.sumo.roadmap import load_roadmap
+        from sncosim.sumo.network import load_roadmap
 
         rm = load_roadmap(str(net_path))
 
@@ -151,7 +151,7 @@ class ResultStore:
             "network": net_path.name,
             "lanes": [
                 {"id": lid, "w": round(float(lg.width), 2), "car": bool(lg.allows_car),
-                 "internal": bool(lg.is_internal), "pts": pts(lg.shape)}
+                 "internal": bool(lg.is_internal), "pts": pts(lg.centerline)}
                 for lid, lg in sorted(rm.lanes.items())
             ],
             "crosswalks": [{"id": k, "pts": pts(v)} for k, v in sorted(rm.crosswalks.items())],

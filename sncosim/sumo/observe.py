@@ -17,14 +17,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sncosim.geometry import project_to_polyline
-from sncosim.sumo.roadmap import RoadMap
+from sncosim.roadmap import RoadMap
 from sncosim.types import (
     AgentKind,
     AgentTrack,
     Crosswalk,
     EgoState,
     JunctionFoe,
-    Lane,
     LinkAhead,
     Observation,
     Route,
@@ -262,29 +261,6 @@ def _history(frames: list[RawFrame], vid: str) -> np.ndarray:
 
 
 _KINDS = {k.value: k for k in AgentKind}
-_LANES: dict[tuple[str, tuple[str, ...]], dict[str, Lane]] = {}
-
-
-def _lane_records(roadmap: RoadMap, route: Route) -> dict[str, Lane]:
-    """Lane records of this network for this route, built on demand (memoised: both inputs are
-    immutable)."""
-    key = (roadmap.path, route.lane_ids)
-    table = _LANES.get(key)
-    if table is None:
-        if len(_LANES) > 64:
-            _LANES.clear()
-        table = _LANES[key] = {}
-    return table
-
-
-def _lane(table: dict[str, Lane], roadmap: RoadMap, route: Route, lane_id: str) -> Lane:
-    lane = table.get(lane_id)
-    if lane is None:
-        lg = roadmap.lanes[lane_id]
-        on_route = lane_id in route.lane_ids or lg.edge_id in route.edges
-        lane = table[lane_id] = Lane(id=lane_id, edge_id=lg.edge_id, centerline=lg.shape, width=lg.width,
-                                     speed_limit=lg.speed_limit, on_route=on_route, is_internal=lg.is_internal)
-    return lane
 
 
 def _histories(frames: list[RawFrame], ids: list[str]) -> list[np.ndarray]:
@@ -311,6 +287,51 @@ def _histories(frames: list[RawFrame], ids: list[str]) -> list[np.ndarray]:
     return [stack[valid[:, j], j] for j in range(n)]
 
 
+def observed_ego_state(frames: list[RawFrame], vehicle_id: str, vehicle: VehicleParams) -> EgoState:
+    """The state of ``vehicle_id`` at the last frame as SUMO moved it (rear axle); jerk and
+    curvature by finite differences against the frame before. Raises KeyError if absent."""
+    cur = frames[-1]
+    i = cur.index(vehicle_id)
+    ex, ey, eth = rear_axle_state(cur, i, vehicle)
+    jerk = 0.0
+    kappa = 0.0
+    if len(frames) >= 2:
+        try:
+            p = frames[-2]
+            k = p.index(vehicle_id)
+            dt = max(cur.time - p.time, 1e-6)
+            jerk = (cur.a[i] - p.a[k]) / dt
+            ds = cur.v[i] * dt
+            kappa = float(np.arctan2(np.sin(eth - p.theta[k]), np.cos(eth - p.theta[k])) / ds) if ds > 1e-3 else 0.0
+        except KeyError:
+            pass
+    return EgoState(time=cur.time, x=ex, y=ey, theta=eth, v=float(cur.v[i]), a=float(cur.a[i]), kappa=kappa, jerk=jerk)
+
+
+class FrameWindow:
+    """The last HISTORY_STEPS + 1 frames read around one vehicle of the running simulation: what
+    its Observation is built from (reads through a FrameReader)."""
+
+    def __init__(self, vehicle_id: str, radius: float) -> None:
+        self.vehicle_id = vehicle_id
+        self.radius = radius  # m around the vehicle that each frame covers
+        self.frames: list[RawFrame] = []
+        self._reader = FrameReader()
+
+    def read(self, with_foes: bool = True) -> RawFrame:
+        """Read the current frame (with the vehicle's junction foes unless ``with_foes`` is False)."""
+        frame = self._reader.read(
+            foes_for=(self.vehicle_id,) if with_foes else (), around=self.vehicle_id, radius=self.radius
+        )
+        self.frames.append(frame)
+        del self.frames[: -HISTORY_STEPS - 1]
+        return frame
+
+    @property
+    def latest(self) -> RawFrame:
+        return self.frames[-1]
+
+
 def build_observation(
     frames: list[RawFrame],
     roadmap: RoadMap,
@@ -329,25 +350,8 @@ def build_observation(
     """
     cur = frames[-1]
     i = cur.index(vehicle_id)
-    ex, ey, eth = rear_axle_state(cur, i, vehicle)
-    prev_a = 0.0
-    jerk = 0.0
-    kappa = 0.0
-    if len(frames) >= 2:
-        try:
-            p = frames[-2]
-            k = p.index(vehicle_id)
-            dt = max(cur.time - p.time, 1e-6)
-            prev_a = p.a[k]
-            jerk = (cur.a[i] - prev_a) / dt
-            ds = cur.v[i] * dt
-            kappa = float(np.arctan2(np.sin(eth - p.theta[k]), np.cos(eth - p.theta[k])) / ds) if ds > 1e-3 else 0.0
-        except KeyError:
-            pass
-    ego = EgoState(time=cur.time, x=ex, y=ey, theta=eth, v=float(cur.v[i]), a=float(cur.a[i]), kappa=kappa, jerk=jerk)
-    if ego_state is not None:
-        ego = ego_state
-        ex, ey, eth = ego.x, ego.y, ego.theta
+    ego = ego_state if ego_state is not None else observed_ego_state(frames, vehicle_id, vehicle)
+    ex, ey = ego.x, ego.y
     hist = _history(frames, vehicle_id)
     off = vehicle.center_from_rear_axle
     hist[:, 1] -= off * np.cos(hist[:, 3])
@@ -367,8 +371,7 @@ def build_observation(
         )
         for k, h, ax, ay, ath, av, aa, al, aw, wait in zip(near.tolist(), histories, *cols)
     ]
-    table = _lane_records(roadmap, route)
-    lanes = [_lane(table, roadmap, route, lid) for lid in roadmap.lanes_near(ex, ey, radius)]
+    lanes = [roadmap.lanes[lid] for lid in roadmap.lanes_near(ex, ey, radius)]
     ped_on = {}
     for k in near:
         if cur.kinds[k] == AgentKind.PEDESTRIAN.value and cur.lanes[k] in roadmap.crosswalks:
@@ -446,6 +449,6 @@ def links_along_route(
 
 
 __all__ = [
-    "FrameReader", "RawFrame", "build_observation", "links_along_route",
-    "rear_axle_state",
+    "FrameReader", "FrameWindow", "RawFrame", "build_observation", "links_along_route",
+    "observed_ego_state", "rear_axle_state",
 ]

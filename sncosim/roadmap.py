@@ -1,14 +1,12 @@
-"""A SUMO network read with sumolib, as pure data: lanes, lane graph, drivable area, crosswalks.
+"""The road map, simulator-neutral: lanes, connections, routes, drivable area, stop lines.
 
-The RoadMap is built once per network (cached per path and process) and handed to planners
-and the fallback. It holds no libsumo state.
+Planners, the fallback and the metrics see the map only through a RoadMap; ``sncosim.sumo.network``
+loads one from a SUMO .net.xml. Coordinates are the network's x/y metres.
 """
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import shapely
@@ -16,29 +14,13 @@ from shapely.geometry import LineString, Polygon
 from shapely.ops import unary_union
 
 from sncosim.geometry import polyline_arclength, project_to_polyline
-from sncosim.types import Route
+from sncosim.types import Lane, Route
 
-CAR_CLASS = "passenger"
 LANE_CHANGE_LENGTH_M = 30.0  # m over which a route's centre line blends into the next lane
 
 
 class RouteError(ValueError):
     """The requested ego route cannot be driven on this network."""
-
-
-@dataclass(frozen=True)
-class LaneGeom:
-    """One lane of the network. ``shape`` (N, 2) m; width m; speed limit m/s."""
-
-    id: str
-    edge_id: str
-    index: int
-    shape: np.ndarray
-    width: float
-    speed_limit: float
-    allows_car: bool
-    is_internal: bool
-    length: float
 
 
 @dataclass(frozen=True)
@@ -56,10 +38,10 @@ class Connection:
 
 @dataclass(frozen=True)
 class RoadMap:
-    """Network geometry for planners and metrics (all in SUMO's x/y metres)."""
+    """Network geometry for planners, the fallback and the metrics (x/y metres of the network)."""
 
     path: str
-    lanes: dict[str, LaneGeom]
+    lanes: dict[str, Lane]
     connections: dict[str, tuple[Connection, ...]]  # by from_lane
     successors: dict[str, tuple[str, ...]]  # lane -> next lanes (internal lanes included)
     drivable_area: object  # shapely geometry: car lanes (internal too) + junction shapes
@@ -82,106 +64,59 @@ class RoadMap:
         return build_route(self, tuple(edges))
 
 
-def _shape(obj) -> np.ndarray:
-    return np.asarray([p[:2] for p in obj.getShape()], dtype=float)
-
-
-@functools.lru_cache(maxsize=8)
-def load_roadmap(net_path: str) -> RoadMap:
-    """Read a .net.xml into a RoadMap (cached per path within a process)."""
-    import sumolib  # only sumo/ imports sumolib
-
-    path = Path(net_path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{net_path}: network file not found")
-    net = sumolib.net.readNet(str(path), withInternal=True, withPedestrianConnections=True)
-    lanes: dict[str, LaneGeom] = {}
-    conns: dict[str, list[Connection]] = {}
-    edge_lanes: dict[str, tuple[str, ...]] = {}
-    crosswalks: dict[str, np.ndarray] = {}
-    edge_to_node: dict[str, str] = {}
-    edge_from_node: dict[str, str] = {}
-    car_polys = []
-    for edge in net.getEdges(withInternal=True):
-        fn = edge.getFunction()
-        if fn == "crossing":
-            for lane in edge.getLanes():
-                crosswalks[lane.getID()] = np.asarray(
-                    LineString(_shape(lane)).buffer(lane.getWidth() / 2, cap_style="flat").exterior.coords
-                )
-            continue
-        if fn == "walkingarea":
-            continue
-        edge_lanes[edge.getID()] = tuple(lane.getID() for lane in edge.getLanes())
-        if fn != "internal":
-            edge_to_node[edge.getID()] = edge.getToNode().getID()
-            edge_from_node[edge.getID()] = edge.getFromNode().getID()
-        for lane in edge.getLanes():
-            shape = _shape(lane)
-            allows = lane.allows(CAR_CLASS)
-            lanes[lane.getID()] = LaneGeom(
-                id=lane.getID(),
-                edge_id=edge.getID(),
-                index=lane.getIndex(),
-                shape=shape,
-                width=float(lane.getWidth()),
-                speed_limit=float(lane.getSpeed()),
-                allows_car=allows,
-                is_internal=fn == "internal",
-                length=float(lane.getLength()),
-            )
-            if allows and len(shape) >= 2:
-                car_polys.append(LineString(shape).buffer(lane.getWidth() / 2, cap_style="flat"))
-            for c in lane.getOutgoing():
-                conns.setdefault(lane.getID(), []).append(
-                    Connection(
-                        from_lane=lane.getID(),
-                        to_lane=c.getToLane().getID(),
-                        via=c.getViaLaneID() or "",
-                        tls_id=c.getTLSID() or "",
-                        link_index=int(c.getTLLinkIndex()),
-                        direction=c.getDirection(),
-                        state=c.getState(),
-                    )
-                )
-    junctions = {}
-    for node in net.getNodes():
-        shape = node.getShape()
-        if len(shape) >= 3:
-            junctions[node.getID()] = np.asarray([p[:2] for p in shape])
-            if node.getType() not in ("dead_end",):
-                poly = Polygon(junctions[node.getID()])
-                if poly.is_valid and poly.area > 0:
-                    car_polys.append(poly)
-    drivable = unary_union(car_polys)
-    shapely.prepare(drivable)
-    successors: dict[str, tuple[str, ...]] = {}
-    for lane_id, cs in conns.items():
-        successors[lane_id] = tuple(dict.fromkeys(c.via or c.to_lane for c in cs))
-    tree_ids = tuple(lid for lid, lg in lanes.items() if lg.allows_car and len(lg.shape) >= 2)
-    tree = shapely.STRtree([LineString(lanes[i].shape) for i in tree_ids])
-    stop_lines = {lid: _stop_line(lg) for lid, lg in lanes.items() if len(lg.shape) >= 2}
+def assemble_roadmap(
+    path: str,
+    lanes: dict[str, Lane],
+    connections: dict[str, tuple[Connection, ...]],
+    crosswalks: dict[str, np.ndarray],
+    junction_shapes: dict[str, np.ndarray],
+    road_junctions: tuple[str, ...],
+    edge_lanes: dict[str, tuple[str, ...]],
+    edge_to_node: dict[str, str],
+    edge_from_node: dict[str, str],
+) -> RoadMap:
+    """A RoadMap from a network's lanes, connections and junctions; derives the lane graph, the
+    drivable area (car lanes, then the shapes of ``road_junctions``), the lane index and stop lines."""
+    successors = {lane_id: tuple(dict.fromkeys(c.via or c.to_lane for c in cs)) for lane_id, cs in connections.items()}
+    tree_ids = tuple(lid for lid, lane in lanes.items() if lane.allows_car and len(lane.centerline) >= 2)
     return RoadMap(
-        path=str(path),
+        path=path,
         lanes=lanes,
-        connections={k: tuple(v) for k, v in conns.items()},
+        connections=connections,
         successors=successors,
-        drivable_area=drivable,
+        drivable_area=drivable_area(lanes, [junction_shapes[j] for j in road_junctions]),
         crosswalks=crosswalks,
-        junction_shapes=junctions,
+        junction_shapes=junction_shapes,
         edge_lanes=edge_lanes,
         edge_to_node=edge_to_node,
         edge_from_node=edge_from_node,
-        lane_tree=tree,
+        lane_tree=shapely.STRtree([LineString(lanes[i].centerline) for i in tree_ids]),
         lane_tree_ids=tree_ids,
-        stop_lines=stop_lines,
+        stop_lines={lid: stop_line(lane) for lid, lane in lanes.items() if len(lane.centerline) >= 2},
     )
 
 
-def _stop_line(lane: LaneGeom) -> np.ndarray:
+def drivable_area(lanes: dict[str, Lane], junction_polygons: list[np.ndarray]):
+    """The road surface as one prepared shapely geometry: car lanes (internal too, each its
+    centre line buffered by half its width) and junction polygons (N, 2)."""
+    parts = [
+        LineString(lane.centerline).buffer(lane.width / 2, cap_style="flat")
+        for lane in lanes.values()
+        if lane.allows_car and len(lane.centerline) >= 2
+    ]
+    for outline in junction_polygons:
+        poly = Polygon(outline)
+        if poly.is_valid and poly.area > 0:
+            parts.append(poly)
+    area = unary_union(parts)
+    shapely.prepare(area)
+    return area
+
+
+def stop_line(lane: Lane) -> np.ndarray:
     """(2, 2) end points of the line across the end of ``lane``."""
-    end = lane.shape[-1]
-    d = lane.shape[-1] - lane.shape[-2]
+    end = lane.centerline[-1]
+    d = lane.centerline[-1] - lane.centerline[-2]
     d = d / max(float(np.hypot(*d)), 1e-9)
     nrm = np.array([-d[1], d[0]]) * lane.width / 2.0
     return np.stack([end - nrm, end + nrm])
@@ -244,7 +179,7 @@ def route_lane_sequence(roadmap: RoadMap, edges: tuple[str, ...]) -> list[str]:
 
 
 def build_route(roadmap: RoadMap, edges: tuple[str, ...]) -> Route:
-    """Route centre line: lane shapes joined; a lane change blends over LANE_CHANGE_LENGTH_M."""
+    """Route centre line: lane centre lines joined; a lane change blends over LANE_CHANGE_LENGTH_M."""
     seq = route_lane_sequence(roadmap, edges)
     pts: list[np.ndarray] = []
     i = 0
@@ -252,10 +187,10 @@ def build_route(roadmap: RoadMap, edges: tuple[str, ...]) -> Route:
         lane = roadmap.lanes[seq[i]]
         if i + 1 < len(seq) and roadmap.lanes[seq[i + 1]].edge_id == lane.edge_id:  # lane change
             target = roadmap.lanes[seq[i + 1]]
-            pts.append(_blend(lane.shape, target.shape))
+            pts.append(_blend(lane.centerline, target.centerline))
             i += 2
             continue
-        pts.append(lane.shape)
+        pts.append(lane.centerline)
         i += 1
     line = np.concatenate(pts)
     keep = np.concatenate([[True], np.hypot(*np.diff(line, axis=0).T) > 1e-3])
