@@ -26,22 +26,14 @@ def bare_step_ms(scene) -> tuple[float, float]:
     """Mean ms per plain simulationStep over the closed-loop window, and the mean vehicle count."""
     import libsumo
 
-    from sncosim.runner.episode import LEAD_IN_S
-    from sncosim.sumo import ego as ego_mod
-    from sncosim.sumo.roadmap import load_roadmap
+    from sncosim.runner.episode import start_episode, sumo_config
+    from sncosim.sumo.network import load_roadmap
     from sncosim.sumo.session import SumoSession
 
     roadmap = load_roadmap(str(scene.network))
     route = roadmap.route(scene.ego_route)
-    with SumoSession(scene) as sim:
-        while sim.time < scene.ego_depart_s - 1e-6:
-            sim.step()
-        ego_mod.add_ego(scene.ego_route, ego_mod.VehicleParams(), roadmap.lanes[route.lane_ids[0]].index)
-        ego_mod.on_inserted()
-        while not ego_mod.ego_present():
-            sim.step()
-        for _ in range(int(LEAD_IN_S / scene.step_s)):
-            sim.step()
+    with SumoSession(sumo_config(scene)) as sim:
+        start_episode(sim, scene, roadmap, route)  # warm-up, insertion, lead-in
         n = int(round(scene.duration_s / scene.step_s))
         counts = []
         t0 = time.perf_counter()

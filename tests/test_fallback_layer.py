@@ -63,7 +63,6 @@ class _Constant:
     """A base planner that always drives straight on at constant speed."""
 
     name = "const"
-    sumo_drives_ego = False
 
     def initialize(self, init: PlannerInit) -> None:
         self.init = init
@@ -74,7 +73,7 @@ class _Constant:
 
 def test_fallback_planner_wraps_any_planner():
     fp = FallbackPlanner(_Constant())
-    assert isinstance(fp, Planner) and fp.name == "const+fallback" and fp.sumo_drives_ego is False
+    assert isinstance(fp, Planner) and fp.name == "const+fallback"
     fp.initialize(PlannerInit(route=ms.route(), roadmap=RM, vehicle=ms.VehicleParams(), dt=0.1, seed=0))
     assert fp.base.init.roadmap is RM and fp.roadmap is RM
     out = fp.plan(ms.observation(v=10))

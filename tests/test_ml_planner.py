@@ -24,7 +24,7 @@ def ckpt(tmp_path):
 
 def test_plans_a_feasible_trajectory_from_the_ego(ckpt):
     pl = MLPlanner(ckpt)
-    assert isinstance(pl, Planner) and pl.name == "ml" and pl.sumo_drives_ego is False
+    assert isinstance(pl, Planner) and pl.name == "ml"
     obs = make_obs(theta=0.7)
     pl.initialize(PlannerInit(route=obs.route, roadmap=None, vehicle=VehicleParams(), dt=0.1, seed=0))
     out = pl.plan(obs)

@@ -17,31 +17,27 @@ pytestmark = pytest.mark.skipif(not SCENARIO.is_file(), reason="scenarios/inters
 
 def _live_frames(job: RecordJob):
     """Re-run the same scene live (same seed) and collect the frames the closed loop would read."""
-    import libsumo as ls  # noqa: F401
-
-    from sncosim.scenario import Scene, load_scenario
+    from sncosim.scenario import load_scenario
     from sncosim.sumo.observe import FrameReader
-    from sncosim.sumo.session import SumoSession
+    from sncosim.sumo.session import SumoConfig, SumoSession
 
     spec = load_scenario(job.scenario_path)
-    scene = Scene(scenario=spec.name, index=0, seed=job.seed, network=spec.network,
-                  additional_files=spec.additional_files, route_files=spec.route_files, begin_s=spec.begin_s,
-                  warmup_s=spec.warmup_s, duration_s=job.record_s, step_s=spec.step_s, ego_route=(),
-                  scenario_path=spec.path)
+    config = SumoConfig(network=spec.network, route_files=spec.route_files, additional_files=spec.additional_files,
+                        seed=job.seed, step_s=spec.step_s, begin_s=spec.begin_s)
     frames = []
-    with SumoSession(scene) as sim:
-        while sim.time < scene.begin_s + scene.warmup_s - 1e-6:
+    with SumoSession(config) as sim:
+        while sim.time < spec.begin_s + spec.warmup_s - 1e-6:
             sim.step()
         reader = FrameReader()
-        for _ in range(int(round(job.record_s / scene.step_s))):
+        for _ in range(int(round(job.record_s / spec.step_s))):
             sim.step()
             frames.append(reader.read())
     return frames
 
 
 def test_recorded_features_equal_live_features(tmp_path):
+    from sncosim.sumo.network import load_roadmap
     from sncosim.sumo.observe import build_observation
-    from sncosim.sumo.roadmap import load_roadmap
     from sncosim.types import VehicleParams
 
     job = RecordJob(str(SCENARIO), 1, RECORD_S)

@@ -13,7 +13,7 @@ from sncosim.geometry import interpolate_polyline
 from sncosim.metrics.events import collision, ttc_and_headway
 from sncosim.planners.base import PLAN_DT_S, PLAN_HORIZON_STEPS, PlannerInit, PlannerOutput
 from sncosim.planners.registry import make_planner
-from sncosim.runner.episode import run_episode
+from sncosim.runner.episode import run_episode, run_expert
 from sncosim.scenario import load_scenes
 from sncosim.types import Observation, Trajectory
 
@@ -27,8 +27,6 @@ def scene(name: str, index: int, **changes):
 class RoutePlanner:
     """Test planner: follows the route centre line at a speed profile of our choosing, with an
     optional constant lateral offset (m, + = left); ignores everything else."""
-
-    sumo_drives_ego = False
 
     def __init__(self, speed_fn, offset: float = 0.0, name: str = "route-test") -> None:
         self.speed_fn = speed_fn  # (time, current speed) -> target speed
@@ -167,8 +165,8 @@ def test_ttc_and_headway_agree_with_sumo_ssm(tmp_path):
 
 def test_expert_reproduces_the_log_exactly():
     sc = scene("grid", 1, duration_s=10.0)
-    a = run_episode(sc, make_planner("expert")).log
-    b = run_episode(sc, make_planner("expert")).log
+    a = run_expert(sc).log
+    b = run_expert(sc).log
     assert np.array_equal(a.times, b.times)
     assert np.array_equal(a.ego, b.ego)
     assert np.array_equal(a.agents.x, b.agents.x)
@@ -199,7 +197,7 @@ def test_idm_stops_at_red_lights():
 @pytest.mark.parametrize("planner", ["expert", "idm"])
 def test_real_city_network_bologna(planner):
     sc = scene("bologna", 0, duration_s=15.0)
-    ep = run_episode(sc, make_planner(planner))
+    ep = run_expert(sc) if planner == "expert" else run_episode(sc, make_planner(planner))
     assert len(ep.log.times) > 50 and ep.end_reason in ("duration", "route_completed")
     driven = np.hypot(*np.diff(ep.log.ego[:, :2], axis=0).T).sum()
     assert driven > 10.0  # it moves (a red light may hold it for part of the scene)
@@ -216,7 +214,7 @@ def test_expert_is_clean_on_every_shipped_scenario(name):
 
     scenes = load_scenes(ROOT / "scenarios" / f"{name}.toml")
     for sc in scenes[:: max(len(scenes) // 3, 1)]:
-        log = run_episode(sc, make_planner("expert")).log
+        log = run_expert(sc).log
         log = replace(log, reference_ego=align_reference(log, np.column_stack([log.times, log.ego])))
         assert not collision(log).fired, (sc.scene_id, collision(log).detail)
         assert not off_route(log).fired, sc.scene_id
@@ -270,3 +268,30 @@ def test_context_subscription_variables_and_frames_agree_with_getters():
     run_episode(sc, Spy(lambda t, v: 10.0))
     assert len(pairs) > 100
     assert np.abs(np.array(pairs)).max() < 1e-9
+
+
+def _imports(path: Path) -> set[str]:
+    """Top-level names of every module ``path`` imports (lazy imports included)."""
+    import ast
+
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            out.add(node.module)
+    return out
+
+
+def test_only_the_sumo_adapter_talks_to_sumo_and_it_imports_no_caller():
+    pkg = ROOT / "sncosim"
+    callers = ("sncosim.scenario", "sncosim.runner", "sncosim.planners", "sncosim.fallback", "sncosim.ml",
+               "sncosim.metrics", "sncosim.report", "sncosim.cli")
+    for path in sorted(pkg.rglob("*.py")):
+        names = _imports(path)
+        if (pkg / "sumo") in path.parents:
+            bad = {n for n in names if n.startswith(callers)}
+            assert not bad, f"{path.relative_to(ROOT)} imports {bad}: sumo/ must not import its callers"
+        else:
+            bad = {n for n in names if n.split(".")[0] in ("libsumo", "sumolib", "traci")}
+            assert not bad, f"{path.relative_to(ROOT)} imports {bad}: only sncosim/sumo/ may"

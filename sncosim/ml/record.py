@@ -1,4 +1,4 @@
-"""Record demonstrations: SUMO drives everything; every RawFrame of every step goes to Parquet.
+"""Demonstration datasets: recorded scenes (``sncosim.sumo.record``) as Parquet shards, and back.
 
 Any SUMO-driven car is a demonstrator (its frames, rebuilt into its own Observation with
 ``build_observation``, are one expert trajectory), so one simulated hour yields many
@@ -97,39 +97,19 @@ def _frames_table(scene_id: str, frames: list) -> pa.Table:
 
 def record_scene(job: RecordJob) -> tuple[str, pa.Table, dict]:
     """Run one scene with SUMO driving everything; return (scene id, frames table, metadata)."""
-    import libsumo as ls
-
     from sncosim.scenario import load_scenario
-    from sncosim.sumo.observe import FrameReader
-    from sncosim.sumo.session import SumoSession
+    from sncosim.sumo.record import record_frames
+    from sncosim.sumo.session import SumoConfig
 
     spec = load_scenario(job.scenario_path)
-    from sncosim.scenario import Scene
-
-    scene = Scene(
-        scenario=spec.name, index=0, seed=job.seed, network=spec.network, additional_files=spec.additional_files,
-        route_files=spec.route_files, begin_s=spec.begin_s, warmup_s=spec.warmup_s, duration_s=job.record_s,
-        step_s=spec.step_s, ego_route=(), scenario_path=spec.path,
-    )
     sid = scene_id_of(job, spec.name)
-    routes: dict[str, list[str]] = {}
-    frames = []
-    car_steps = 0
-    with SumoSession(scene) as sim:
-        t_rec = scene.begin_s + scene.warmup_s
-        while sim.time < t_rec - 1e-6:
-            sim.step()
-        for vid in ls.vehicle.getIDList():
-            routes[vid] = list(ls.vehicle.getRoute(vid))
-        reader = FrameReader()
-        n_steps = int(round(job.record_s / scene.step_s))
-        for _ in range(n_steps):
-            sim.step()
-            for vid in ls.simulation.getDepartedIDList():
-                routes[vid] = list(ls.vehicle.getRoute(vid))
-            f = reader.read()
-            frames.append(f)
-            car_steps += sum(1 for k in f.kinds if k == DEMONSTRATOR_KIND)
+    config = SumoConfig(
+        network=spec.network, route_files=spec.route_files, additional_files=spec.additional_files, seed=job.seed,
+        step_s=spec.step_s, begin_s=spec.begin_s, label=sid,
+    )
+    rec = record_frames(config, start_s=spec.begin_s + spec.warmup_s, n_steps=int(round(job.record_s / spec.step_s)))
+    frames = list(rec.frames)
+    car_steps = sum(1 for f in frames for k in f.kinds if k == DEMONSTRATOR_KIND)
     seen = set()
     for f in frames:
         seen.update(f.ids)
@@ -138,11 +118,11 @@ def record_scene(job: RecordJob) -> tuple[str, pa.Table, dict]:
         "scenario_path": str(spec.path),
         "network": str(spec.network),
         "seed": job.seed,
-        "step_s": scene.step_s,
-        "warmup_s": scene.warmup_s,
+        "step_s": spec.step_s,
+        "warmup_s": spec.warmup_s,
         "record_s": job.record_s,
-        "demo_hours": car_steps * scene.step_s / 3600.0,
-        "routes": {v: r for v, r in routes.items() if v in seen},
+        "demo_hours": car_steps * spec.step_s / 3600.0,
+        "routes": {v: list(r) for v, r in rec.routes.items() if v in seen},
     }
     return sid, _frames_table(sid, frames), meta
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+from sncosim.roadmap import RoadMap
 from sncosim.types import Decision, Observation, Route, Trajectory, VehicleParams
 
 PLAN_DT_S = 0.1  # s between trajectory states
@@ -13,13 +14,10 @@ PLAN_HORIZON_STEPS = 40  # 4.0 s horizon (the paper's ADE goes to 4 s)
 
 @dataclass(frozen=True)
 class PlannerInit:
-    """Given once per scene, before the first step.
-
-    ``roadmap`` is a ``sncosim.sumo.roadmap.RoadMap`` (pure data: lanes, connections, drivable area).
-    """
+    """Given once per scene, before the first step (``dt`` in s)."""
 
     route: Route
-    roadmap: object
+    roadmap: RoadMap | None
     vehicle: VehicleParams
     dt: float
     seed: int
@@ -39,8 +37,6 @@ class Planner(Protocol):
     """Every planner: ``initialize`` once, then ``plan`` every step."""
 
     name: str
-    #: True when SUMO drives the ego itself (the 'expert' planner): the runner then skips control.
-    sumo_drives_ego: bool
 
     def initialize(self, init: PlannerInit) -> None: ...
 

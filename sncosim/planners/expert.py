@@ -1,24 +1,24 @@
-"""The 'expert' planner: SUMO drives the ego (the demonstration and the log)."""
+"""The 'expert': SUMO's own driver model drives the ego (the log and the demonstrations).
+
+The expert is not a closed-loop planner: ``sncosim.runner.episode.run_expert`` rolls it out. It
+is in the planner registry so that 'expert' is a planner name in matrices and results.
+"""
 
 from __future__ import annotations
 
-import numpy as np
-
 from sncosim.planners.base import PlannerInit, PlannerOutput
-from sncosim.types import Observation, Trajectory
+from sncosim.types import Observation
+
+EXPERT_NAME = "expert"
 
 
 class ExpertPlanner:
-    """SUMO's own driver model moves the ego; ``plan`` only reports the current state."""
+    """The registry's entry for the expert; it never plans (SUMO drives the ego)."""
 
-    name = "expert"
-    sumo_drives_ego = True
+    name = EXPERT_NAME
 
     def initialize(self, init: PlannerInit) -> None:
-        self._dt = init.dt
+        pass
 
     def plan(self, observation: Observation) -> PlannerOutput:
-        return PlannerOutput(Trajectory(observation.time, self._dt, observation.ego.as_row()[None, :].copy()))
-
-
-__all__ = ["ExpertPlanner", "np"]
+        raise TypeError("the expert does not plan: SUMO drives the ego (roll it out with runner.episode.run_expert)")

@@ -44,8 +44,6 @@ class IDMParams:
 class IDMPlanner:
     """Lane-following IDM on the route; stops for red lights, stop lines and leaders."""
 
-    sumo_drives_ego = False
-
     def __init__(self, params: IDMParams | None = None, name: str = "idm") -> None:
         self.params = params or IDMParams()
         self.name = name

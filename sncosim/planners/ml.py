@@ -30,7 +30,6 @@ class MLPlanner:
     """
 
     name = "ml"
-    sumo_drives_ego = False
 
     def __init__(self, checkpoint_path: str | Path | None = None) -> None:
         self.checkpoint_path = Path(checkpoint_path) if checkpoint_path else DEFAULT_CHECKPOINT

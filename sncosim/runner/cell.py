@@ -18,8 +18,9 @@ import numpy as np
 import pandas as pd
 
 from sncosim.metrics.events import EVENT_NAMES, evaluate_all, miles
+from sncosim.planners.expert import EXPERT_NAME
 from sncosim.planners.registry import make_planner
-from sncosim.runner.episode import Episode, decisions_summary, run_episode
+from sncosim.runner.episode import Episode, decisions_summary, run_episode, run_expert
 from sncosim.scenario import Scene
 from sncosim.types import STATE_COLUMNS, EpisodeLog
 
@@ -75,7 +76,7 @@ def reference_ego(scene: Scene, out_dir: Path | None) -> np.ndarray:
     path = out_dir / reference_path(scene) if out_dir else None
     if path is not None and path.is_file():
         return pd.read_parquet(path).to_numpy()
-    ep = run_episode(scene, make_planner("expert"))
+    ep = run_expert(scene)
     ref = np.column_stack([ep.log.times, ep.log.ego])
     if path is not None:
         atomic_write_parquet(pd.DataFrame(ref, columns=["time", *STATE_COLUMNS]), path)
@@ -180,8 +181,9 @@ def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None =
     try:
         planner = make_planner(planner_name, model)
         _one_thread_per_scene()
-        ep = run_episode(scene, planner, keep_plans=not planner.sumo_drives_ego)
-        if planner.sumo_drives_ego:
+        expert = planner_name == EXPERT_NAME
+        ep = run_expert(scene) if expert else run_episode(scene, planner, keep_plans=True)
+        if expert:
             ref = np.column_stack([ep.log.times, ep.log.ego])
         else:
             ref = reference_ego(scene, out_dir)

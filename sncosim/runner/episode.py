@@ -1,30 +1,31 @@
-"""One closed-loop scene: SUMO + observation + planner (+ fallback) + controller, step by step.
+"""One scene in SUMO: a start, then a short step repeated, written down by a recorder.
 
-The step (10 Hz), as numbered in DESIGN.md:
-  1. read the raw SUMO frame            (sumo.observe.FrameReader)
-  2. build the Observation              (sumo.observe.build_observation, pure)
-  3. log the ego and the agents nearby
-  4. plan (the fallback, if any, runs inside the planner wrapper)
-  5. track the plan with the vehicle model (control.track / step_vehicle)
-  6. move the ego in SUMO (moveToXY) and step SUMO
+  start_episode   warm-up (background traffic alone), ego insertion, lead-in (SUMO drives the ego;
+                  its last second becomes the history the planner sees)
+  hand_over       the vehicle model takes the ego over from SUMO's state
+  _step           1 observe, 2 plan, 3 track, 4 move the ego and step SUMO, 5 record
+  EpisodeRecorder builds the EpisodeLog and the Episode
+  run_episode     a planner's closed loop; run_expert: SUMO drives the ego all along (the log)
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from sncosim.control import VehicleState, step_vehicle, track
-from sncosim.planners.base import Planner, PlannerInit
+from sncosim.planners.base import Planner, PlannerInit, PlannerOutput
+from sncosim.planners.expert import EXPERT_NAME
+from sncosim.roadmap import RoadMap
 from sncosim.scenario import Scene
 from sncosim.sumo import ego as ego_mod
-from sncosim.sumo.observe import HISTORY_STEPS, FrameReader, RawFrame, build_observation
-from sncosim.sumo.roadmap import load_roadmap
-from sncosim.sumo.session import SumoSession
-from sncosim.types import AgentTable, Decision, EpisodeLog, VehicleParams
+from sncosim.sumo.network import load_roadmap
+from sncosim.sumo.observe import FrameWindow, RawFrame, build_observation, observed_ego_state
+from sncosim.sumo.session import SumoConfig, SumoSession
+from sncosim.types import AgentTable, Decision, EpisodeLog, Observation, Route, VehicleParams
 
 INSERTION_TIMEOUT_S = 60.0  # s the ego may wait for a free insertion spot
 ROUTE_END_MARGIN_M = 3.0  # m before the route's end where the episode counts as completed
@@ -60,6 +61,183 @@ class Episode:
     next_links: tuple = field(default=(), repr=False)
 
 
+def sumo_config(scene: Scene, ssm_file: str = "") -> SumoConfig:
+    """The SUMO run of ``scene``; with ``ssm_file``, SUMO's SSM device watches the ego."""
+    return SumoConfig(
+        network=scene.network, route_files=scene.route_files, additional_files=scene.additional_files,
+        seed=scene.seed, step_s=scene.step_s, begin_s=scene.begin_s, label=scene.scene_id,
+        ssm_vehicle=ego_mod.EGO_ID if ssm_file else "", ssm_file=ssm_file,
+    )
+
+
+# ------------------------------------------------------------------------------------ start
+
+
+def start_episode(sim: SumoSession, scene: Scene, roadmap: RoadMap, route: Route) -> FrameWindow:
+    """Warm-up, ego insertion and lead-in; returns the frames read during the lead-in (the
+    ego's history). Raises EgoInsertionError when the ego cannot be put on or kept on the road."""
+    while sim.time < scene.ego_depart_s - 1e-6:  # warm-up: background traffic fills the network
+        sim.step()
+    ego_mod.add_ego(scene.ego_route, depart_lane=roadmap.lanes[route.lane_ids[0]].index)
+    waited = 0.0
+    while not ego_mod.ego_present():
+        sim.step()
+        waited += scene.step_s
+        if waited > INSERTION_TIMEOUT_S:
+            raise ego_mod.EgoInsertionError(
+                f"scene {scene.scene_id}: the ego could not be inserted within {INSERTION_TIMEOUT_S:.0f} s"
+            )
+    ego_mod.on_inserted()
+    window = FrameWindow(ego_mod.EGO_ID, LOG_RADIUS_M)
+    for _ in range(int(round(LEAD_IN_S / scene.step_s))):  # SUMO drives the ego
+        window.read(with_foes=False)
+        sim.step()
+        if not ego_mod.ego_present():
+            raise ego_mod.EgoInsertionError(f"scene {scene.scene_id}: the ego left the network during lead-in")
+    return window
+
+
+def hand_over(window: FrameWindow, vehicle: VehicleParams) -> VehicleState:
+    """From now on the harness moves the ego: reads the first closed-loop frame and starts the
+    vehicle model from SUMO's state of the ego in it."""
+    ego_mod.hand_over()
+    window.read()
+    e = observed_ego_state(window.frames, ego_mod.EGO_ID, vehicle)
+    return VehicleState(e.time, e.x, e.y, e.theta, e.v, e.a, math.atan(e.kappa * vehicle.wheelbase))
+
+
+# ------------------------------------------------------------------------------------ record
+
+
+class EpisodeRecorder:
+    """Collects one episode step by step and builds its EpisodeLog / Episode at the end."""
+
+    def __init__(self, scene: Scene, planner: str, vehicle: VehicleParams, roadmap: RoadMap, route: Route,
+                 keep_plans: bool = False) -> None:
+        self.scene, self.planner, self.vehicle, self.roadmap, self.route = scene, planner, vehicle, roadmap, route
+        self.keep_plans = keep_plans
+        self.times: list[float] = []
+        self.ego_rows: list[np.ndarray] = []
+        self.next_links: list = []
+        self.agent_chunks: list[tuple[int, np.ndarray, RawFrame]] = []  # (step, rows near the ego, frame)
+        self.decisions: list[Decision | None] = []
+        self.plans: list[tuple[np.ndarray, np.ndarray]] = []
+        self.sumo_collisions: list[tuple[float, str]] = []
+        self.progress = 0.0  # m along the route at the last observation
+        self.end_reason = "duration"
+
+    def observation(self, k: int, obs: Observation, frame: RawFrame) -> None:
+        """Step ``k``'s executed ego state, its next link and the agents near it in ``frame``."""
+        row = obs.ego.as_row()
+        self.progress = obs.route_progress
+        self.times.append(obs.time)
+        self.ego_rows.append(row)
+        lk = obs.links_ahead[0] if obs.links_ahead else None
+        self.next_links.append((lk.state, lk.distance, lk.stop_line) if lk is not None else None)
+        near = np.nonzero(((frame.x - row[0]) ** 2 + (frame.y - row[1]) ** 2 < LOG_RADIUS_M**2)
+                          & (np.asarray(frame.ids, dtype=object) != ego_mod.EGO_ID))[0]
+        self.agent_chunks.append((k, near, frame))
+
+    def route_completed(self) -> bool:
+        """True (and the episode ends) once the ego's front bumper is at the route's end."""
+        done = self.progress >= self.route.arclength[-1] - ROUTE_END_MARGIN_M - self.vehicle.front_from_rear_axle
+        if done:
+            self.end_reason = "route_completed"
+        return done
+
+    def plan(self, out: PlannerOutput) -> None:
+        self.decisions.append(out.decision)
+        if self.keep_plans:
+            prop = out.decision.proposal.states if out.decision else out.trajectory.states
+            self.plans.append((out.trajectory.states.astype(np.float32), prop.astype(np.float32)))
+
+    def sumo_step(self, t: float) -> None:
+        """After a SUMO step at time ``t`` (s): the collisions SUMO reported for the ego."""
+        for collider, victim in ego_mod.ego_collisions():
+            self.sumo_collisions.append((t, victim if collider == ego_mod.EGO_ID else collider))
+
+    def episode(self, timing: StepTiming, wall_s: float, sumo_drove: bool = False) -> Episode:
+        """The Episode; ``sumo_drove``: jerk and curvature of the log by finite differences."""
+        s = self.scene
+        log = EpisodeLog(
+            scene_id=s.scene_id, planner=self.planner, seed=s.seed, dt=s.step_s, times=np.asarray(self.times),
+            ego=np.asarray(self.ego_rows).reshape(-1, 7), vehicle=self.vehicle, agents=_agent_table(self.agent_chunks),
+            route_centerline=self.route.centerline, decisions=tuple(self.decisions),
+            drivable_area=self.roadmap.drivable_area, sumo_collisions=tuple(self.sumo_collisions),
+        )
+        if sumo_drove and len(log.ego) > 2:
+            log = _with_finite_difference_controls(log)
+        return Episode(
+            log=log, end_reason=self.end_reason, route_length_m=float(self.route.arclength[-1]),
+            route_progress_m=float(self.progress), timing=timing, wall_s=wall_s, proposals=tuple(self.plans),
+            next_links=tuple(self.next_links),
+        )
+
+
+class _Clock:
+    """Wall time per stage of the step (s), summed over the episode."""
+
+    def __init__(self) -> None:
+        self.sumo = self.observe = self.plan = self.control = 0.0
+        self._t = time.perf_counter()
+
+    def lap(self) -> float:
+        now = time.perf_counter()
+        dt, self._t = now - self._t, now
+        return dt
+
+    def timing(self, steps: int) -> StepTiming:
+        n = max(steps, 1)
+        return StepTiming(1e3 * self.sumo / n, 1e3 * self.observe / n, 1e3 * self.plan / n, 1e3 * self.control / n)
+
+
+# ------------------------------------------------------------------------------------ step
+
+
+def _step(
+    k: int, sim: SumoSession, window: FrameWindow, planner: Planner, vstate: VehicleState, scene: Scene,
+    recorder: EpisodeRecorder, clock: _Clock,
+) -> VehicleState | None:
+    """One closed-loop step from the latest frame; the vehicle state after it, None once the route
+    is completed (the next frame is read by the caller: none after the last step)."""
+    vehicle = recorder.vehicle
+    # 1. observe (the ego's own state is the vehicle model's)
+    obs = build_observation(window.frames, recorder.roadmap, ego_mod.EGO_ID, recorder.route, vehicle,
+                            ego_state=vstate.ego_state(vehicle))
+    recorder.observation(k, obs, window.latest)
+    clock.observe += clock.lap()
+    if recorder.route_completed():
+        return None
+    # 2. plan (the fallback, if any, runs inside the planner wrapper)
+    out = planner.plan(obs)
+    recorder.plan(out)
+    clock.plan += clock.lap()
+    # 3. track the plan with the vehicle model
+    vstate = step_vehicle(vstate, track(vstate, out.trajectory, vehicle), scene.step_s, vehicle)
+    # 4. move the ego and step SUMO
+    ego_mod.move_ego(vstate.x, vstate.y, vstate.theta, vehicle, lane_hint=obs.ego_lane_id)
+    clock.control += clock.lap()
+    sim.step()
+    if ego_mod.ego_present():
+        ego_mod.report_ego_speed(vstate.v, vstate.a)
+    # 5. record what SUMO saw
+    recorder.sumo_step(sim.time)
+    clock.sumo += clock.lap()
+    return vstate
+
+
+def _next_frame(window: FrameWindow, recorder: EpisodeRecorder) -> bool:
+    """Read the next step's frame; False (the episode ends) when the ego has left the network."""
+    if not ego_mod.ego_present():
+        recorder.end_reason = "ego_left"
+        return False
+    window.read()
+    return True
+
+
+# ------------------------------------------------------------------------------------ rollouts
+
+
 def run_episode(
     scene: Scene,
     planner: Planner,
@@ -73,125 +251,47 @@ def run_episode(
     roadmap = load_roadmap(str(scene.network))
     route = roadmap.route(scene.ego_route)
     wall0 = time.perf_counter()
-    t_sumo = t_obs = t_plan = t_ctrl = 0.0
-    with SumoSession(scene, ssm_vehicle=ego_mod.EGO_ID if ssm_file else "", ssm_file=ssm_file) as sim:
-        import libsumo as ls
-
-        # warm-up: background traffic fills the network
-        while sim.time < scene.ego_depart_s - 1e-6:
-            sim.step()
-        ego_mod.add_ego(scene.ego_route, vehicle, depart_lane=roadmap.lanes[route.lane_ids[0]].index)
-        waited = 0.0
-        while not ego_mod.ego_present():
-            sim.step()
-            waited += scene.step_s
-            if waited > INSERTION_TIMEOUT_S:
-                raise ego_mod.EgoInsertionError(
-                    f"scene {scene.scene_id}: the ego could not be inserted within {INSERTION_TIMEOUT_S:.0f} s"
-                )
-        ego_mod.on_inserted()
-        reader = FrameReader()
-        frames: list[RawFrame] = []
-        # SUMO drives the ego for LEAD_IN_S (the last second is the history) before the handover
-        for _ in range(int(round(LEAD_IN_S / scene.step_s))):
-            frames.append(reader.read(around=ego_mod.EGO_ID, radius=LOG_RADIUS_M))
-            del frames[: -HISTORY_STEPS - 1]
-            sim.step()
-            if not ego_mod.ego_present():
-                raise ego_mod.EgoInsertionError(f"scene {scene.scene_id}: the ego left the network during lead-in")
+    recorder = EpisodeRecorder(scene, planner.name, vehicle, roadmap, route, keep_plans)
+    with SumoSession(sumo_config(scene, ssm_file)) as sim:
+        window = start_episode(sim, scene, roadmap, route)
         planner.initialize(PlannerInit(route=route, roadmap=roadmap, vehicle=vehicle, dt=scene.step_s, seed=scene.seed))
-        moved = not planner.sumo_drives_ego
-        if moved:
-            ego_mod.hand_over()
+        vstate = hand_over(window, vehicle)
         n_steps = int(round(scene.duration_s / scene.step_s))
-        times, ego_rows, decisions, plans, next_links = [], [], [], [], []
-        agent_chunks: list[tuple[int, np.ndarray, RawFrame]] = []  # (step, rows near the ego, frame)
-        sumo_collisions = []
-        vstate: VehicleState | None = None
-        end_reason = "duration"
-        progress = 0.0
+        clock = _Clock()
         for k in range(n_steps):
-            # 1-2. observe
-            t0 = time.perf_counter()
-            if not ego_mod.ego_present():
-                end_reason = "ego_left"
+            vstate = _step(k, sim, window, planner, vstate, scene, recorder, clock)
+            if vstate is None:
                 break
-            frames.append(reader.read(foes_for=(ego_mod.EGO_ID,), around=ego_mod.EGO_ID, radius=LOG_RADIUS_M))
-            del frames[: -HISTORY_STEPS - 1]
-            if moved and vstate is None:  # handover: the vehicle model starts from SUMO's state
-                e = build_observation(frames, roadmap, ego_mod.EGO_ID, route, vehicle).ego
-                vstate = VehicleState(e.time, e.x, e.y, e.theta, e.v, e.a, math.atan(e.kappa * vehicle.wheelbase))
-            own = vstate.ego_state(vehicle) if moved else None
-            obs = build_observation(frames, roadmap, ego_mod.EGO_ID, route, vehicle, ego_state=own)
-            progress = obs.route_progress
-            # 3. log (the executed state: the vehicle model's for a moved ego, SUMO's for the expert)
-            row = obs.ego.as_row()
-            times.append(obs.time)
-            ego_rows.append(row)
-            lk = obs.links_ahead[0] if obs.links_ahead else None
-            next_links.append((lk.state, lk.distance, lk.stop_line) if lk is not None else None)
-            cur = frames[-1]
-            near = np.nonzero(((cur.x - row[0]) ** 2 + (cur.y - row[1]) ** 2 < LOG_RADIUS_M**2)
-                              & (np.asarray(cur.ids, dtype=object) != ego_mod.EGO_ID))[0]
-            agent_chunks.append((k, near, cur))
-            t1 = time.perf_counter()
-            t_obs += t1 - t0
-            if progress >= route.arclength[-1] - ROUTE_END_MARGIN_M - vehicle.front_from_rear_axle:
-                end_reason = "route_completed"
-                break
-            # 4. plan
-            out = planner.plan(obs)
-            decisions.append(out.decision)
-            if keep_plans:
-                prop = out.decision.proposal.states if out.decision else out.trajectory.states
-                plans.append((out.trajectory.states.astype(np.float32), prop.astype(np.float32)))
-            t2 = time.perf_counter()
-            t_plan += t2 - t1
-            # 5-6. control and move
-            if moved:
-                cmd = track(vstate, out.trajectory, vehicle)
-                vstate = step_vehicle(vstate, cmd, scene.step_s, vehicle)
-                ego_mod.move_ego(vstate.x, vstate.y, vstate.theta, vehicle, lane_hint=obs.ego_lane_id)
-            t3 = time.perf_counter()
-            t_ctrl += t3 - t2
-            sim.step()
-            if moved and ego_mod.ego_present():
-                ego_mod.report_ego_speed(vstate.v, vstate.a)
-            for collider, victim in ego_mod.ego_collisions():
-                other = victim if collider == ego_mod.EGO_ID else collider
-                sumo_collisions.append((sim.time, other))
-            t_sumo += time.perf_counter() - t3
             if on_step is not None:
                 on_step(k, n_steps)
-        del ls
-    n = max(len(times), 1)
-    agents = _agent_table(agent_chunks)
-    log = EpisodeLog(
-        scene_id=scene.scene_id,
-        planner=planner.name,
-        seed=scene.seed,
-        dt=scene.step_s,
-        times=np.asarray(times),
-        ego=np.asarray(ego_rows).reshape(-1, 7),
-        vehicle=vehicle,
-        agents=agents,
-        route_centerline=route.centerline,
-        decisions=tuple(decisions),
-        drivable_area=roadmap.drivable_area,
-        sumo_collisions=tuple(sumo_collisions),
-    )
-    if not moved and len(log.ego) > 2:
-        log = _with_finite_difference_controls(log)
-    return Episode(
-        log=log,
-        end_reason=end_reason,
-        route_length_m=float(route.arclength[-1]),
-        route_progress_m=float(progress),
-        timing=StepTiming(1e3 * t_sumo / n, 1e3 * t_obs / n, 1e3 * t_plan / n, 1e3 * t_ctrl / n),
-        wall_s=time.perf_counter() - wall0,
-        proposals=tuple(plans),
-        next_links=tuple(next_links),
-    )
+            if k + 1 < n_steps and not _next_frame(window, recorder):
+                break
+    return recorder.episode(clock.timing(len(recorder.times)), time.perf_counter() - wall0)
+
+
+def run_expert(scene: Scene, vehicle: VehicleParams | None = None, ssm_file: str = "") -> Episode:
+    """The logged (expert) ego of ``scene``: SUMO drives it all along, the same start and clock as
+    a closed loop (the reference for passiveness and displacement, and the demonstrations)."""
+    vehicle = vehicle or VehicleParams()
+    roadmap = load_roadmap(str(scene.network))
+    route = roadmap.route(scene.ego_route)
+    wall0 = time.perf_counter()
+    recorder = EpisodeRecorder(scene, EXPERT_NAME, vehicle, roadmap, route)
+    clock = _Clock()
+    with SumoSession(sumo_config(scene, ssm_file)) as sim:
+        window = start_episode(sim, scene, roadmap, route)
+        for k in range(int(round(scene.duration_s / scene.step_s))):
+            if not _next_frame(window, recorder):
+                break
+            obs = build_observation(window.frames, roadmap, ego_mod.EGO_ID, route, vehicle)
+            recorder.observation(k, obs, window.latest)
+            clock.observe += clock.lap()
+            if recorder.route_completed():
+                break
+            sim.step()
+            recorder.sumo_step(sim.time)
+            clock.sumo += clock.lap()
+    return recorder.episode(clock.timing(len(recorder.times)), time.perf_counter() - wall0, sumo_drove=True)
 
 
 def _agent_table(chunks: list[tuple[int, np.ndarray, RawFrame]]) -> AgentTable:
@@ -209,8 +309,6 @@ def _agent_table(chunks: list[tuple[int, np.ndarray, RawFrame]]) -> AgentTable:
 
 def _with_finite_difference_controls(log: EpisodeLog) -> EpisodeLog:
     """For a SUMO-driven ego: jerk = d(a)/dt of SUMO's acceleration, kappa = d(theta)/ds."""
-    from dataclasses import replace
-
     ego = log.ego.copy()
     ego[1:, 6] = np.diff(ego[:, 4]) / log.dt
     ego[0, 6] = 0.0

@@ -19,7 +19,7 @@ class EgoInsertionError(RuntimeError):
     """The ego could not be put on the road (blocked insertion, impossible route)."""
 
 
-def add_ego(route_edges: tuple[str, ...], vehicle: VehicleParams, depart_lane: int) -> None:
+def add_ego(route_edges: tuple[str, ...], depart_lane: int) -> None:
     """Add the ego with its full route, departing now on lane index ``depart_lane`` of the first
     edge (the lane the route's centre line starts on); SUMO drives it until the handover."""
     import libsumo as ls

@@ -1,4 +1,4 @@
-"""One SUMO simulation per process, driven through libsumo.
+"""One SUMO simulation per process, driven through libsumo, started from its own SumoConfig.
 
 The only module that starts or stops SUMO. SUMO_HOME is taken from the `sumo` wheel at start
 time (never at import time), and the safe options of docs/sumo.md are always set.
@@ -9,8 +9,6 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-
-from sncosim.scenario import Scene
 
 # Defaults are traps (docs/sumo.md): collisions teleport, mingap counts as contact, a stopped ego
 # is teleported after 300 s. These options make SUMO report, not repair.
@@ -45,35 +43,37 @@ def sumo_binary(name: str = "sumo") -> Path:
     return sumo_home() / "bin" / name
 
 
-@dataclass
-class SumoSession:
-    """A running libsumo simulation for one scene. Use as a context manager."""
+@dataclass(frozen=True)
+class SumoConfig:
+    """What one SUMO run needs: the network and demand files, seed and clock (s), SSM output.
 
-    scene: Scene
-    ssm_vehicle: str = ""  # when set, SUMO's SSM device is attached to this vehicle id
+    ``label`` names the run in error messages (a scene id). When ``ssm_vehicle`` is set, SUMO's
+    SSM device is attached to that vehicle id and writes to ``ssm_file`` (none: discarded).
+    """
+
+    network: Path
+    route_files: tuple[Path, ...] = ()
+    additional_files: tuple[Path, ...] = ()
+    seed: int = 1
+    step_s: float = 0.1
+    begin_s: float = 0.0
+    label: str = ""
+    ssm_vehicle: str = ""
     ssm_file: str = ""
-    _running: bool = False
-
-    def __enter__(self) -> SumoSession:
-        self.start()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def command(self) -> list[str]:
-        s = self.scene
+        """The SUMO command line: the safe options, the ego's vehicle type, optional SSM."""
         cmd = [
             str(sumo_binary()),
-            "-n", str(s.network),
-            "--step-length", f"{s.step_s}",
-            "--begin", f"{s.begin_s}",
-            "--seed", str(s.seed),
+            "-n", str(self.network),
+            "--step-length", f"{self.step_s}",
+            "--begin", f"{self.begin_s}",
+            "--seed", str(self.seed),
             *SAFE_OPTIONS,
         ]
-        if s.route_files:
-            cmd += ["-r", ",".join(str(p) for p in s.route_files)]
-        cmd += ["-a", ",".join([str(EGO_VTYPE_FILE), *(str(p) for p in s.additional_files)])]
+        if self.route_files:
+            cmd += ["-r", ",".join(str(p) for p in self.route_files)]
+        cmd += ["-a", ",".join([str(EGO_VTYPE_FILE), *(str(p) for p in self.additional_files)])]
         if self.ssm_vehicle:
             cmd += [
                 "--device.ssm.explicit", self.ssm_vehicle,
@@ -84,14 +84,29 @@ class SumoSession:
             ]
         return cmd
 
+
+@dataclass
+class SumoSession:
+    """A running libsumo simulation of one SumoConfig. Use as a context manager."""
+
+    config: SumoConfig
+    _running: bool = False
+
+    def __enter__(self) -> SumoSession:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
     def start(self) -> None:
         import libsumo
 
         sumo_home()
         try:
-            libsumo.start(self.command())
+            libsumo.start(self.config.command())
         except Exception as e:  # libsumo raises its own TraCIException / FatalTraCIError
-            raise SumoError(f"SUMO could not start scene {self.scene.scene_id}: {e}") from None
+            raise SumoError(f"SUMO could not start scene {self.config.label}: {e}") from None
         self._running = True
 
     def step(self) -> None:
