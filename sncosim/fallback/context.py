@@ -16,7 +16,7 @@ from sncosim.fallback.emergency import LeastHarmfulStop
 from sncosim.fallback.legality_map import LegalityMap
 from sncosim.fallback.prediction import Predictor, make_predictor
 from sncosim.fallback.selection import ClosestFeasibleSelector
-from sncosim.sumo.roadmap import RoadMap
+from sncosim.roadmap import RoadMap
 
 
 @dataclass(frozen=True)

@@ -112,7 +112,7 @@ def _geometric_foes(obs: Observation, legality_map: LegalityMap, link, approachi
         if lane.is_internal:
             cands.append((ag.lane_id, 0.0))
         elif approaching:
-            ls = np.asarray(lane.shape)
+            ls = np.asarray(lane.centerline)
             seg = np.hypot(*np.diff(ls, axis=0).T).sum()
             s_ag = project_to_polyline(np.array([[ag.x, ag.y]]), ls)[0][0]
             for c in roadmap.connections.get(ag.lane_id, ()):
@@ -124,7 +124,7 @@ def _geometric_foes(obs: Observation, legality_map: LegalityMap, link, approachi
                 continue
             s_ego, s_foe = cr
             if lane.is_internal:
-                s_ag = project_to_polyline(np.array([[ag.x, ag.y]]), roadmap.lanes[foe_lane].shape)[0][0]
+                s_ag = project_to_polyline(np.array([[ag.x, ag.y]]), roadmap.lanes[foe_lane].centerline)[0][0]
                 fd = s_foe - s_ag - 0.5 * ag.length
             else:
                 fd = pre + s_foe - 0.5 * ag.length

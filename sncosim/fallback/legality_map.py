@@ -14,7 +14,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString
 
-from sncosim.sumo.roadmap import RoadMap
+from sncosim.roadmap import RoadMap
 
 RASTER_CELL_M = 0.2
 RASTER_TILE_CELLS = 256  # 51.2 m tiles
@@ -81,9 +81,9 @@ class LaneCrossings:
 
 def _first_crossing(roadmap: RoadMap, a: str, b: str) -> tuple[float, float] | None:
     la, lb = roadmap.lanes.get(a), roadmap.lanes.get(b)
-    if la is None or lb is None or a == b or len(la.shape) < 2 or len(lb.shape) < 2:
+    if la is None or lb is None or a == b or len(la.centerline) < 2 or len(lb.centerline) < 2:
         return None
-    ga, gb = LineString(la.shape), LineString(lb.shape)
+    ga, gb = LineString(la.centerline), LineString(lb.centerline)
     inter = ga.intersection(gb)
     if inter.is_empty:
         return None

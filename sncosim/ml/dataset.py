@@ -28,8 +28,7 @@ import numpy as np
 
 from sncosim.ml.features import FEATURE_FIELDS, FeatureConfig, Features, extract_features
 from sncosim.ml.record import DEMONSTRATOR_KIND, RecordedScene, iter_scenes, shard_paths
-from sncosim.planners.base import PLAN_HORIZON_STEPS
-from sncosim.types import VehicleParams
+from sncosim.types import PLAN_HORIZON_STEPS, VehicleParams
 
 JUMP_SLACK_M = 0.5  # m a step may exceed v*dt before it counts as a jump (lane change / teleport)
 
@@ -69,8 +68,9 @@ def samples_from_scene(
     scene: RecordedScene, fcfg: FeatureConfig, opts: SampleOptions
 ) -> tuple[list[Features], list[np.ndarray]]:
     """Features and targets of every demonstrator sample of one recorded scene."""
+    from sncosim.roadmap import RouteError
+    from sncosim.sumo.network import load_roadmap
     from sncosim.sumo.observe import HISTORY_STEPS, build_observation, rear_axle_state
-    from sncosim.sumo.roadmap import RouteError, load_roadmap
 
     roadmap = load_roadmap(scene.network)
     frames = scene.frames

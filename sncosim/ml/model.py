@@ -20,8 +20,7 @@ from torch import nn
 from sncosim.kinematics import KinematicLimits
 from sncosim.ml.features import ATTR_DIM, EGO_DIM, POINT_DIM
 from sncosim.ml.kinematic_layer import kinematic_rollout
-from sncosim.planners.base import PLAN_DT_S, PLAN_HORIZON_STEPS
-from sncosim.types import VehicleParams
+from sncosim.types import PLAN_DT_S, PLAN_HORIZON_STEPS, VehicleParams
 
 # Fixed input scales (features are SI; the network sees values of order one).
 POINT_SCALE = (1 / 20.0, 1 / 20.0, 1.0, 1.0, 1 / 10.0, 1.0)  # x y cos sin v t

@@ -38,7 +38,6 @@ class StopMemory:
 class FallbackPlanner:
     """Wraps any Planner: its trajectory goes through ``fallback.decide`` every step."""
 
-    sumo_drives_ego = False
 
     def __init__(self, base: Planner, config: FallbackConfig = DEFAULT_CONFIG) -> None:
         self.base = base
