@@ -11,11 +11,10 @@ import random
 from dataclasses import dataclass
 from pathlib import Path
 
-import tomllib
+from sncosim.config import ConfigError, ScenarioFile, fail, load_toml
 
-
-class ConfigError(ValueError):
-    """A user's file is wrong; the message is one line naming the file and the key."""
+__all__ = ["ConfigError", "EgoSpec", "Scene", "ScenarioSpec", "draw_route_via_junction", "expand_scenes",
+           "load_scenario", "load_scenes"]
 
 
 @dataclass(frozen=True)
@@ -72,117 +71,29 @@ class Scene:
         return self.begin_s + self.warmup_s
 
 
-# key -> (type(s), required, default)
-_SCHEMA: dict[str, tuple[tuple[type, ...], bool, object]] = {
-    "name": ((str,), True, None),
-    "description": ((str,), False, ""),
-    "network": ((str,), True, None),
-    "additional_files": ((list,), False, []),
-    "route_files": ((list,), False, []),
-    "seeds": ((list,), False, [1]),
-    "warmup_s": ((int, float), False, 60.0),
-    "duration_s": ((int, float), False, 25.0),
-    "step_s": ((int, float), False, 0.1),
-    "begin_s": ((int, float), False, 0.0),
-    "ego": ((list,), True, None),
-    "tags": ((list,), False, []),
-}
-_EGO_KEYS = {"route": list, "via_junction": str}
-
-
-def _fail(path: Path, key: str, problem: str) -> ConfigError:
-    return ConfigError(f"{path}: {key}: {problem}")
-
-
-def _type_name(types: tuple[type, ...]) -> str:
-    return " or ".join(dict.fromkeys("number" if t in (int, float) else t.__name__ for t in types))
-
-
-def read_toml(path: Path) -> dict:
-    """A TOML file as a dict (ConfigError naming the file when missing or malformed)."""
-    if not path.is_file():
-        raise ConfigError(f"{path}: file not found")
-    try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: malformed TOML: {e}") from None
-
-
 def load_scenario(path: str | Path) -> ScenarioSpec:
     """Read and validate a scenario TOML file (raises ConfigError with a one-line message)."""
     path = Path(path)
-    raw = read_toml(path)
-    for key in raw:
-        if key not in _SCHEMA:
-            raise _fail(path, key, f"unknown key (allowed: {', '.join(sorted(_SCHEMA))})")
-    values = {}
-    for key, (types, required, default) in _SCHEMA.items():
-        if key not in raw:
-            if required:
-                raise _fail(path, key, "missing required key")
-            values[key] = default
-            continue
-        v = raw[key]
-        if isinstance(v, bool) or not isinstance(v, types):
-            raise _fail(path, key, f"expected {_type_name(types)}, got {type(v).__name__}")
-        values[key] = v
+    f = load_toml(ScenarioFile, path)
     base = path.parent
 
-    def file_list(key: str) -> tuple[Path, ...]:
-        out = []
-        for i, item in enumerate(values[key]):
-            if not isinstance(item, str):
-                raise _fail(path, f"{key}[{i}]", f"expected str, got {type(item).__name__}")
-            p = (base / item).resolve()
-            if not p.is_file():
-                raise _fail(path, f"{key}[{i}]", f"file not found: {item}")
-            out.append(p)
-        return tuple(out)
+    def resolved(files: list[str]) -> tuple[Path, ...]:
+        return tuple((base / item).resolve() for item in files)
 
-    network = (base / values["network"]).resolve()
-    if not network.is_file():
-        raise _fail(path, "network", f"file not found: {values['network']}")
-    seeds = values["seeds"]
-    for i, s in enumerate(seeds):
-        if isinstance(s, bool) or not isinstance(s, int):
-            raise _fail(path, f"seeds[{i}]", f"expected int, got {type(s).__name__}")
-    if not seeds:
-        raise _fail(path, "seeds", "must not be empty")
-    for key in ("warmup_s", "duration_s", "step_s", "begin_s"):
-        if values[key] < 0 or (key in ("duration_s", "step_s") and values[key] == 0):
-            raise _fail(path, key, "must be positive")
-    egos = []
-    if not values["ego"]:
-        raise _fail(path, "ego", "needs at least one [[ego]] entry")
-    for i, e in enumerate(values["ego"]):
-        where = f"ego[{i}]"
-        if not isinstance(e, dict):
-            raise _fail(path, where, "expected a table ([[ego]])")
-        for k, v in e.items():
-            if k not in _EGO_KEYS:
-                raise _fail(path, f"{where}.{k}", f"unknown key (allowed: {', '.join(sorted(_EGO_KEYS))})")
-            if not isinstance(v, _EGO_KEYS[k]):
-                raise _fail(path, f"{where}.{k}", f"expected {_EGO_KEYS[k].__name__}, got {type(v).__name__}")
-        if ("route" in e) == ("via_junction" in e):
-            raise _fail(path, where, "give exactly one of 'route' or 'via_junction'")
-        route = tuple(e.get("route", ()))
-        if "route" in e and (not route or not all(isinstance(r, str) for r in route)):
-            raise _fail(path, f"{where}.route", "expected a non-empty list of edge ids")
-        egos.append(EgoSpec(route=route, via_junction=e.get("via_junction", "")))
     return ScenarioSpec(
         path=path,
-        name=values["name"],
-        description=values["description"],
-        network=network,
-        additional_files=file_list("additional_files"),
-        route_files=file_list("route_files"),
-        seeds=tuple(seeds),
-        warmup_s=float(values["warmup_s"]),
-        duration_s=float(values["duration_s"]),
-        step_s=float(values["step_s"]),
-        begin_s=float(values["begin_s"]),
-        egos=tuple(egos),
-        tags=tuple(str(t) for t in values["tags"]),
+        name=f.name,
+        description=f.description,
+        network=(base / f.network).resolve(),
+        additional_files=resolved(f.additional_files),
+        route_files=resolved(f.route_files),
+        seeds=tuple(f.seeds),
+        warmup_s=f.warmup_s,
+        duration_s=f.duration_s,
+        step_s=f.step_s,
+        begin_s=f.begin_s,
+        egos=tuple(EgoSpec(route=tuple(e.route or ()), via_junction=e.via_junction or "") for e in f.ego),
+        tags=tuple(f.tags),
     )
 
 
@@ -204,11 +115,11 @@ def expand_scenes(spec: ScenarioSpec) -> list[Scene]:
                 try:
                     route = draw_route_via_junction(roadmap, ego.via_junction, seed * 1000 + i)
                 except RouteError as e:
-                    raise _fail(spec.path, f"ego[{i}].via_junction", str(e)) from None
+                    raise fail(spec.path, f"ego[{i}].via_junction", str(e)) from None
             try:
                 roadmap.route(route)
             except RouteError as e:
-                raise _fail(spec.path, f"ego[{i}].route", f"impossible ego route: {e}") from None
+                raise fail(spec.path, f"ego[{i}].route", f"impossible ego route: {e}") from None
             scenes.append(
                 Scene(
                     scenario=spec.name,
