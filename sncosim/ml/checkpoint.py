@@ -22,6 +22,7 @@ from pathlib import Path
 
 import torch
 
+from sncosim.files import atomic_write
 from sncosim.ml.features import FeatureConfig
 from sncosim.ml.model import ModelConfig, SafetyNetModel
 
@@ -52,9 +53,7 @@ def save_checkpoint(
         "train_state": train_state,
         "meta": meta or {},
     }
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(blob, tmp)
-    os.replace(tmp, path)
+    atomic_write(path, lambda tmp: torch.save(blob, tmp))
 
 
 def read_checkpoint(path: str | os.PathLike) -> dict:

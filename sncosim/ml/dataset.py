@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sncosim.files import atomic_write
 from sncosim.ml.features import FEATURE_FIELDS, FeatureConfig, Features, extract_features
 from sncosim.ml.record import DEMONSTRATOR_KIND, RecordedScene, iter_scenes, shard_paths
 from sncosim.planners.base import PLAN_HORIZON_STEPS
@@ -206,16 +207,14 @@ def build_samples(
 
 
 def save_cache(path: Path, ss: SampleSet) -> None:
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(
+    atomic_write(path, lambda tmp: np.savez(
         tmp,
         **{n: getattr(ss.features, n) for n in FEATURE_FIELDS},
         target=ss.target,
         scene=ss.scene,
         scene_ids=np.array(json.dumps(ss.scene_ids)),
         scene_hours=np.array(ss.scene_hours, dtype=np.float64),
-    )
-    os.replace(tmp, path)
+    ), tmp_suffix=".npz")
 
 
 def load_cache(path: Path) -> SampleSet:
