@@ -13,15 +13,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from sncosim.runner.matrix import (
-    Cell,
-    Progress,
-    expand_cells,
-    load_matrix,
-    parse_matrix,
-    run_matrix,
-)
-from sncosim.scenario import ConfigError
+from sncosim.config import ConfigError
+from sncosim.runner.matrix import run_matrix
+from sncosim.runner.progress import Progress
+from sncosim.runner.spec import Cell, expand_cells, load_matrix, parse_matrix
 
 pytest.importorskip("libsumo")
 
@@ -118,9 +113,13 @@ def test_progress_line_counts_and_eta():
 
     sink = Sink()
     p = Progress(10, skipped=2, stream=sink, min_interval_s=0)
-    p.done, p.failed, p.running = 3, 1, 2
-    p.update()
-    assert "6/10 cells: ok 3 failed 1 running 2 skipped 2" in sink.text and "ETA" in sink.text
+    for ok in (True, True, True, False):
+        p.cell_finished(ok)
+    p.set_running(2)
+    p.close()
+    lines = sink.text.splitlines()
+    assert "6/10 cells, ok 3 failed 1 running 2 skipped 2" in lines[-1] and "ETA" in lines[-1]
+    assert "\r" not in sink.text  # not a terminal: one line per update, no redraws
 
 
 # ------------------------------------------------------------------ runs

@@ -55,7 +55,8 @@ def parse(dom: str) -> list[dict]:
 def results_dir(tmp_path_factory) -> Path:
     """A real (tiny) matrix run: 2 scenes x idm, expert."""
     pytest.importorskip("libsumo")
-    from sncosim.runner.matrix import parse_matrix, run_matrix
+    from sncosim.runner.matrix import run_matrix
+    from sncosim.runner.spec import parse_matrix
 
     tmp = tmp_path_factory.mktemp("rep")
     (tmp / "s.toml").write_text(

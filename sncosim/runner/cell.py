@@ -1,6 +1,7 @@
 """One result row: run a scene with a planner, score it, write its trace.
 
-Layout under an output folder (all paths relative, so results folders can be moved):
+Files under an output folder (paths from sncosim.runner.store, all relative, so results folders
+can be moved):
   traces/<scenario>/<scene index>__<planner>.parquet   per-step trace (schema: docs/results.md)
   plans/<scenario>/<scene index>__<planner>.parquet    executed and proposed plans every 0.5 s
   reference/<scenario>/<scene index>.parquet           the logged (expert) ego of the scene
@@ -17,29 +18,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from sncosim.files import atomic_write_parquet
 from sncosim.metrics.events import EVENT_NAMES, evaluate_all, miles
 from sncosim.planners.registry import make_planner
 from sncosim.runner.episode import Episode, decisions_summary, run_episode
+from sncosim.runner.store import MAX_ERROR_CHARS, plans_path, reference_path, scene_row, trace_path, with_defaults
 from sncosim.scenario import Scene
 from sncosim.types import STATE_COLUMNS, EpisodeLog
-
-RESULT_COLUMNS = (
-    "scenario", "scene", "scene_id", "planner", "model", "seed", "status", "error", "miles", "duration_s",
-    *EVENT_NAMES, "fallback_fraction", "route_completion", "end_reason", "sumo_collision", "wall_s", "trace", "plans",
-)
-
-
-def _safe(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_+." else "_" for c in name)
-
-
-def trace_path(scene: Scene, planner: str) -> Path:
-    return Path("traces") / _safe(scene.scenario) / f"{scene.index:03d}__{_safe(planner)}.parquet"
-
-
-def plans_path(scene: Scene, planner: str) -> Path:
-    return Path("plans") / _safe(scene.scenario) / f"{scene.index:03d}__{_safe(planner)}.parquet"
-
 
 PLAN_LOG_EVERY = 5  # steps between logged plans (0.5 s at 0.1 s): enough to draw them in a report
 
@@ -56,18 +41,6 @@ def plans_frame(ep: Episode) -> pd.DataFrame:
     if not parts:
         return pd.DataFrame({"step": [], "which": [], "k": [], "x": [], "y": []})
     return pd.concat(parts, ignore_index=True)
-
-
-def reference_path(scene: Scene) -> Path:
-    return Path("reference") / _safe(scene.scenario) / f"{scene.index:03d}.parquet"
-
-
-def atomic_write_parquet(df: pd.DataFrame, path: Path) -> None:
-    """Write to a temporary file, then rename: a crash never leaves a half-written file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    df.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
 
 
 def reference_ego(scene: Scene, out_dir: Path | None) -> np.ndarray:
@@ -173,10 +146,7 @@ def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None =
     """Run one (scene, planner) cell, write its trace, return its results row (never raises
     for a failing scene: the row gets status 'error' and the message)."""
     out_dir = Path(out_dir)
-    row = {
-        "scenario": scene.scenario, "scene": scene.index, "scene_id": scene.scene_id, "planner": planner_name,
-        "model": model or "", "seed": scene.seed, "status": "ok", "error": "",
-    }
+    row = scene_row(scene, planner_name, model or "")
     try:
         planner = make_planner(planner_name, model)
         _one_thread_per_scene()
@@ -194,9 +164,7 @@ def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None =
             row["plans"] = str(plans_path(scene, planner_name))
     except Exception as e:  # a failing scene becomes a row; the matrix goes on
         msg = f"{type(e).__name__}: {e}".splitlines()[0]
-        row.update(status="error", error=msg[:500])
+        row.update(status="error", error=msg[:MAX_ERROR_CHARS])
         if os.environ.get("SNCOSIM_DEBUG"):
             traceback.print_exc()
-    for col in RESULT_COLUMNS:
-        row.setdefault(col, math.nan if col not in ("trace", "plans", "end_reason") else "")
-    return row
+    return with_defaults(row)

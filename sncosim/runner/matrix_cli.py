@@ -44,7 +44,8 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_matrix(args: argparse.Namespace) -> int:
-    from sncosim.runner.matrix import load_matrix, run_matrix
+    from sncosim.runner.matrix import run_matrix
+    from sncosim.runner.spec import load_matrix
 
     spec = load_matrix(args.matrix)
     run = run_matrix(spec, args.out, executor=args.executor, workers=args.workers, resume=args.resume,
@@ -81,9 +82,9 @@ def cmd_report(args: argparse.Namespace) -> int:
 def demo_spec(seeds: list[int] | None = None):
     """The built-in demo matrix: ml vs ml+fallback, plus idm and the expert, over the shipped
     signalized scenarios (planners not registered in this build are left out)."""
+    from sncosim.config import ConfigError
     from sncosim.planners.registry import planner_names
-    from sncosim.runner.matrix import parse_matrix
-    from sncosim.scenario import ConfigError
+    from sncosim.runner.spec import parse_matrix
 
     root = Path(__file__).resolve().parents[2] / "scenarios"
     missing = [s for s in DEMO_SCENARIOS if not (root / s).is_file()]

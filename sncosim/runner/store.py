@@ -1,4 +1,4 @@
-"""The results folder of a matrix run (layout and schemas: docs/results.md).
+"""The results folder of a run: the result schema, every path in the folder, rows, manifest, maps.
 
     DIR/manifest.json        what ran: the matrix as written, versions, commit, times, cell count
     DIR/cells/<cell>.parquet one finished cell (one results row), written atomically
@@ -9,15 +9,15 @@
     DIR/report.html, DIR/report/                     the report
 
 Every path stored inside the folder is relative to it, so the folder can be moved, copied to
-another machine and re-reported (`sncosim report DIR`).
+another machine and re-reported (`sncosim report DIR`). Layout and schemas: docs/results.md.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import json
 import math
-import os
 import platform
 import subprocess
 import sys
@@ -26,12 +26,76 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sncosim.runner.cell import RESULT_COLUMNS, atomic_write_parquet
+from sncosim.files import atomic_write_parquet, atomic_write_text
+from sncosim.metrics.events import EVENT_NAMES
+from sncosim.scenario import Scene
 
-BOOL_COLUMNS = ("collision", "close_call", "discomfort_braking", "passiveness", "off_route", "sumo_collision")
+# ------------------------------------------------------------------ schema
+
+RESULT_COLUMNS = (
+    "scenario", "scene", "scene_id", "planner", "model", "seed", "status", "error", "miles", "duration_s",
+    *EVENT_NAMES, "fallback_fraction", "route_completion", "end_reason", "sumo_collision", "wall_s", "trace", "plans",
+)
+CELL_COLUMNS = ("cell", "run_scene", "cell_wall_s", "worker_pid", "peak_rss_mb")  # added to a row by a matrix run
+BOOL_COLUMNS = (*EVENT_NAMES, "sumo_collision")
 TEXT_COLUMNS = ("scenario", "scene_id", "planner", "model", "status", "error", "end_reason", "trace", "plans", "cell")
+SORT_COLUMNS = ("scenario", "scene", "planner", "model", "seed")  # the order of results.parquet
+MAX_ERROR_CHARS = 500  # an error row keeps this much of the message
 MANIFEST_FORMAT = "sncosim-results"
 MANIFEST_VERSION = 1
+
+
+def scene_row(scene: Scene, planner: str, model: str = "") -> dict:
+    """The identity part of a results row (status 'ok' until something fails)."""
+    return {
+        "scenario": scene.scenario, "scene": scene.index, "scene_id": scene.scene_id, "planner": planner,
+        "model": model, "seed": scene.seed, "status": "ok", "error": "",
+    }
+
+
+def with_defaults(row: dict) -> dict:
+    """``row`` with every RESULT_COLUMNS entry present: '' for texts, NaN otherwise (in place)."""
+    for col in RESULT_COLUMNS:
+        row.setdefault(col, "" if col in TEXT_COLUMNS else math.nan)
+    return row
+
+
+def error_row(scene: Scene, planner: str, model: str, message: str) -> dict:
+    """A results row for a cell that produced none (timeout, crashed worker)."""
+    return with_defaults({**scene_row(scene, planner, model), "status": "error", "error": message[:MAX_ERROR_CHARS]})
+
+
+def results_frame(rows: list[dict]) -> pd.DataFrame:
+    """Rows as a DataFrame, RESULT_COLUMNS first, then the other keys in the order they came."""
+    df = pd.DataFrame(rows)
+    return df[[c for c in RESULT_COLUMNS if c in df] + [c for c in df if c not in RESULT_COLUMNS]]
+
+
+# ------------------------------------------------------------------ paths inside a results folder
+
+
+def safe_name(name: str) -> str:
+    """``name`` usable as a file name: characters other than letters, digits and -_+. become _."""
+    return "".join(c if c.isalnum() or c in "-_+." else "_" for c in name)
+
+
+def trace_path(scene: Scene, planner: str) -> Path:
+    return Path("traces") / safe_name(scene.scenario) / f"{scene.index:03d}__{safe_name(planner)}.parquet"
+
+
+def plans_path(scene: Scene, planner: str) -> Path:
+    return Path("plans") / safe_name(scene.scenario) / f"{scene.index:03d}__{safe_name(planner)}.parquet"
+
+
+def reference_path(scene: Scene) -> Path:
+    return Path("reference") / safe_name(scene.scenario) / f"{scene.index:03d}.parquet"
+
+
+def model_dir(model: str) -> Path:
+    """Where the cells of a non-default checkpoint (as written in the matrix) keep their files:
+    ``models/<stem>-<hash of the name>``."""
+    stem = safe_name(Path(model).stem).replace("+", "_")[:40]
+    return Path("models") / f"{stem}-{hashlib.sha1(model.encode()).hexdigest()[:8]}"
 
 
 def now_iso() -> str:
@@ -105,7 +169,7 @@ class ResultStore:
             df = pd.DataFrame(columns=list(RESULT_COLUMNS))
         df = normalize(df)
         if len(df):
-            df = df.sort_values(["scenario", "scene", "planner", "model", "seed"], kind="stable").reset_index(drop=True)
+            df = df.sort_values(list(SORT_COLUMNS), kind="stable").reset_index(drop=True)
         atomic_write_parquet(df, self.root / "results.parquet")
         return df
 
@@ -126,14 +190,40 @@ class ResultStore:
         return json.loads(self.manifest_path.read_text())
 
     def write_manifest(self, manifest: dict) -> None:
-        self.root.mkdir(parents=True, exist_ok=True)
-        tmp = self.manifest_path.with_name(f"manifest.json.tmp{os.getpid()}")
-        tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True, default=str) + "\n")
-        os.replace(tmp, self.manifest_path)
+        atomic_write_text(self.manifest_path, json.dumps(manifest, indent=2, sort_keys=True, default=str) + "\n")
+
+    def start_manifest(self, *, matrix: dict, models: dict, cell_ids: list[str], executor: dict,
+                       resume: bool) -> dict:
+        """Write and return the manifest of a run that starts now (status 'running'); a resumed
+        run keeps the first start time and appends this one to ``resumed``."""
+        previous = self.read_manifest() if resume else {}
+        manifest = {
+            "format": MANIFEST_FORMAT,
+            "version": MANIFEST_VERSION,
+            "matrix": matrix,
+            "models": models,
+            "cells": len(cell_ids),
+            "cell_ids": list(cell_ids),
+            "executor": executor,
+            "environment": environment(),
+            "started": previous.get("started") or now_iso(),
+            "resumed": [*previous.get("resumed", []), now_iso()] if resume and previous else [],
+            "finished": None,
+            "status": "running",
+        }
+        self.write_manifest(manifest)
+        return manifest
+
+    def finish_manifest(self, manifest: dict, status: str, results: pd.DataFrame) -> dict:
+        """Write the manifest once the run ended (``status``: 'complete' or 'interrupted')."""
+        manifest.update(finished=now_iso(), status=status, cells_finished=len(results),
+                        cells_failed=int((results["status"] != "ok").sum()) if len(results) else 0)
+        self.write_manifest(manifest)
+        return manifest
 
     # maps -------------------------------------------------------------------------------
     def map_path(self, scenario: str) -> Path:
-        return self.root / "maps" / f"{_safe(scenario)}.json"
+        return self.root / "maps" / f"{safe_name(scenario)}.json"
 
     def write_map(self, scenario: str, net_path: Path) -> None:
         """Lanes (centre line, width, car or not), crosswalks and junction shapes of a network."""
@@ -157,18 +247,39 @@ class ResultStore:
             "crosswalks": [{"id": k, "pts": pts(v)} for k, v in sorted(rm.crosswalks.items())],
             "junctions": [{"id": k, "pts": pts(v)} for k, v in sorted(rm.junction_shapes.items()) if len(v) >= 3],
         }
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-        tmp.write_text(json.dumps(data, separators=(",", ":")))
-        os.replace(tmp, path)
+        atomic_write_text(path, json.dumps(data, separators=(",", ":")))
 
     def read_map(self, scenario: str) -> dict | None:
         path = self.map_path(scenario)
         return json.loads(path.read_text()) if path.is_file() else None
 
 
-def _safe(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_+." else "_" for c in name)
+def model_cards(models: tuple[str, ...], base: Path) -> dict:
+    """Per checkpoint (as written, relative to ``base``): metadata from the checkpoint and a model
+    card beside it (``<checkpoint>.card.json`` or ``<checkpoint stem>.json``), where readable; {}
+    otherwise. The default checkpoint ('') is left out."""
+    out = {}
+    for m in models:
+        if not m:
+            continue
+        info: dict = {}
+        p = (base / m).resolve()
+        try:
+            from sncosim.ml.checkpoint import read_checkpoint
+
+            meta = read_checkpoint(p).get("meta") or {}
+            info["meta"] = {k: v for k, v in meta.items() if isinstance(v, (int, float, str, bool))}
+        except Exception:  # noqa: BLE001 - no metadata is fine: the report skips what it lacks
+            pass
+        for card in (p.with_name(p.name + ".card.json"), p.with_suffix(".json")):
+            if card.is_file():
+                try:
+                    info["card"] = json.loads(card.read_text())
+                    break
+                except ValueError:
+                    pass
+        out[m] = info
+    return out
 
 
 def _dist_version(name: str) -> str:
