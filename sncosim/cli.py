@@ -15,8 +15,8 @@ class UserError(Exception):
 
 
 def _user_error_types() -> tuple[type[BaseException], ...]:
+    from sncosim.config import ConfigError
     from sncosim.planners.registry import UnknownPlannerError
-    from sncosim.scenario import ConfigError
     from sncosim.sumo.roadmap import RouteError
 
     types: list[type[BaseException]] = [UserError, ConfigError, UnknownPlannerError, RouteError, FileNotFoundError]
@@ -33,10 +33,12 @@ def _user_error_types() -> tuple[type[BaseException], ...]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    import pandas as pd
-
+    from sncosim.files import atomic_write_parquet
+    from sncosim.metrics.events import EVENT_NAMES, METERS_PER_MILE
     from sncosim.planners.registry import make_planner
-    from sncosim.runner.cell import RESULT_COLUMNS, atomic_write_parquet, run_cell
+    from sncosim.runner.executors import make_executor
+    from sncosim.runner.store import CELL_COLUMNS, results_frame
+    from sncosim.runner.task import Task
     from sncosim.scenario import load_scenes
 
     make_planner(args.planner, args.model)  # fail fast on an unknown planner or a bad model
@@ -49,22 +51,23 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UserError(f"--scene {args.scene}: no such scene (scenario has indices 0..)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    model = args.model or ""
+    tasks = [Task("", scene, args.planner, model, model, str(out.resolve())) for scene in scenes]
     rows = []
     t0 = time.perf_counter()
-    for i, scene in enumerate(scenes):
-        row = run_cell(scene, args.planner, out, args.model)
+
+    def on_result(task: Task, row: dict) -> None:
+        row = {k: v for k, v in row.items() if k not in CELL_COLUMNS}  # a run is no matrix: no cell bookkeeping
         rows.append(row)
         status = "ok" if row["status"] == "ok" else f"ERROR {row['error']}"
-        events = " ".join(e for e in ("collision", "close_call", "discomfort_braking", "passiveness", "off_route")
-                          if row.get(e) is True)
-        print(f"[{i + 1}/{len(scenes)}] {scene.scene_id} {args.planner}: {status} "
-              f"{row.get('miles', 0) * 1609.344:.0f} m {events or 'no events'} ({time.perf_counter() - t0:.0f} s)",
-              file=sys.stderr, flush=True)
-        # keep what finished so far on disk at every scene
-        df = pd.DataFrame(rows)
-        cols = [c for c in RESULT_COLUMNS if c in df] + [c for c in df if c not in RESULT_COLUMNS]
-        atomic_write_parquet(df[cols], out / "results.parquet")
-    print_summary(pd.DataFrame(rows))
+        events = " ".join(e for e in EVENT_NAMES if row.get(e) is True)
+        print(f"[{len(rows)}/{len(tasks)}] {task.scene.scene_id} {args.planner}: {status} "
+              f"{row.get('miles', 0) * METERS_PER_MILE:.0f} m {events or 'no events'} "
+              f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+        atomic_write_parquet(results_frame(rows), out / "results.parquet")  # what finished so far, at every scene
+
+    make_executor("sequential").run(tasks, on_result)
+    print_summary(results_frame(rows))
     print(f"results: {out / 'results.parquet'}")
     return 0 if all(r["status"] == "ok" for r in rows) else 1
 
