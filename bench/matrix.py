@@ -16,7 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from sncosim.runner.matrix import expand_cells, parse_matrix, run_matrix
+from sncosim.runner.matrix import run_matrix
+from sncosim.runner.spec import expand_cells, parse_matrix
 
 REPO = Path(__file__).resolve().parent.parent
 

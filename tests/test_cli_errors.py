@@ -81,3 +81,30 @@ def test_good_run_writes_results_and_traces(tmp_path):
     assert {"time", "id", "kind", "x", "y", "heading", "speed", "length", "width"} <= set(trace.columns)
     assert (trace["kind"] == "ego").sum() == 20
     assert "collision" in res.stdout  # the summary table
+
+
+@pytest.mark.parametrize(
+    "content, expected",
+    [
+        (b'name = "caf\xe9"\n', "not UTF-8 text"),
+        (("a = " + "[" * 3000 + "]" * 3000 + "\n").encode(), "malformed TOML"),
+        (GOOD.replace("duration_s = 2.0", "duration_s = inf").encode(), "duration_s: must be a finite number"),
+        (GOOD.replace("warmup_s = 5.0", "step_s = 5.0").encode(), "step_s: must be <= 1"),
+    ],
+)
+def test_unreadable_or_out_of_range_scenario_gives_one_line(tmp_path, content, expected):
+    path = tmp_path / "s.toml"
+    path.write_bytes(content)
+    res = run_cli("run", str(path), "--planner", "idm", "--out", str(tmp_path / "out"))
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and expected in lines[0], res.stderr
+
+
+def test_bad_matrix_gives_one_line(tmp_path):
+    path = tmp_path / "m.toml"
+    path.write_bytes(b'name = "m"\nscenarios = ["../x.toml"]\nplanners = ["idm"]\nseeds = [1.5]\n')
+    res = run_cli("matrix", str(path), "--out", str(tmp_path / "out"))
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"{path}: scenarios[0]: file not found" in lines[0], res.stderr
