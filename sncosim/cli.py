@@ -52,7 +52,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     model = args.model or ""
-    tasks = [Task("", scene, args.planner, model, model, str(out.resolve())) for scene in scenes]
+    tasks = [Task(cell_id="", scene=scene, planner=args.planner, model=model, model_path=model,
+                  out_dir=str(out.resolve())) for scene in scenes]
     rows = []
     t0 = time.perf_counter()
 

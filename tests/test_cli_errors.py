@@ -77,6 +77,9 @@ def test_good_run_writes_results_and_traces(tmp_path):
                 "close_call", "discomfort_braking", "passiveness", "off_route", "fallback_fraction"):
         assert col in df.columns
     assert df["status"].tolist() == ["ok"]
+    from sncosim.runner.store import CELL_COLUMNS
+
+    assert not set(CELL_COLUMNS) & set(df.columns)  # a run is no matrix: no cell bookkeeping columns
     trace = pd.read_parquet(tmp_path / "out" / df["trace"].iloc[0])
     assert {"time", "id", "kind", "x", "y", "heading", "speed", "length", "width"} <= set(trace.columns)
     assert (trace["kind"] == "ego").sum() == 20

@@ -122,6 +122,15 @@ def test_progress_line_counts_and_eta():
     assert "\r" not in sink.text  # not a terminal: one line per update, no redraws
 
 
+def test_executor_registry():
+    from sncosim.runner.executors import EXECUTORS, ExecutorError, make_executor
+
+    assert set(EXECUTORS) == {"local", "sequential", "ray"}
+    with pytest.raises(ExecutorError, match="--executor slurm: unknown executor"):
+        make_executor("slurm")
+    assert make_executor("sequential").workers == 1 and make_executor("local", workers=3).workers == 3
+
+
 # ------------------------------------------------------------------ runs
 
 
