@@ -25,6 +25,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from sncosim.files import atomic_write
 from sncosim.types import AgentKind
 
 FORMAT = "sncosim-demos"
@@ -131,21 +132,21 @@ def _worker(args: tuple[list[RecordJob], str, float]) -> dict:
     """Record ``jobs`` in order into one shard until ``hours`` demonstration hours are reached."""
     jobs, out_path, hours = args
     metas: dict[str, dict] = {}
-    total = 0.0
-    tmp = out_path + ".tmp"
-    writer = pq.ParquetWriter(tmp, SCHEMA, compression="zstd")
-    try:
-        for job in jobs:
-            if total >= hours:
-                break
-            sid, table, meta = record_scene(job)
-            metas[sid] = meta
-            total += meta["demo_hours"]
-            writer.write_table(table, row_group_size=max(len(table), 1))
-        writer.add_key_value_metadata({META_KEY: json.dumps({"format": FORMAT, "version": VERSION, "scenes": metas})})
-    finally:
-        writer.close()
-    os.replace(tmp, out_path)
+
+    def write(tmp: Path) -> None:
+        total = 0.0
+        with pq.ParquetWriter(tmp, SCHEMA, compression="zstd") as writer:
+            for job in jobs:
+                if total >= hours:
+                    break
+                sid, table, meta = record_scene(job)
+                metas[sid] = meta
+                total += meta["demo_hours"]
+                writer.write_table(table, row_group_size=max(len(table), 1))
+            writer.add_key_value_metadata({META_KEY: json.dumps({"format": FORMAT, "version": VERSION,
+                                                                 "scenes": metas})})
+
+    atomic_write(out_path, write)
     return metas
 
 
