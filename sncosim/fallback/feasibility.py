@@ -12,7 +12,7 @@ import numpy as np
 
 from sncosim.fallback.limits import FeasibilityLimits
 from sncosim.geometry import wrap_angle
-from sncosim.types import KAPPA, THETA, A, EgoState, Trajectory, V, X, Y
+from sncosim.types import KAPPA, THETA, A, EgoState, V, X, Y
 
 EPS = 1e-6  # numerical slack on every bound
 
@@ -55,8 +55,3 @@ def feasibility_failures(
     }
     return out
 
-
-def check_feasibility(trajectory: Trajectory, ego: EgoState, limits: FeasibilityLimits) -> tuple[str, ...]:
-    """Names of the feasibility causes one trajectory fails (empty when feasible)."""
-    fails = feasibility_failures(trajectory.states, trajectory.dt, ego, limits)
-    return tuple(c for c in CAUSES if fails[c][0])
