@@ -1,4 +1,5 @@
-"""Event rates per 1,000 miles, Garwood intervals, change rate (pure, no scipy)."""
+"""Event rates per 1,000 miles, Garwood intervals, change rate and the exact rate-ratio test,
+checked against sums computed here by hand (math.comb, math.exp), not against scipy."""
 
 from __future__ import annotations
 
@@ -7,41 +8,23 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from sncosim.metrics.rates import change_rate, event_rates, gamma_p, gamma_quantile, poisson_interval
+from sncosim.metrics.rates import (
+    CONFIDENCE,
+    change_rate,
+    compare_rates,
+    event_rates,
+    poisson_interval,
+    rate_ratio,
+)
 from sncosim.metrics.registry import EVENT_NAMES
 
 
 def poisson_cdf(k: int, mu: float) -> float:
     """P(X <= k) for X ~ Poisson(mu), summed directly."""
     return sum(math.exp(-mu + j * math.log(mu) - math.lgamma(j + 1)) for j in range(k + 1))
-
-
-# ------------------------------------------------------------------------------------ gamma
-@pytest.mark.parametrize("a, x", [(1.0, 0.5), (1.0, 3.0), (5.0, 2.0), (5.0, 9.0), (0.5, 0.1), (100.0, 90.0)])
-def test_gamma_p_against_closed_forms(a, x):
-    if a == 1.0:
-        expected = 1.0 - math.exp(-x)
-    elif a == 0.5:
-        expected = math.erf(math.sqrt(x))
-    else:  # integer a: P(a, x) = 1 - PoissonCDF(a - 1; x)
-        expected = 1.0 - poisson_cdf(int(a) - 1, x)
-    assert gamma_p(a, x) == pytest.approx(expected, rel=1e-10, abs=1e-13)
-
-
-def test_gamma_quantile_roundtrip():
-    for a in (0.7, 1.0, 3.0, 20.0, 500.0):
-        for p in (0.001, 0.025, 0.5, 0.975, 0.999):
-            assert gamma_p(a, gamma_quantile(p, a)) == pytest.approx(p, rel=1e-9)
-    assert gamma_quantile(0.0, 3.0) == 0.0
-
-
-def test_gamma_quantile_matches_wilson_hilferty_for_large_counts():
-    # chi2 quantile (Wilson-Hilferty) / 2 = gamma quantile; WH is accurate to ~1e-3 at 2k = 2000
-    k, z = 1000, 1.959963984540054
-    nu = 2 * k + 2
-    wh = nu * (1 - 2 / (9 * nu) + z * math.sqrt(2 / (9 * nu))) ** 3 / 2
-    assert gamma_quantile(0.975, k + 1) == pytest.approx(wh, rel=1e-4)
 
 
 # ------------------------------------------------------------------------------------ Garwood
@@ -73,6 +56,16 @@ def test_garwood_other_confidence():
     assert hi == pytest.approx(-math.log(0.05))
     with pytest.raises(ValueError):
         poisson_interval(-1)
+    with pytest.raises(ValueError):
+        poisson_interval(3, confidence=1.0)
+
+
+def test_garwood_large_count_matches_wilson_hilferty():
+    # chi2 quantile (Wilson-Hilferty) / 2 = gamma quantile; WH is accurate to ~1e-4 relative at 2k = 2000
+    k, z = 1000, 1.959963984540054
+    nu = 2 * k + 2
+    wh = nu * (1 - 2 / (9 * nu) + z * math.sqrt(2 / (9 * nu))) ** 3 / 2
+    assert poisson_interval(k)[1] == pytest.approx(wh, rel=1e-4)
 
 
 # ------------------------------------------------------------------------------------ rates
@@ -139,3 +132,94 @@ def test_change_rate():
     assert arr[0] == pytest.approx(-0.5) and math.isnan(arr[1])
     s = change_rate(pd.Series([4.0, 0.0], index=["x", "y"]), pd.Series([2.0, 1.0], index=["x", "y"]))
     assert list(s.index) == ["x", "y"] and s["x"] == pytest.approx(-0.5) and math.isnan(s["y"])
+
+
+# ------------------------------------------------------------------------------------ rate ratio
+def binom_cdf(k: int, n: int, p: float) -> float:
+    """P(X <= k) for X ~ Binomial(n, p), summed directly."""
+    return sum(math.comb(n, j) * p**j * (1 - p) ** (n - j) for j in range(k + 1))
+
+
+def test_rate_ratio_issue_case_six_vs_two():
+    # issue 9: 6 collisions in 2.7 mi without the fallback, 2 in 2.2 mi with it. Given n = 8, the count
+    # with the fallback is Binomial(8, 2.2 / 4.9) under equal rates: P(K <= 2) = 0.2219 (one-sided).
+    rr = rate_ratio(6, 2.7, 2, 2.2)
+    one_sided = binom_cdf(2, 8, 2.2 / 4.9)
+    assert one_sided == pytest.approx(0.2219, abs=1e-4)
+    assert rr.p_value == pytest.approx(2 * one_sided, rel=1e-12)  # upper tail P(K >= 2) = 0.94 is larger
+    assert rr.ratio == pytest.approx((2 / 2.2) / (6 / 2.7)) and rr.change == pytest.approx(-0.5909, abs=1e-4)
+    assert rr.change == pytest.approx(change_rate(6 / 2.7, 2 / 2.2))
+    assert not rr.significant
+    assert rr.ratio_low < rr.ratio < 1.0 < rr.ratio_high  # the interval holds 1: not significant
+
+
+@pytest.mark.parametrize("ka, ma, kb, mb", [(6, 2.7, 2, 2.2), (30, 10.0, 5, 12.0), (1, 1.0, 9, 0.5), (4, 3.0, 0, 3.0)])
+def test_rate_ratio_interval_defining_identities(ka, ma, kb, mb):
+    # Clopper-Pearson on pi = theta mb / (ma + theta mb): P(K >= kb | lo) = P(K <= kb | hi) = alpha / 2
+    rr = rate_ratio(ka, ma, kb, mb)
+    n, alpha = ka + kb, 1 - CONFIDENCE
+
+    def pi(theta: float) -> float:
+        return theta * mb / (ma + theta * mb)
+
+    if kb > 0:
+        assert 1 - binom_cdf(kb - 1, n, pi(rr.ratio_low)) == pytest.approx(alpha / 2, rel=1e-7)
+    else:
+        assert rr.ratio_low == 0.0
+    if ka > 0:
+        assert binom_cdf(kb, n, pi(rr.ratio_high)) == pytest.approx(alpha / 2, rel=1e-7)
+    else:
+        assert rr.ratio_high == math.inf
+    assert rr.change_low == pytest.approx(rr.ratio_low - 1) and rr.change_high == pytest.approx(rr.ratio_high - 1)
+
+
+def test_rate_ratio_clear_difference_is_significant():
+    # 30 events in 10 mi vs 5 in 12 mi: P(K <= 5 | n = 35, pi0 = 12/22) = 7.6e-7 by the hand sum
+    rr = rate_ratio(30, 10.0, 5, 12.0)
+    assert rr.p_value == pytest.approx(2 * binom_cdf(5, 35, 12 / 22), rel=1e-10)
+    assert rr.p_value < 1e-5 and rr.significant and rr.ratio_high < 1.0
+
+
+def test_rate_ratio_edge_cases():
+    none = rate_ratio(0, 1.0, 0, 2.0)
+    assert math.isnan(none.ratio) and none.p_value == 1.0 and not none.significant
+    assert (none.ratio_low, none.ratio_high) == (0.0, math.inf)
+    only_b = rate_ratio(0, 1.0, 10, 1.0)  # 0 -> 10 in equal miles: p = 2 * 0.5^10
+    assert only_b.ratio == math.inf and only_b.p_value == pytest.approx(2 * 0.5**10) and only_b.significant
+    assert only_b.ratio_high == math.inf and only_b.ratio_low > 1.0
+    no_miles = rate_ratio(3, 0.0, 1, 1.0)
+    assert math.isnan(no_miles.p_value) and math.isnan(no_miles.ratio) and not no_miles.significant
+    assert rate_ratio(5, 1.0, 5, 1.0).p_value == 1.0  # identical: both tails >= 0.5
+    with pytest.raises(ValueError):
+        rate_ratio(-1, 1.0, 0, 1.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 60), st.floats(0.05, 50.0), st.integers(0, 60), st.floats(0.05, 50.0))
+def test_p_value_agrees_with_interval(ka, ma, kb, mb):
+    # the two-sided p-value is the test that the central interval inverts: p < 5 % iff 1 is outside
+    rr = rate_ratio(ka, ma, kb, mb)
+    assert 0.0 <= rr.p_value <= 1.0 and rr.ratio_low <= rr.ratio_high
+    if abs(rr.p_value - (1 - CONFIDENCE)) > 1e-9 and ka + kb > 0:
+        assert rr.significant == (not rr.ratio_low <= 1.0 <= rr.ratio_high)
+    # swapping the planners inverts the ratio and keeps the p-value
+    sw = rate_ratio(kb, mb, ka, ma)
+    assert sw.p_value == pytest.approx(rr.p_value, rel=1e-9, abs=1e-15)
+
+
+def test_compare_rates_any_two_planners():
+    df = pd.DataFrame(rows("ml", 27, 0.1, {"collision": 6, "close_call": 1})
+                      + rows("ml+fallback", 22, 0.1, {"collision": 2})
+                      + rows("idm", 10, 0.1, {}))
+    rates = event_rates(df)
+    cmp = compare_rates(rates, "ml", "ml+fallback").set_index("event")
+    assert list(cmp.index) == list(EVENT_NAMES)
+    col = cmp.loc["collision"]
+    assert (col["count_base"], col["count_other"]) == (6, 2)
+    assert col["miles_base"] == pytest.approx(2.7) and col["miles_other"] == pytest.approx(2.2)
+    assert col["p_value"] == pytest.approx(2 * binom_cdf(2, 8, 2.2 / 4.9)) and not col["significant"]
+    assert col["change"] == pytest.approx(-0.5909, abs=1e-4)
+    assert math.isnan(cmp.loc["off_route", "change"]) and cmp.loc["off_route", "p_value"] == 1.0
+    other = compare_rates(rates, "idm", "ml").set_index("event")
+    assert math.isnan(other.loc["collision", "change"])  # idm had none: change undefined, p still defined
+    assert other.loc["collision", "p_value"] == pytest.approx(2 * (1 - binom_cdf(5, 6, 2.7 / 3.7)))
