@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from sncosim.metrics.rates import change_rate, event_rates
+from sncosim.metrics.rates import change_rate, event_rates, rate_ratio
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.report.html import write_report
 from sncosim.report.text import table_one_text
@@ -97,9 +97,12 @@ def synthetic(tmp: Path) -> Path:
     return tmp
 
 
-def check_table_one(elements: list[dict], df: pd.DataFrame) -> int:
+def check_table_one(elements: list[dict], df: pd.DataFrame, pairs: set | None = None) -> int:
+    """Check every data-rate / data-change element against results.parquet; count them (and
+    collect the (base, other) pairs of the change cells in ``pairs``)."""
     ok = df[df["status"] == "ok"]
     rates = event_rates(ok, by=("planner",))
+    pairs = set() if pairs is None else pairs
     checked = 0
     for el in elements:
         if "data-rate" in el:
@@ -111,12 +114,21 @@ def check_table_one(elements: list[dict], df: pd.DataFrame) -> int:
             assert float(el["data-ci-high"]) == pytest.approx(r["ci_high"], rel=1e-9)
             checked += 1
         if "data-change" in el:
-            base = el["data-change-base"]
-            a = rates[(rates["planner"] == base) & (rates["event"] == el["data-event"])]["rate"].iloc[0]
-            b = rates[(rates["planner"] == base + "+fallback") & (rates["event"] == el["data-event"])]["rate"].iloc[0]
-            want = change_rate(a, b)
+            base, other, event = el["data-change-base"], el["data-change-other"], el["data-event"]
+            a = rates[(rates["planner"] == base) & (rates["event"] == event)].iloc[0]
+            b = rates[(rates["planner"] == other) & (rates["event"] == event)].iloc[0]
+            want = change_rate(a["rate"], b["rate"])
             got = float(el["data-change"])
             assert (math.isnan(want) and math.isnan(got)) or got == pytest.approx(want, rel=1e-12)
+            rr = rate_ratio(a["count"], a["miles"], b["count"], b["miles"])
+            assert float(el["data-p-value"]) == pytest.approx(rr.p_value, rel=1e-12)
+            assert el["data-significant"] == ("true" if rr.p_value < 0.05 else "false")
+            if "data-change-low" in el:
+                assert float(el["data-change-low"]) == pytest.approx(rr.ratio_low - 1, rel=1e-12)
+                assert float(el["data-change-high"]) == pytest.approx(rr.ratio_high - 1, rel=1e-12)
+            else:
+                assert a["count"] + b["count"] == 0
+            pairs.add((base, other))
             checked += 1
     return checked
 
@@ -126,15 +138,33 @@ def test_table_one_and_sections_from_synthetic_results(tmp_path):
     path = write_report(root)
     doc = path.read_text()
     df = pd.read_parquet(root / "results.parquet")
-    n = check_table_one(parse(doc), df)
+    elements = parse(doc)
+    pairs: set = set()
+    n = check_table_one(elements, df, pairs)
     planners = df["planner"].nunique()
-    assert n == planners * len(EVENT_NAMES) + len(EVENT_NAMES)  # one change-rate row (ml vs ml+fallback)
+    n_pairs = planners * (planners - 1) // 2  # the all-pairs table
+    assert len(pairs) == n_pairs
+    # rates of every planner, one change-rate row in Table I (ml vs ml+fallback), the all-pairs table
+    assert n == planners * len(EVENT_NAMES) + len(EVENT_NAMES) + n_pairs * len(EVENT_NAMES)
+    # collisions: ml 8, ml+fallback 4 in the same miles; given 12, the count with the fallback is
+    # Binomial(12, 1/2) under equal rates: p = 2 * P(K <= 4) = 2 * 794 / 4096 = 0.388 -> not significant
+    cell = next(e for e in elements if e.get("data-change-base") == "ml" and e.get("data-change-other") == "ml+fallback"
+                and e["data-event"] == "collision")
+    assert float(cell["data-p-value"]) == pytest.approx(2 * 794 / 4096) and cell["data-significant"] == "false"
+    passive = next(e for e in elements if e.get("data-change-base") == "ml"
+                   and e.get("data-change-other") == "ml+fallback" and e["data-event"] == "passiveness")
+    assert passive["data-significant"] == "true"  # 0 -> 12
+    table = doc[doc.index("id='table-one'"):doc.index("</table>", doc.index("id='table-one'"))]
+    assert table.count("n.s.</span>") == 3  # collisions, close calls, discomfort braking; not the 0 -> 0 one
     assert "(expert reference)" in doc and "+1 failed" in doc
     assert "data-causes='ml+fallback'" in doc and "collision_agent" in doc  # Fig. 6
     assert "data-fig3='collision'" in doc and "ade_1s" in doc  # Fig. 3 and the ADE table
     assert "sncosim run scenarios/x.toml --planner ml --model m5.pt --scene 3" in doc
     text = table_one_text(df)
     assert "change rate" in text and "expert (reference)" in text
+    change_line = next(line for line in text.splitlines() if line.startswith("  change rate"))
+    assert "-50.0% p=0.39 ns" in change_line and "p<0.001" in change_line
+    assert change_line.count(" ns") == 3 and "[-89%, +87%]" in text
 
 
 def test_report_without_checkpoints_skips_fig3(results_dir):
@@ -148,7 +178,7 @@ def test_report_in_chromium_matches_results(results_dir, tmp_path):
     dom = chromium(tmp_path, results_dir / "report.html", "--dump-dom")
     assert "Table I" in dom
     df = pd.read_parquet(results_dir / "results.parquet")
-    assert check_table_one(parse(dom), df) == 2 * len(EVENT_NAMES)
+    assert check_table_one(parse(dom), df) == 2 * len(EVENT_NAMES) + len(EVENT_NAMES)  # + the idm/expert pair
     links = re.findall(r"href=\"(report/scenes/[0-9a-f]+\.html)\"", dom)
     assert len(links) == len(df)
     png = tmp_path / "report.png"

@@ -26,7 +26,7 @@ from sncosim.metrics.distance import METERS_PER_MILE
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.planners.registry import FALLBACK_SUFFIX
 from sncosim.report import plots
-from sncosim.report.formatting import fmt, pct
+from sncosim.report.formatting import fmt, pct, pct_interval, pval
 from sncosim.report.plots import _num
 from sncosim.report.reproduce import reproduce_command
 from sncosim.report.scene_data import read_manifest, read_map, read_results, scene_data
@@ -38,7 +38,8 @@ from sncosim.report.tables import (
     fallback_causes,
     fallback_rows,
     fallback_table,
-    pair_change_rates,
+    pair_comparison,
+    pairwise_comparisons,
     planner_order,
     rate_of,
     scenario_table,
@@ -87,23 +88,58 @@ def table_one_html(df: pd.DataFrame) -> str:
         for a, b in pairs:
             if p != b:
                 continue
-            change = pair_change_rates(rates, a, b)
-            tds = []
-            for e in EVENT_NAMES:
-                c = change[e]
-                cls = "" if math.isnan(c) else ("good" if c < 0 else ("bad" if c > 0 else ""))
-                tds.append(f"<td class='num change {cls}' data-change-base='{esc(a)}' data-event='{e}' "
-                           f"data-change='{_num(c)}'>{pct(c)}</td>")
+            cmp = pair_comparison(rates, a, b)
+            tds = "".join(change_cell(cmp.loc[e], e, a, b) for e in EVENT_NAMES)
             body.append(f"<tr class='changerow'><th class='rowh'><i>Change rate</i> <span class='muted'>"
-                        f"{esc(b)} vs {esc(a)}</span></th><td></td>{''.join(tds)}</tr>")
+                        f"{esc(b)} vs {esc(a)}</span></th><td></td>{tds}</tr>")
     return (
         "<table class='tableone' id='table-one'><thead><tr><th rowspan='2'>Planner</th><th rowspan='2'>Miles</th>"
         f"<th colspan='{len(EVENT_NAMES)}'># events per 1k miles <span class='muted'>[95% CI]</span></th></tr>"
         f"<tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
         "<p class='note'>Rates count each scene at most once per event (the paper's binary events) over the miles "
         "the ego drove in the successful scenes of that planner; CIs are exact Poisson (Garwood) 95% intervals. "
-        "The change rate is (with − without) / without; – where the rate without the fallback is 0.</p>"
+        "The change rate is (with − without) / without; – where the rate without the fallback is 0. Below it: "
+        "its exact 95% interval and the two-sided p-value of equal rates (the count with the fallback is binomial "
+        "given both counts and the miles driven); <span class='ns-mark'>n.s.</span> marks a change that is not "
+        "significant at 5%.</p>"
     )
+
+
+def change_cell(c: pd.Series, event: str, base: str, other: str) -> str:
+    """One change-rate cell of ``other`` vs ``base``: the change, its interval, the p-value, and
+    n.s. when not significant at 5 % (a compare_rates row)."""
+    sig = bool(c["significant"])
+    attrs = (f"data-change-base='{esc(base)}' data-change-other='{esc(other)}' data-event='{event}' "
+             f"data-change='{_num(c['change'])}' data-p-value='{_num(c['p_value'])}' "
+             f"data-significant='{str(sig).lower()}'")
+    if c["count_base"] + c["count_other"] == 0:
+        return f"<td class='num change' {attrs}>–<div class='cnt'>no events</div></td>"
+    p = pval(c["p_value"])
+    cls = "ns" if not sig else ("good" if c["change"] < 0 else ("bad" if c["change"] > 0 else ""))
+    mark = "" if sig else " <span class='ns-mark' title='not significant at 5%'>n.s.</span>"
+    return (f"<td class='num change {cls}' {attrs} data-change-low='{_num(c['change_low'])}' "
+            f"data-change-high='{_num(c['change_high'])}'>{pct(c['change'])}"
+            f"<div class='ci'>{pct_interval(c['change_low'], c['change_high'])}</div>"
+            f"<div class='cnt'>p {'' if p.startswith('<') else '= '}{p}{mark}</div></td>")
+
+
+def comparisons_html(df: pd.DataFrame) -> str:
+    """Every pair of planners: change rate of the later (in Table I order) vs the earlier, per
+    event, with interval and p-value (the same test as Table I's change rows)."""
+    rates, _ = table_one(df)
+    if rates.empty or rates["planner"].nunique() < 2:
+        return ""
+    cmp = pairwise_comparisons(rates)
+    head = "".join(f"<th>{EVENT_TITLES[e]}</th>" for e in EVENT_NAMES)
+    body = []
+    for (a, b), g in cmp.groupby(["base", "other"], sort=False):
+        g = g.set_index("event")
+        body.append(f"<tr data-pair='{esc(b)} vs {esc(a)}'><th class='rowh'>{esc(b)} <span class='muted'>vs</span> "
+                    f"{esc(a)}</th>" + "".join(change_cell(g.loc[e], e, a, b) for e in EVENT_NAMES) + "</tr>")
+    return ("<table class='small' id='pairs'><thead><tr><th>Planner vs base</th>" + head + "</tr></thead><tbody>"
+            + "".join(body) + "</tbody></table><p class='note'>Change rate (planner − base) / base of the events "
+            "per 1,000 miles; interval, p-value and n.s. as in Table I. With many pairs some p-values fall below "
+            "5% by chance (no multiple-comparison correction).</p>")
 
 
 # ------------------------------------------------------------------ Fig. 6: fallback causes
@@ -315,11 +351,13 @@ def write_report(root: str | Path) -> Path:
     name = manifest.get("matrix", {}).get("name", root.name)
     desc = manifest.get("matrix", {}).get("as_written", {}).get("description", "")
     fig3 = checkpoint_section(df, manifest) if len(df) else ""
+    pairs_html = comparisons_html(df) if len(df) else ""
     body = [
         f"<h1>sncosim report: {esc(name)}</h1>",
         f"<p class='muted'>{esc(desc)}</p>" if desc else "",
         _meta_section(df, manifest),
         "<h2 id='table-i'>Table I — events per 1,000 miles</h2>", table_one_html(df),
+        ("<h2 id='pairs-h'>Change rates between any two planners</h2>" + pairs_html) if pairs_html else "",
         "<h2 id='fallback'>Fallback triggers (Fig. 6) and time on fallback</h2>", fallback_section(df),
         ("<h2 id='checkpoints'>Events vs training-set size (Fig. 3)</h2>" + fig3) if fig3 else "",
         "<h2 id='scenarios'>Per scenario</h2>", scenario_section(df) if len(df) else "",

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-from sncosim.metrics.rates import change_rate, event_rates
+from sncosim.metrics.rates import compare_rates, event_rates
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.planners.registry import FALLBACK_SUFFIX
 
@@ -71,10 +71,25 @@ def rate_of(rates: pd.DataFrame, planner: str, event: str) -> pd.Series:
     return rates[(rates["planner"] == planner) & (rates["event"] == event)].iloc[0]
 
 
-def pair_change_rates(rates: pd.DataFrame, base: str, with_fallback: str) -> dict[str, float]:
-    """Table I's change rate of ``with_fallback`` vs ``base`` per event (NaN where base's rate is 0)."""
-    return {e: change_rate(rate_of(rates, base, e)["rate"], rate_of(rates, with_fallback, e)["rate"])
-            for e in EVENT_NAMES}
+def pair_comparison(rates: pd.DataFrame, base: str, other: str) -> pd.DataFrame:
+    """Table I's change rate of ``other`` vs ``base`` per event (index: event, in EVENT_NAMES
+    order) with its exact interval, two-sided p-value and ``significant`` (at 5 %):
+    :func:`sncosim.metrics.rates.compare_rates`."""
+    return compare_rates(rates, base, other).set_index("event").reindex(list(EVENT_NAMES))
+
+
+def planner_pairs(planners) -> list[tuple[str, str]]:
+    """Every (base, other) pair of planners, base before other in :func:`planner_order`."""
+    order = planner_order(planners)
+    return [(a, b) for i, a in enumerate(order) for b in order[i + 1:]]
+
+
+def pairwise_comparisons(rates: pd.DataFrame) -> pd.DataFrame:
+    """:func:`pair_comparison` rows of every :func:`planner_pairs` pair (columns of
+    ``compare_rates``), for the report's all-pairs table."""
+    frames = [compare_rates(rates, a, b) for a, b in planner_pairs(rates["planner"].unique())]
+    frames = [f for f in frames if not f.empty]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
 def failed_cells(df: pd.DataFrame) -> dict[str, int]:
