@@ -248,3 +248,74 @@ def test_scene_data_stays_inside_the_results_folder(tmp_path):
     for rel in ("../outside.parquet", str(tmp_path / "abs.parquet"), "traces/../../x.parquet"):
         with pytest.raises(FileNotFoundError, match="outside the results folder"):
             inside(root, rel)
+
+
+# ------------------------------------------------------------------ scene pages that scale
+
+
+def page_frame() -> pd.DataFrame:
+    """Results rows of 6 scenes x 2 planners: scene 1 has an ml collision, scene 4 an error row."""
+    rows = []
+    for i in range(6):
+        for planner in ("ml", "ml+fallback"):
+            rows.append({"scene_id": f"x/{i:03d}", "planner": planner, "cell": f"{i}{planner}",
+                         "status": "error" if (i, planner) == (4, "ml") else "ok",
+                         **{e: (e == "collision" and i == 1 and planner == "ml") for e in EVENT_NAMES}})
+    return pd.DataFrame(rows)
+
+
+def test_page_cells_are_the_events_and_a_deterministic_sample():
+    from sncosim.report.tables import page_cells
+
+    df = page_frame()
+    assert page_cells(df, 0) == ["1ml"]  # only the cell with an event, not its scene's other planner
+    two = page_cells(df, 2)
+    assert "1ml" in two and "4ml" not in two and "1ml+fallback" not in two
+    sampled = {c[0] for c in two if c != "1ml"}
+    assert len(sampled) == 2 and all(f"{s}ml" in two or s == "4" for s in sampled)  # every planner of a scene
+    assert all(f"{s}ml+fallback" in two for s in sampled)
+    shuffled = df.sample(frac=1.0, random_state=3)
+    assert set(page_cells(shuffled, 2)) == set(two)  # the sample depends on the scene ids, not the row order
+    # the sample is drawn from scenes without any event: 1ml+fallback is on demand (`--scene x/001`)
+    assert set(page_cells(df, 100)) == set(df.loc[df["status"] == "ok", "cell"]) - {"1ml+fallback"}
+
+
+def test_report_reads_only_the_traces_of_the_pages_it_writes(results_dir, tmp_path):
+    from sncosim.cli import main
+    from sncosim.report.html import select_cells
+
+    root = tmp_path / "copy"
+    shutil.copytree(results_dir, root)
+    shutil.rmtree(root / "report")
+    df = pd.read_parquet(root / "results.parquet")
+    hit = df.index[(df["planner"] == "idm") & (df["scene"] == 0)][0]
+    for e in EVENT_NAMES:
+        df[e] = False
+    df.loc[hit, ["collision", "collision_time", "collision_detail"]] = [True, 7.5, "synthetic"]
+    df.to_parquet(root / "results.parquet", index=False)
+    event_cell = df.loc[hit, "cell"]
+    others = [c for c in df["cell"] if c != event_cell]
+    saved = {}
+    for _, r in df[df["cell"] != event_cell].iterrows():  # traces the default report must not read
+        path = root / r["trace"]
+        saved[path] = path.read_bytes()
+        path.write_bytes(b"not a parquet file")
+
+    write_report(root, sample_scenes=0)
+    assert sorted(p.name for p in (root / "report" / "scenes").glob("*.html")) == [f"{event_cell}.html"]
+    doc = (root / "report.html").read_text()
+    assert f"href='report/scenes/{event_cell}.html'" in doc
+    assert all(f"--scene {c}</code>" in doc for c in others) and "sncosim report DIR --scene ID" in doc
+
+    for path, data in saved.items():
+        path.write_bytes(data)
+    assert select_cells(df, ["s/001"]) == list(df.loc[df["scene"] == 1, "cell"])  # every planner of the scene
+    assert main(["report", str(root), "--scene", "s/001"]) == 0
+    assert main(["report", str(root), "--scene", others[0][:8]]) == 0  # a cell id prefix
+    written = {p.stem for p in (root / "report" / "scenes").glob("*.html")}
+    assert written == {event_cell, others[0], *df.loc[df["scene"] == 1, "cell"]}
+    doc = (root / "report.html").read_text()
+    assert all(f"href='report/scenes/{c}.html'" in doc for c in written)  # pages on disk stay linked
+    assert main(["report", str(root), "--scene", "no/such"]) == 2
+    assert main(["report", str(root), "--all-pages"]) == 0
+    assert len(list((root / "report" / "scenes").glob("*.html"))) == len(df)

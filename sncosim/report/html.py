@@ -2,9 +2,10 @@
 
     DIR/report.html                  Table I, fallback causes (Fig. 6), checkpoints (Fig. 3),
                                      per-scenario and per-scene tables
-    DIR/report/scenes/<cell>.html    one page per cell: bird's-eye view with a step scrubber,
-                                     timeline of speed, fallback decisions and events,
-                                     the command that reproduces the scene
+    DIR/report/scenes/<cell>.html    a page per cell with an event and per cell of a few sampled
+                                     scenes (others on demand: `sncosim report DIR --scene ID`):
+                                     bird's-eye view with a step scrubber, timeline of speed,
+                                     fallback decisions and events, the command that reproduces it
 
 This module only renders: the numbers come from :mod:`sncosim.report.tables` (pandas) and
 everything is read from the results folder only, through :mod:`sncosim.report.scene_data`
@@ -15,13 +16,17 @@ with results.parquet).
 
 from __future__ import annotations
 
+import functools
 import html
 import json
 import math
+import os
+from collections.abc import Iterable
 from pathlib import Path
 
 import pandas as pd
 
+from sncosim.files import atomic_write_text
 from sncosim.metrics.distance import METERS_PER_MILE
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.planners.registry import FALLBACK_SUFFIX
@@ -38,6 +43,7 @@ from sncosim.report.tables import (
     fallback_causes,
     fallback_rows,
     fallback_table,
+    page_cells,
     pair_comparison,
     pairwise_comparisons,
     planner_order,
@@ -47,12 +53,15 @@ from sncosim.report.tables import (
 )
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
+SCENES_DIR = "report/scenes"  # scene pages, relative to the results folder
+SAMPLE_SCENES = 5  # scenes without an event whose cells get a page anyway (tables.page_cells)
 
 
 def esc(v) -> str:
     return html.escape(str(v), quote=True)
 
 
+@functools.cache
 def _template(name: str) -> str:
     return (TEMPLATES / name).read_text()
 
@@ -227,19 +236,33 @@ def scenario_section(df: pd.DataFrame) -> str:
             "<p class='note'>Event columns count scenes in which the event happened.</p>")
 
 
+def _true(v) -> bool:
+    """An event value (bool, nullable boolean, NaN) as a plain bool; missing counts as False."""
+    return v is not None and v is not pd.NA and not (isinstance(v, float) and math.isnan(v)) and bool(v)
+
+
 def scenes_section(df: pd.DataFrame, manifest: dict, pages: dict[str, str]) -> str:
+    """One table per scenario, a row per cell: events, driven distance, the link to its page (or
+    the command that writes it on demand) and the command that reruns it."""
     parts = []
+    on_demand = False
     for sc, g in df.groupby("scenario", sort=True):
         rows = []
-        for _, r in g.iterrows():
+        for r in g.to_dict("records"):
             if r["status"] == "ok":
                 ev = " ".join(f"<span class='ev ev-{e}' title='{esc(r.get(e + '_detail', ''))}'>"
-                              f"{EVENT_TITLES[e]}</span>" for e in EVENT_NAMES if bool(r[e]) is True)
+                              f"{EVENT_TITLES[e]}</span>" for e in EVENT_NAMES if _true(r.get(e)))
                 status = "ok"
             else:
                 ev = f"<span class='bad'>{esc(r['error'])}</span>"
                 status = "<span class='bad'>error</span>"
-            link = f"<a href='{esc(pages[r['cell']])}'>view</a>" if r["cell"] in pages else ""
+            if r["cell"] in pages:
+                link = f"<a href='{esc(pages[r['cell']])}'>view</a>"
+            elif r["status"] == "ok" and r.get("trace"):
+                link = f"<code class='cmd' title='writes this page'>--scene {esc(r['cell'])}</code>"
+                on_demand = True
+            else:
+                link = ""
             fb = r.get("fallback_fraction")
             fbs = "–" if fb is None or pd.isna(fb) else f"{100 * float(fb):.1f}%"
             miles_ = "–" if pd.isna(r["miles"]) else f"{float(r['miles']) * METERS_PER_MILE:.0f} m"
@@ -253,9 +276,13 @@ def scenes_section(df: pd.DataFrame, manifest: dict, pages: dict[str, str]) -> s
         parts.append(
             f"<h3 id='scn-{esc(sc)}'>{esc(sc)}</h3><table class='small scenes'><thead><tr><th>Scene</th><th>Seed</th>"
             "<th>Planner</th><th>Model</th><th>Status</th><th>Events</th><th>Driven</th><th>Route</th>"
-            f"<th>Fallback</th><th></th><th>Reproduce</th></tr></thead><tbody>{''.join(rows)}</tbody></table>"
+            f"<th>Fallback</th><th>Page</th><th>Reproduce</th></tr></thead><tbody>{''.join(rows)}</tbody></table>"
         )
-    return "".join(parts)
+    note = ("<p class='note'>Scene pages are written for every cell with an event and for every cell of a few "
+            "sampled scenes; for any other, <code class='cmd'>sncosim report DIR --scene ID</code> (DIR: this "
+            "folder; ID: the cell id in the Page column, or a scene id such as <code>grid/003</code> for all its "
+            "planners) writes the page and links it here.</p>") if on_demand else ""
+    return note + "".join(parts)
 
 
 # ------------------------------------------------------------------ scene pages
@@ -273,8 +300,8 @@ def scene_page(root: Path, row, manifest: dict, mp: dict | None) -> str | None:
             ("Fallback share", "–" if pd.isna(row.get("fallback_fraction")) else
              f"{100 * float(row['fallback_fraction']):.1f}%"), ("Cell", row["cell"])]
     events = "".join(
-        f"<li class='{'ev-' + e if bool(row.get(e)) is True else ''}'><b>{EVENT_TITLES[e]}</b>: "
-        + ("no" if bool(row.get(e)) is not True else f"at t = {fmt(float(row.get(e + '_time')), 1)} s")
+        f"<li class='{'ev-' + e if _true(row.get(e)) else ''}'><b>{EVENT_TITLES[e]}</b>: "
+        + ("no" if not _true(row.get(e)) else f"at t = {fmt(float(row.get(e + '_time')), 1)} s")
         + f" <span class='muted'>{esc(row.get(e + '_detail', ''))}</span></li>"
         for e in EVENT_NAMES
     )
@@ -323,31 +350,76 @@ def _meta_section(df: pd.DataFrame, manifest: dict) -> str:
     return "<table class='kv'>" + "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>" for k, v in items) + "</table>"
 
 
-def write_report(root: str | Path) -> Path:
-    """Write DIR/report.html and DIR/report/scenes/*.html from the folder's files; return the path."""
-    root = Path(root)
-    df = read_results(root)
-    manifest = read_manifest(root)
-    if "cell" not in df:
-        df["cell"] = [f"row{i}" for i in range(len(df))]
-    scenes_dir = root / "report" / "scenes"
-    scenes_dir.mkdir(parents=True, exist_ok=True)
+def select_cells(df: pd.DataFrame, ids: Iterable[str]) -> list[str]:
+    """Cell ids that ``ids`` name: a scene id (``<scenario>/<idx:03d>``: every planner and model of
+    that scene) or the start of a cell id (as ``sncosim matrix --cell``), in results order;
+    KeyError naming the ids that match nothing."""
+    cells = df["cell"].astype(str)
+    chosen: set[str] = set()
+    unknown = []
+    for ident in ids:
+        hit = cells[(df["scene_id"].astype(str) == ident) | cells.str.startswith(ident)]
+        if ident == "" or hit.empty:
+            unknown.append(ident)
+        chosen.update(hit)
+    if unknown:
+        raise KeyError(f"no cell or scene matches {', '.join(map(repr, unknown))} (ids are in results.parquet)")
+    return [c for c in cells if c in chosen]
+
+
+def write_scene_pages(root: Path, df: pd.DataFrame, manifest: dict, cells: Iterable[str]) -> dict[str, str]:
+    """Write report/scenes/<cell>.html for the ok ``cells`` of ``df`` that have a trace (reading
+    only their traces and the maps of their scenarios); return {cell: page path relative to root}."""
+    want = set(cells)
+    rows = df[df["cell"].isin(want) & (df["status"] == "ok")]
+    scenes_dir = root / SCENES_DIR
     maps: dict[str, dict | None] = {}
-    pages: dict[str, str] = {}
-    for _, r in df.iterrows():
-        if r["status"] != "ok":
-            continue
+    written: dict[str, str] = {}
+    for r in rows.to_dict("records"):
         sc = r["scenario"]
         if sc not in maps:
             maps[sc] = read_map(root, sc)
         page = scene_page(root, r, manifest, maps[sc])
         if page is None:
             continue
-        name = f"{r['cell']}.html"
-        tmp = scenes_dir / (name + ".tmp")
-        tmp.write_text(page)
-        tmp.replace(scenes_dir / name)
-        pages[r["cell"]] = f"report/scenes/{name}"
+        rel = f"{SCENES_DIR}/{r['cell']}.html"
+        atomic_write_text(scenes_dir / f"{r['cell']}.html", page)
+        written[r["cell"]] = rel
+    return written
+
+
+def existing_pages(root: Path, df: pd.DataFrame) -> dict[str, str]:
+    """{cell: page path} of the cells of ``df`` whose page is on disk (one directory listing)."""
+    folder = root / SCENES_DIR
+    if not folder.is_dir():
+        return {}
+    names = {e.name for e in os.scandir(folder) if e.name.endswith(".html")}
+    return {c: f"{SCENES_DIR}/{c}.html" for c in df["cell"].astype(str) if f"{c}.html" in names}
+
+
+def write_report(root: str | Path, scenes: Iterable[str] | None = None, sample_scenes: int = SAMPLE_SCENES,
+                 all_pages: bool = False) -> Path:
+    """Write DIR/report.html and scene pages from the folder's files; return report.html's path.
+
+    Scene pages: by default those of :func:`sncosim.report.tables.page_cells` (every cell with an
+    event, and every cell of ``sample_scenes`` sampled scenes); ``all_pages``: every ok cell;
+    ``scenes`` (ids as :func:`select_cells`): only those, on demand. report.html links every page
+    on disk, so pages written earlier on demand stay linked. Time is linear in the number of cells;
+    only the traces of the pages written are read.
+    """
+    root = Path(root)
+    df = read_results(root)
+    manifest = read_manifest(root)
+    if "cell" not in df:
+        df["cell"] = [f"row{i}" for i in range(len(df))]
+    if scenes is not None:
+        todo = select_cells(df, scenes)
+    elif all_pages:
+        todo = list(df["cell"].astype(str))
+    else:
+        todo = page_cells(df, sample_scenes)
+    write_scene_pages(root, df, manifest, todo)
+    pages = existing_pages(root, df)
     name = manifest.get("matrix", {}).get("name", root.name)
     desc = manifest.get("matrix", {}).get("as_written", {}).get("description", "")
     fig3 = checkpoint_section(df, manifest) if len(df) else ""
@@ -366,8 +438,4 @@ def write_report(root: str | Path) -> Path:
     doc = ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>sncosim report: " + esc(name)
            + "</title><style>" + _template("report.css") + "</style></head><body>" + "".join(body)
            + "</body></html>")
-    out = root / "report.html"
-    tmp = root / "report.html.tmp"
-    tmp.write_text(doc)
-    tmp.replace(out)
-    return out
+    return atomic_write_text(root / "report.html", doc)

@@ -7,6 +7,7 @@ training-set size (Fig. 3) and the per-scenario counts. Nothing here formats or 
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 from dataclasses import dataclass
@@ -220,3 +221,27 @@ def scenario_table(df: pd.DataFrame) -> pd.DataFrame:
         })
     return pd.DataFrame(rows, columns=["scenario", "planner", "scenes", "errors", "miles", *EVENT_NAMES,
                                        "fallback_mean"])
+
+
+# ------------------------------------------------------------------ which cells get a scene page
+
+
+def _scene_rank(scene_id: str) -> str:
+    """A stable pseudo-random order of scenes (SHA-1 of the id): the same sample on every machine."""
+    return hashlib.sha1(scene_id.encode()).hexdigest()
+
+
+def page_cells(df: pd.DataFrame, sample_scenes: int) -> list[str]:
+    """Cell ids that get a scene page by default, in results order: every ok cell with one of the
+    five events, and every ok cell of ``sample_scenes`` scenes drawn from the others (the first by
+    :func:`_scene_rank`, so the same folder always gives the same sample; all planners of a sampled
+    scene, to compare them)."""
+    ok = ok_rows(df)
+    if ok.empty:
+        return []
+    events = [e for e in EVENT_NAMES if e in ok]
+    has_event = ok[events].fillna(False).astype(bool).any(axis=1) if events else pd.Series(False, index=ok.index)
+    quiet = sorted(set(ok.loc[~has_event, "scene_id"].astype(str)) - set(ok.loc[has_event, "scene_id"].astype(str)),
+                   key=_scene_rank)[:max(0, sample_scenes)]
+    chosen = has_event | ok["scene_id"].astype(str).isin(quiet)
+    return list(ok.loc[chosen, "cell"].astype(str))

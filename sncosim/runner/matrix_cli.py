@@ -74,8 +74,19 @@ def cmd_report(args: argparse.Namespace) -> int:
     from sncosim.runner.store import ResultStore
 
     df = ResultStore(args.dir).results()
-    path = write_report(Path(args.dir))
-    print(table_one_text(df))
+    try:
+        path = write_report(Path(args.dir), scenes=args.scene, all_pages=args.all_pages)
+    except KeyError as e:
+        print(f"sncosim report: {e.args[0]}", file=sys.stderr)
+        return 2
+    if args.scene:
+        from sncosim.report.html import existing_pages, select_cells
+
+        pages = existing_pages(Path(args.dir), df)
+        for cell in select_cells(df, args.scene):
+            print(f"scene page: {Path(args.dir) / pages[cell]}" if cell in pages else f"no page for {cell} (no trace)")
+    else:
+        print(table_one_text(df))
     print(f"report: {path}")
     return 0
 
@@ -143,6 +154,10 @@ def register(subparsers) -> None:
 
     r = subparsers.add_parser("report", help="(re)write the HTML report of a results folder")
     r.add_argument("dir", help="results folder (with results.parquet)")
+    r.add_argument("--scene", action="append", default=None, metavar="ID",
+                   help="write the page of this cell (id prefix) or of every cell of this scene (e.g. grid/003); "
+                        "repeatable. Default: pages of the cells with an event and of a few sampled scenes")
+    r.add_argument("--all-pages", action="store_true", help="write a page for every cell")
     r.set_defaults(func=cmd_report)
 
     d = subparsers.add_parser("demo", help="the built-in matrix: ml vs ml+fallback (+ idm, expert), signalized")
