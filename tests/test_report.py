@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from sncosim.metrics.rates import change_rate, event_rates
+from sncosim.metrics.rates import change_rate, event_rates, rate_ratio
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.report.html import write_report
 from sncosim.report.text import table_one_text
@@ -97,9 +97,12 @@ def synthetic(tmp: Path) -> Path:
     return tmp
 
 
-def check_table_one(elements: list[dict], df: pd.DataFrame) -> int:
+def check_table_one(elements: list[dict], df: pd.DataFrame, pairs: set | None = None) -> int:
+    """Check every data-rate / data-change element against results.parquet; count them (and
+    collect the (base, other) pairs of the change cells in ``pairs``)."""
     ok = df[df["status"] == "ok"]
     rates = event_rates(ok, by=("planner",))
+    pairs = set() if pairs is None else pairs
     checked = 0
     for el in elements:
         if "data-rate" in el:
@@ -111,12 +114,21 @@ def check_table_one(elements: list[dict], df: pd.DataFrame) -> int:
             assert float(el["data-ci-high"]) == pytest.approx(r["ci_high"], rel=1e-9)
             checked += 1
         if "data-change" in el:
-            base = el["data-change-base"]
-            a = rates[(rates["planner"] == base) & (rates["event"] == el["data-event"])]["rate"].iloc[0]
-            b = rates[(rates["planner"] == base + "+fallback") & (rates["event"] == el["data-event"])]["rate"].iloc[0]
-            want = change_rate(a, b)
+            base, other, event = el["data-change-base"], el["data-change-other"], el["data-event"]
+            a = rates[(rates["planner"] == base) & (rates["event"] == event)].iloc[0]
+            b = rates[(rates["planner"] == other) & (rates["event"] == event)].iloc[0]
+            want = change_rate(a["rate"], b["rate"])
             got = float(el["data-change"])
             assert (math.isnan(want) and math.isnan(got)) or got == pytest.approx(want, rel=1e-12)
+            rr = rate_ratio(a["count"], a["miles"], b["count"], b["miles"])
+            assert float(el["data-p-value"]) == pytest.approx(rr.p_value, rel=1e-12)
+            assert el["data-significant"] == ("true" if rr.p_value < 0.05 else "false")
+            if "data-change-low" in el:
+                assert float(el["data-change-low"]) == pytest.approx(rr.ratio_low - 1, rel=1e-12)
+                assert float(el["data-change-high"]) == pytest.approx(rr.ratio_high - 1, rel=1e-12)
+            else:
+                assert a["count"] + b["count"] == 0
+            pairs.add((base, other))
             checked += 1
     return checked
 
@@ -126,15 +138,33 @@ def test_table_one_and_sections_from_synthetic_results(tmp_path):
     path = write_report(root)
     doc = path.read_text()
     df = pd.read_parquet(root / "results.parquet")
-    n = check_table_one(parse(doc), df)
+    elements = parse(doc)
+    pairs: set = set()
+    n = check_table_one(elements, df, pairs)
     planners = df["planner"].nunique()
-    assert n == planners * len(EVENT_NAMES) + len(EVENT_NAMES)  # one change-rate row (ml vs ml+fallback)
+    n_pairs = planners * (planners - 1) // 2  # the all-pairs table
+    assert len(pairs) == n_pairs
+    # rates of every planner, one change-rate row in Table I (ml vs ml+fallback), the all-pairs table
+    assert n == planners * len(EVENT_NAMES) + len(EVENT_NAMES) + n_pairs * len(EVENT_NAMES)
+    # collisions: ml 8, ml+fallback 4 in the same miles; given 12, the count with the fallback is
+    # Binomial(12, 1/2) under equal rates: p = 2 * P(K <= 4) = 2 * 794 / 4096 = 0.388 -> not significant
+    cell = next(e for e in elements if e.get("data-change-base") == "ml" and e.get("data-change-other") == "ml+fallback"
+                and e["data-event"] == "collision")
+    assert float(cell["data-p-value"]) == pytest.approx(2 * 794 / 4096) and cell["data-significant"] == "false"
+    passive = next(e for e in elements if e.get("data-change-base") == "ml"
+                   and e.get("data-change-other") == "ml+fallback" and e["data-event"] == "passiveness")
+    assert passive["data-significant"] == "true"  # 0 -> 12
+    table = doc[doc.index("id='table-one'"):doc.index("</table>", doc.index("id='table-one'"))]
+    assert table.count("n.s.</span>") == 3  # collisions, close calls, discomfort braking; not the 0 -> 0 one
     assert "(expert reference)" in doc and "+1 failed" in doc
     assert "data-causes='ml+fallback'" in doc and "collision_agent" in doc  # Fig. 6
     assert "data-fig3='collision'" in doc and "ade_1s" in doc  # Fig. 3 and the ADE table
     assert "sncosim run scenarios/x.toml --planner ml --model m5.pt --scene 3" in doc
     text = table_one_text(df)
     assert "change rate" in text and "expert (reference)" in text
+    change_line = next(line for line in text.splitlines() if line.startswith("  change rate"))
+    assert "-50.0% p=0.39 ns" in change_line and "p<0.001" in change_line
+    assert change_line.count(" ns") == 3 and "[-89%, +87%]" in text
 
 
 def test_report_without_checkpoints_skips_fig3(results_dir):
@@ -148,7 +178,7 @@ def test_report_in_chromium_matches_results(results_dir, tmp_path):
     dom = chromium(tmp_path, results_dir / "report.html", "--dump-dom")
     assert "Table I" in dom
     df = pd.read_parquet(results_dir / "results.parquet")
-    assert check_table_one(parse(dom), df) == 2 * len(EVENT_NAMES)
+    assert check_table_one(parse(dom), df) == 2 * len(EVENT_NAMES) + len(EVENT_NAMES)  # + the idm/expert pair
     links = re.findall(r"href=\"(report/scenes/[0-9a-f]+\.html)\"", dom)
     assert len(links) == len(df)
     png = tmp_path / "report.png"
@@ -218,3 +248,74 @@ def test_scene_data_stays_inside_the_results_folder(tmp_path):
     for rel in ("../outside.parquet", str(tmp_path / "abs.parquet"), "traces/../../x.parquet"):
         with pytest.raises(FileNotFoundError, match="outside the results folder"):
             inside(root, rel)
+
+
+# ------------------------------------------------------------------ scene pages that scale
+
+
+def page_frame() -> pd.DataFrame:
+    """Results rows of 6 scenes x 2 planners: scene 1 has an ml collision, scene 4 an error row."""
+    rows = []
+    for i in range(6):
+        for planner in ("ml", "ml+fallback"):
+            rows.append({"scene_id": f"x/{i:03d}", "planner": planner, "cell": f"{i}{planner}",
+                         "status": "error" if (i, planner) == (4, "ml") else "ok",
+                         **{e: (e == "collision" and i == 1 and planner == "ml") for e in EVENT_NAMES}})
+    return pd.DataFrame(rows)
+
+
+def test_page_cells_are_the_events_and_a_deterministic_sample():
+    from sncosim.report.tables import page_cells
+
+    df = page_frame()
+    assert page_cells(df, 0) == ["1ml"]  # only the cell with an event, not its scene's other planner
+    two = page_cells(df, 2)
+    assert "1ml" in two and "4ml" not in two and "1ml+fallback" not in two
+    sampled = {c[0] for c in two if c != "1ml"}
+    assert len(sampled) == 2 and all(f"{s}ml" in two or s == "4" for s in sampled)  # every planner of a scene
+    assert all(f"{s}ml+fallback" in two for s in sampled)
+    shuffled = df.sample(frac=1.0, random_state=3)
+    assert set(page_cells(shuffled, 2)) == set(two)  # the sample depends on the scene ids, not the row order
+    # the sample is drawn from scenes without any event: 1ml+fallback is on demand (`--scene x/001`)
+    assert set(page_cells(df, 100)) == set(df.loc[df["status"] == "ok", "cell"]) - {"1ml+fallback"}
+
+
+def test_report_reads_only_the_traces_of_the_pages_it_writes(results_dir, tmp_path):
+    from sncosim.cli import main
+    from sncosim.report.html import select_cells
+
+    root = tmp_path / "copy"
+    shutil.copytree(results_dir, root)
+    shutil.rmtree(root / "report")
+    df = pd.read_parquet(root / "results.parquet")
+    hit = df.index[(df["planner"] == "idm") & (df["scene"] == 0)][0]
+    for e in EVENT_NAMES:
+        df[e] = False
+    df.loc[hit, ["collision", "collision_time", "collision_detail"]] = [True, 7.5, "synthetic"]
+    df.to_parquet(root / "results.parquet", index=False)
+    event_cell = df.loc[hit, "cell"]
+    others = [c for c in df["cell"] if c != event_cell]
+    saved = {}
+    for _, r in df[df["cell"] != event_cell].iterrows():  # traces the default report must not read
+        path = root / r["trace"]
+        saved[path] = path.read_bytes()
+        path.write_bytes(b"not a parquet file")
+
+    write_report(root, sample_scenes=0)
+    assert sorted(p.name for p in (root / "report" / "scenes").glob("*.html")) == [f"{event_cell}.html"]
+    doc = (root / "report.html").read_text()
+    assert f"href='report/scenes/{event_cell}.html'" in doc
+    assert all(f"--scene {c}</code>" in doc for c in others) and "sncosim report DIR --scene ID" in doc
+
+    for path, data in saved.items():
+        path.write_bytes(data)
+    assert select_cells(df, ["s/001"]) == list(df.loc[df["scene"] == 1, "cell"])  # every planner of the scene
+    assert main(["report", str(root), "--scene", "s/001"]) == 0
+    assert main(["report", str(root), "--scene", others[0][:8]]) == 0  # a cell id prefix
+    written = {p.stem for p in (root / "report" / "scenes").glob("*.html")}
+    assert written == {event_cell, others[0], *df.loc[df["scene"] == 1, "cell"]}
+    doc = (root / "report.html").read_text()
+    assert all(f"href='report/scenes/{c}.html'" in doc for c in written)  # pages on disk stay linked
+    assert main(["report", str(root), "--scene", "no/such"]) == 2
+    assert main(["report", str(root), "--all-pages"]) == 0
+    assert len(list((root / "report" / "scenes").glob("*.html"))) == len(df)

@@ -2,9 +2,10 @@
 
     DIR/report.html                  Table I, fallback causes (Fig. 6), checkpoints (Fig. 3),
                                      per-scenario and per-scene tables
-    DIR/report/scenes/<cell>.html    one page per cell: bird's-eye view with a step scrubber,
-                                     timeline of speed, fallback decisions and events,
-                                     the command that reproduces the scene
+    DIR/report/scenes/<cell>.html    a page per cell with an event and per cell of a few sampled
+                                     scenes (others on demand: `sncosim report DIR --scene ID`):
+                                     bird's-eye view with a step scrubber, timeline of speed,
+                                     fallback decisions and events, the command that reproduces it
 
 This module only renders: the numbers come from :mod:`sncosim.report.tables` (pandas) and
 everything is read from the results folder only, through :mod:`sncosim.report.scene_data`
@@ -15,18 +16,22 @@ with results.parquet).
 
 from __future__ import annotations
 
+import functools
 import html
 import json
 import math
+import os
+from collections.abc import Iterable
 from pathlib import Path
 
 import pandas as pd
 
+from sncosim.files import atomic_write_text
 from sncosim.metrics.distance import METERS_PER_MILE
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.planners.registry import FALLBACK_SUFFIX
 from sncosim.report import plots
-from sncosim.report.formatting import fmt, pct
+from sncosim.report.formatting import fmt, pct, pct_interval, pval
 from sncosim.report.plots import _num
 from sncosim.report.reproduce import reproduce_command
 from sncosim.report.scene_data import read_manifest, read_map, read_results, scene_data
@@ -38,7 +43,9 @@ from sncosim.report.tables import (
     fallback_causes,
     fallback_rows,
     fallback_table,
-    pair_change_rates,
+    page_cells,
+    pair_comparison,
+    pairwise_comparisons,
     planner_order,
     rate_of,
     scenario_table,
@@ -46,12 +53,15 @@ from sncosim.report.tables import (
 )
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
+SCENES_DIR = "report/scenes"  # scene pages, relative to the results folder
+SAMPLE_SCENES = 5  # scenes without an event whose cells get a page anyway (tables.page_cells)
 
 
 def esc(v) -> str:
     return html.escape(str(v), quote=True)
 
 
+@functools.cache
 def _template(name: str) -> str:
     return (TEMPLATES / name).read_text()
 
@@ -87,23 +97,58 @@ def table_one_html(df: pd.DataFrame) -> str:
         for a, b in pairs:
             if p != b:
                 continue
-            change = pair_change_rates(rates, a, b)
-            tds = []
-            for e in EVENT_NAMES:
-                c = change[e]
-                cls = "" if math.isnan(c) else ("good" if c < 0 else ("bad" if c > 0 else ""))
-                tds.append(f"<td class='num change {cls}' data-change-base='{esc(a)}' data-event='{e}' "
-                           f"data-change='{_num(c)}'>{pct(c)}</td>")
+            cmp = pair_comparison(rates, a, b)
+            tds = "".join(change_cell(cmp.loc[e], e, a, b) for e in EVENT_NAMES)
             body.append(f"<tr class='changerow'><th class='rowh'><i>Change rate</i> <span class='muted'>"
-                        f"{esc(b)} vs {esc(a)}</span></th><td></td>{''.join(tds)}</tr>")
+                        f"{esc(b)} vs {esc(a)}</span></th><td></td>{tds}</tr>")
     return (
         "<table class='tableone' id='table-one'><thead><tr><th rowspan='2'>Planner</th><th rowspan='2'>Miles</th>"
         f"<th colspan='{len(EVENT_NAMES)}'># events per 1k miles <span class='muted'>[95% CI]</span></th></tr>"
         f"<tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
         "<p class='note'>Rates count each scene at most once per event (the paper's binary events) over the miles "
         "the ego drove in the successful scenes of that planner; CIs are exact Poisson (Garwood) 95% intervals. "
-        "The change rate is (with − without) / without; – where the rate without the fallback is 0.</p>"
+        "The change rate is (with − without) / without; – where the rate without the fallback is 0. Below it: "
+        "its exact 95% interval and the two-sided p-value of equal rates (the count with the fallback is binomial "
+        "given both counts and the miles driven); <span class='ns-mark'>n.s.</span> marks a change that is not "
+        "significant at 5%.</p>"
     )
+
+
+def change_cell(c: pd.Series, event: str, base: str, other: str) -> str:
+    """One change-rate cell of ``other`` vs ``base``: the change, its interval, the p-value, and
+    n.s. when not significant at 5 % (a compare_rates row)."""
+    sig = bool(c["significant"])
+    attrs = (f"data-change-base='{esc(base)}' data-change-other='{esc(other)}' data-event='{event}' "
+             f"data-change='{_num(c['change'])}' data-p-value='{_num(c['p_value'])}' "
+             f"data-significant='{str(sig).lower()}'")
+    if c["count_base"] + c["count_other"] == 0:
+        return f"<td class='num change' {attrs}>–<div class='cnt'>no events</div></td>"
+    p = pval(c["p_value"])
+    cls = "ns" if not sig else ("good" if c["change"] < 0 else ("bad" if c["change"] > 0 else ""))
+    mark = "" if sig else " <span class='ns-mark' title='not significant at 5%'>n.s.</span>"
+    return (f"<td class='num change {cls}' {attrs} data-change-low='{_num(c['change_low'])}' "
+            f"data-change-high='{_num(c['change_high'])}'>{pct(c['change'])}"
+            f"<div class='ci'>{pct_interval(c['change_low'], c['change_high'])}</div>"
+            f"<div class='cnt'>p {'' if p.startswith('<') else '= '}{p}{mark}</div></td>")
+
+
+def comparisons_html(df: pd.DataFrame) -> str:
+    """Every pair of planners: change rate of the later (in Table I order) vs the earlier, per
+    event, with interval and p-value (the same test as Table I's change rows)."""
+    rates, _ = table_one(df)
+    if rates.empty or rates["planner"].nunique() < 2:
+        return ""
+    cmp = pairwise_comparisons(rates)
+    head = "".join(f"<th>{EVENT_TITLES[e]}</th>" for e in EVENT_NAMES)
+    body = []
+    for (a, b), g in cmp.groupby(["base", "other"], sort=False):
+        g = g.set_index("event")
+        body.append(f"<tr data-pair='{esc(b)} vs {esc(a)}'><th class='rowh'>{esc(b)} <span class='muted'>vs</span> "
+                    f"{esc(a)}</th>" + "".join(change_cell(g.loc[e], e, a, b) for e in EVENT_NAMES) + "</tr>")
+    return ("<table class='small' id='pairs'><thead><tr><th>Planner vs base</th>" + head + "</tr></thead><tbody>"
+            + "".join(body) + "</tbody></table><p class='note'>Change rate (planner − base) / base of the events "
+            "per 1,000 miles; interval, p-value and n.s. as in Table I. With many pairs some p-values fall below "
+            "5% by chance (no multiple-comparison correction).</p>")
 
 
 # ------------------------------------------------------------------ Fig. 6: fallback causes
@@ -191,19 +236,33 @@ def scenario_section(df: pd.DataFrame) -> str:
             "<p class='note'>Event columns count scenes in which the event happened.</p>")
 
 
+def _true(v) -> bool:
+    """An event value (bool, nullable boolean, NaN) as a plain bool; missing counts as False."""
+    return v is not None and v is not pd.NA and not (isinstance(v, float) and math.isnan(v)) and bool(v)
+
+
 def scenes_section(df: pd.DataFrame, manifest: dict, pages: dict[str, str]) -> str:
+    """One table per scenario, a row per cell: events, driven distance, the link to its page (or
+    the command that writes it on demand) and the command that reruns it."""
     parts = []
+    on_demand = False
     for sc, g in df.groupby("scenario", sort=True):
         rows = []
-        for _, r in g.iterrows():
+        for r in g.to_dict("records"):
             if r["status"] == "ok":
                 ev = " ".join(f"<span class='ev ev-{e}' title='{esc(r.get(e + '_detail', ''))}'>"
-                              f"{EVENT_TITLES[e]}</span>" for e in EVENT_NAMES if bool(r[e]) is True)
+                              f"{EVENT_TITLES[e]}</span>" for e in EVENT_NAMES if _true(r.get(e)))
                 status = "ok"
             else:
                 ev = f"<span class='bad'>{esc(r['error'])}</span>"
                 status = "<span class='bad'>error</span>"
-            link = f"<a href='{esc(pages[r['cell']])}'>view</a>" if r["cell"] in pages else ""
+            if r["cell"] in pages:
+                link = f"<a href='{esc(pages[r['cell']])}'>view</a>"
+            elif r["status"] == "ok" and r.get("trace"):
+                link = f"<code class='cmd' title='writes this page'>--scene {esc(r['cell'])}</code>"
+                on_demand = True
+            else:
+                link = ""
             fb = r.get("fallback_fraction")
             fbs = "–" if fb is None or pd.isna(fb) else f"{100 * float(fb):.1f}%"
             miles_ = "–" if pd.isna(r["miles"]) else f"{float(r['miles']) * METERS_PER_MILE:.0f} m"
@@ -217,9 +276,13 @@ def scenes_section(df: pd.DataFrame, manifest: dict, pages: dict[str, str]) -> s
         parts.append(
             f"<h3 id='scn-{esc(sc)}'>{esc(sc)}</h3><table class='small scenes'><thead><tr><th>Scene</th><th>Seed</th>"
             "<th>Planner</th><th>Model</th><th>Status</th><th>Events</th><th>Driven</th><th>Route</th>"
-            f"<th>Fallback</th><th></th><th>Reproduce</th></tr></thead><tbody>{''.join(rows)}</tbody></table>"
+            f"<th>Fallback</th><th>Page</th><th>Reproduce</th></tr></thead><tbody>{''.join(rows)}</tbody></table>"
         )
-    return "".join(parts)
+    note = ("<p class='note'>Scene pages are written for every cell with an event and for every cell of a few "
+            "sampled scenes; for any other, <code class='cmd'>sncosim report DIR --scene ID</code> (DIR: this "
+            "folder; ID: the cell id in the Page column, or a scene id such as <code>grid/003</code> for all its "
+            "planners) writes the page and links it here.</p>") if on_demand else ""
+    return note + "".join(parts)
 
 
 # ------------------------------------------------------------------ scene pages
@@ -237,8 +300,8 @@ def scene_page(root: Path, row, manifest: dict, mp: dict | None) -> str | None:
             ("Fallback share", "–" if pd.isna(row.get("fallback_fraction")) else
              f"{100 * float(row['fallback_fraction']):.1f}%"), ("Cell", row["cell"])]
     events = "".join(
-        f"<li class='{'ev-' + e if bool(row.get(e)) is True else ''}'><b>{EVENT_TITLES[e]}</b>: "
-        + ("no" if bool(row.get(e)) is not True else f"at t = {fmt(float(row.get(e + '_time')), 1)} s")
+        f"<li class='{'ev-' + e if _true(row.get(e)) else ''}'><b>{EVENT_TITLES[e]}</b>: "
+        + ("no" if not _true(row.get(e)) else f"at t = {fmt(float(row.get(e + '_time')), 1)} s")
         + f" <span class='muted'>{esc(row.get(e + '_detail', ''))}</span></li>"
         for e in EVENT_NAMES
     )
@@ -287,39 +350,86 @@ def _meta_section(df: pd.DataFrame, manifest: dict) -> str:
     return "<table class='kv'>" + "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>" for k, v in items) + "</table>"
 
 
-def write_report(root: str | Path) -> Path:
-    """Write DIR/report.html and DIR/report/scenes/*.html from the folder's files; return the path."""
-    root = Path(root)
-    df = read_results(root)
-    manifest = read_manifest(root)
-    if "cell" not in df:
-        df["cell"] = [f"row{i}" for i in range(len(df))]
-    scenes_dir = root / "report" / "scenes"
-    scenes_dir.mkdir(parents=True, exist_ok=True)
+def select_cells(df: pd.DataFrame, ids: Iterable[str]) -> list[str]:
+    """Cell ids that ``ids`` name: a scene id (``<scenario>/<idx:03d>``: every planner and model of
+    that scene) or the start of a cell id (as ``sncosim matrix --cell``), in results order;
+    KeyError naming the ids that match nothing."""
+    cells = df["cell"].astype(str)
+    chosen: set[str] = set()
+    unknown = []
+    for ident in ids:
+        hit = cells[(df["scene_id"].astype(str) == ident) | cells.str.startswith(ident)]
+        if ident == "" or hit.empty:
+            unknown.append(ident)
+        chosen.update(hit)
+    if unknown:
+        raise KeyError(f"no cell or scene matches {', '.join(map(repr, unknown))} (ids are in results.parquet)")
+    return [c for c in cells if c in chosen]
+
+
+def write_scene_pages(root: Path, df: pd.DataFrame, manifest: dict, cells: Iterable[str]) -> dict[str, str]:
+    """Write report/scenes/<cell>.html for the ok ``cells`` of ``df`` that have a trace (reading
+    only their traces and the maps of their scenarios); return {cell: page path relative to root}."""
+    want = set(cells)
+    rows = df[df["cell"].isin(want) & (df["status"] == "ok")]
+    scenes_dir = root / SCENES_DIR
     maps: dict[str, dict | None] = {}
-    pages: dict[str, str] = {}
-    for _, r in df.iterrows():
-        if r["status"] != "ok":
-            continue
+    written: dict[str, str] = {}
+    for r in rows.to_dict("records"):
         sc = r["scenario"]
         if sc not in maps:
             maps[sc] = read_map(root, sc)
         page = scene_page(root, r, manifest, maps[sc])
         if page is None:
             continue
-        name = f"{r['cell']}.html"
-        tmp = scenes_dir / (name + ".tmp")
-        tmp.write_text(page)
-        tmp.replace(scenes_dir / name)
-        pages[r["cell"]] = f"report/scenes/{name}"
+        rel = f"{SCENES_DIR}/{r['cell']}.html"
+        atomic_write_text(scenes_dir / f"{r['cell']}.html", page)
+        written[r["cell"]] = rel
+    return written
+
+
+def existing_pages(root: Path, df: pd.DataFrame) -> dict[str, str]:
+    """{cell: page path} of the cells of ``df`` whose page is on disk (one directory listing)."""
+    folder = root / SCENES_DIR
+    if not folder.is_dir():
+        return {}
+    names = {e.name for e in os.scandir(folder) if e.name.endswith(".html")}
+    return {c: f"{SCENES_DIR}/{c}.html" for c in df["cell"].astype(str) if f"{c}.html" in names}
+
+
+def write_report(root: str | Path, scenes: Iterable[str] | None = None, sample_scenes: int = SAMPLE_SCENES,
+                 all_pages: bool = False) -> Path:
+    """Write DIR/report.html and scene pages from the folder's files; return report.html's path.
+
+    Scene pages: by default those of :func:`sncosim.report.tables.page_cells` (every cell with an
+    event, and every cell of ``sample_scenes`` sampled scenes); ``all_pages``: every ok cell;
+    ``scenes`` (ids as :func:`select_cells`): only those, on demand. report.html links every page
+    on disk, so pages written earlier on demand stay linked. Time is linear in the number of cells;
+    only the traces of the pages written are read.
+    """
+    root = Path(root)
+    df = read_results(root)
+    manifest = read_manifest(root)
+    if "cell" not in df:
+        df["cell"] = [f"row{i}" for i in range(len(df))]
+    if scenes is not None:
+        todo = select_cells(df, scenes)
+    elif all_pages:
+        todo = list(df["cell"].astype(str))
+    else:
+        todo = page_cells(df, sample_scenes)
+    write_scene_pages(root, df, manifest, todo)
+    pages = existing_pages(root, df)
     name = manifest.get("matrix", {}).get("name", root.name)
     desc = manifest.get("matrix", {}).get("as_written", {}).get("description", "")
     fig3 = checkpoint_section(df, manifest) if len(df) else ""
+    pairs_html = comparisons_html(df) if len(df) else ""
     body = [
         f"<h1>sncosim report: {esc(name)}</h1>",
         f"<p class='muted'>{esc(desc)}</p>" if desc else "",
         _meta_section(df, manifest),
         "<h2 id='table-i'>Table I — events per 1,000 miles</h2>", table_one_html(df),
+        ("<h2 id='pairs-h'>Change rates between any two planners</h2>" + pairs_html) if pairs_html else "",
         "<h2 id='fallback'>Fallback triggers (Fig. 6) and time on fallback</h2>", fallback_section(df),
         ("<h2 id='checkpoints'>Events vs training-set size (Fig. 3)</h2>" + fig3) if fig3 else "",
         "<h2 id='scenarios'>Per scenario</h2>", scenario_section(df) if len(df) else "",
@@ -328,8 +438,4 @@ def write_report(root: str | Path) -> Path:
     doc = ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>sncosim report: " + esc(name)
            + "</title><style>" + _template("report.css") + "</style></head><body>" + "".join(body)
            + "</body></html>")
-    out = root / "report.html"
-    tmp = root / "report.html.tmp"
-    tmp.write_text(doc)
-    tmp.replace(out)
-    return out
+    return atomic_write_text(root / "report.html", doc)

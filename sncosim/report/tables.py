@@ -7,13 +7,14 @@ training-set size (Fig. 3) and the per-scenario counts. Nothing here formats or 
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 from dataclasses import dataclass
 
 import pandas as pd
 
-from sncosim.metrics.rates import change_rate, event_rates
+from sncosim.metrics.rates import compare_rates, event_rates
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.planners.registry import FALLBACK_SUFFIX
 
@@ -71,10 +72,25 @@ def rate_of(rates: pd.DataFrame, planner: str, event: str) -> pd.Series:
     return rates[(rates["planner"] == planner) & (rates["event"] == event)].iloc[0]
 
 
-def pair_change_rates(rates: pd.DataFrame, base: str, with_fallback: str) -> dict[str, float]:
-    """Table I's change rate of ``with_fallback`` vs ``base`` per event (NaN where base's rate is 0)."""
-    return {e: change_rate(rate_of(rates, base, e)["rate"], rate_of(rates, with_fallback, e)["rate"])
-            for e in EVENT_NAMES}
+def pair_comparison(rates: pd.DataFrame, base: str, other: str) -> pd.DataFrame:
+    """Table I's change rate of ``other`` vs ``base`` per event (index: event, in EVENT_NAMES
+    order) with its exact interval, two-sided p-value and ``significant`` (at 5 %):
+    :func:`sncosim.metrics.rates.compare_rates`."""
+    return compare_rates(rates, base, other).set_index("event").reindex(list(EVENT_NAMES))
+
+
+def planner_pairs(planners) -> list[tuple[str, str]]:
+    """Every (base, other) pair of planners, base before other in :func:`planner_order`."""
+    order = planner_order(planners)
+    return [(a, b) for i, a in enumerate(order) for b in order[i + 1:]]
+
+
+def pairwise_comparisons(rates: pd.DataFrame) -> pd.DataFrame:
+    """:func:`pair_comparison` rows of every :func:`planner_pairs` pair (columns of
+    ``compare_rates``), for the report's all-pairs table."""
+    frames = [compare_rates(rates, a, b) for a, b in planner_pairs(rates["planner"].unique())]
+    frames = [f for f in frames if not f.empty]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
 def failed_cells(df: pd.DataFrame) -> dict[str, int]:
@@ -205,3 +221,27 @@ def scenario_table(df: pd.DataFrame) -> pd.DataFrame:
         })
     return pd.DataFrame(rows, columns=["scenario", "planner", "scenes", "errors", "miles", *EVENT_NAMES,
                                        "fallback_mean"])
+
+
+# ------------------------------------------------------------------ which cells get a scene page
+
+
+def _scene_rank(scene_id: str) -> str:
+    """A stable pseudo-random order of scenes (SHA-1 of the id): the same sample on every machine."""
+    return hashlib.sha1(scene_id.encode()).hexdigest()
+
+
+def page_cells(df: pd.DataFrame, sample_scenes: int) -> list[str]:
+    """Cell ids that get a scene page by default, in results order: every ok cell with one of the
+    five events, and every ok cell of ``sample_scenes`` scenes drawn from the others (the first by
+    :func:`_scene_rank`, so the same folder always gives the same sample; all planners of a sampled
+    scene, to compare them)."""
+    ok = ok_rows(df)
+    if ok.empty:
+        return []
+    events = [e for e in EVENT_NAMES if e in ok]
+    has_event = ok[events].fillna(False).astype(bool).any(axis=1) if events else pd.Series(False, index=ok.index)
+    quiet = sorted(set(ok.loc[~has_event, "scene_id"].astype(str)) - set(ok.loc[has_event, "scene_id"].astype(str)),
+                   key=_scene_rank)[:max(0, sample_scenes)]
+    chosen = has_event | ok["scene_id"].astype(str).isin(quiet)
+    return list(ok.loc[chosen, "cell"].astype(str))
