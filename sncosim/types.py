@@ -237,6 +237,9 @@ class Observation:
     ego_lane_id: str
     speed_limit: float  # m/s of the ego's current lane
     vehicle: VehicleParams = field(default_factory=VehicleParams)
+    # traffic-light id -> SUMO's live link letters (one per link index) of the signals in the network:
+    # what the fallback's yielding reads for the foes' links (a permissive 'g' yields to a 'G' foe)
+    tls_states: dict[str, str] = field(default_factory=dict)
 
     @property
     def static_obstacles(self) -> tuple[AgentTrack, ...]:

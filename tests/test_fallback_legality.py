@@ -136,7 +136,67 @@ def test_leaving_the_drivable_surface():
     obs = ms.observation(v=10)
     swerve = ms.constant(obs, kappa=0.05)  # right turn... left by 0.05 1/m: leaves the 2-lane road
     assert "off_drivable" in fails(obs, swerve)
-    assert fails(obs, ms.constant(obs, kappa=0.002)) == set()
+    assert fails(obs, ms.constant(obs, kappa=0.001)) == set()  # drifts 0.8 m: stays in its own lane
+
+
+def test_encroaching_the_oncoming_lane_is_wrong_way():
+    """Hole 4: a drift of 1.6 m puts the left corners 0.95 m into the oncoming lane (w_0)."""
+    obs = ms.observation(v=10)
+    assert fails(obs, ms.constant(obs, kappa=0.002)) == {"wrong_way"}
+    # driving in the oncoming lane's direction there is legal
+    west = ms.observation(v=10, x=100.0, y=ms.LANE_W, theta=np.pi)
+    assert fails(west, ms.constant(west)) == set()
+
+
+def test_stopping_in_the_oncoming_lane_is_wrong_way_returning_is_not():
+    """Hole 4: starting 1 m into the oncoming lane, a plan that stays there fails, one that leaves passes."""
+    obs = ms.observation(v=5.0, y=1.8)  # left corners at y = 2.75: 1.15 m into w_0
+    assert "wrong_way" in fails(obs, braking(obs, 3.0))
+    assert "wrong_way" not in fails(obs, ms.constant(obs, kappa=-0.02))  # steers back to the right
+
+
+def _left_turn(state_foe: str, v_foe: float = 12.0, x_foe: float = ms.JUNCTION_X + 2 * ms.LANE_W + 20.0):
+    """The ego 19.8 m before a permissive left ('g') with an oncoming car on wa_0 whose link is ``state_foe``."""
+    lk = ms.link("g", 19.8, via=":j_2_0", to_lane="n2_0")
+    foe = ms.agent("F", x_foe, ms.LANE_W, theta=np.pi, v=v_foe, lane_id="wa_0")
+    return ms.observation(v=10.0, x=30.0, agents=(foe,), links=(lk,), route_=ms.left_turn_route(),
+                          tls_states={"tl": "g" + state_foe})
+
+
+def test_permissive_left_yields_to_oncoming_green():
+    """Hole 2: the crossing lies on the second part of SUMO's split left turn; the foe's link is 'G'."""
+    obs = _left_turn("G")
+    assert fails(obs, ms.constant(obs)) == {"right_of_way"}
+    assert "right_of_way" not in fails(obs, braking(obs, 3.0))
+
+
+@pytest.mark.parametrize("state", ["r", "u", "g"])
+def test_permissive_left_need_not_yield_to_a_foe_without_priority(state):
+    """Hole 2: SUMO's junction model yields to foe links with priority now; an oncoming car at red does not come."""
+    obs = _left_turn(state)
+    assert fails(obs, ms.constant(obs)) == set()
+
+
+def test_permissive_left_yellow_foe_that_cannot_stop_still_comes():
+    assert "right_of_way" in fails(_left_turn("y"), ms.constant(_left_turn("y")))  # 20 m at 12 m/s: 17.8 m to stop
+    far = _left_turn("y", v_foe=8.0)  # 7.9 m to stop comfortably < 17.75 m: it stops
+    assert "right_of_way" not in fails(far, ms.constant(far))
+
+
+def test_ego_waiting_inside_the_junction_still_yields():
+    """Hole 2: on the internal lane (its link no longer ahead) the ego still yields to the oncoming 'G' car."""
+    turn = RM.lanes[":j_2_0"].centerline
+    heading = float(np.arctan2(*(turn[-1] - turn[-2])[::-1]))
+    front = turn[-1] - 0.3 * (turn[-1] - turn[-2]) / np.hypot(*(turn[-1] - turn[-2]))
+    rear = front - 3.8 * np.array([np.cos(heading), np.sin(heading)])
+    foe = ms.agent("F", ms.JUNCTION_X + 2 * ms.LANE_W + 15.0, ms.LANE_W, theta=np.pi, v=12.0, lane_id="wa_0")
+    for foe_state, expect in (("G", True), ("r", False)):
+        obs = ms.observation(v=0.0, x=float(rear[0]), y=float(rear[1]), theta=heading, agents=(foe,),
+                             route_=ms.left_turn_route(), ego_lane_id=":j_2_0", tls_states={"tl": "g" + foe_state},
+                             history_v=0.0)
+        go = ms.constant(obs, a0=2.0, kappa=0.1)
+        assert ("right_of_way" in fails(obs, go)) is expect
+        assert "right_of_way" not in fails(obs, ms.constant(obs))  # waiting
 
 
 def test_sumo_route_footprints_stay_on_the_drivable_area():

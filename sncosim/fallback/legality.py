@@ -14,10 +14,17 @@ the front bumper now). Rules (SUMO link letters, docs/sumo.md):
   SUMO's minor time gap; priority foes are obs.junction_foes with ego_must_yield, vehicles
   already on a junction-internal lane that crosses the ego's via lane, and, at 'g' (permissive
   turn, where SUMO's getJunctionFoes is empty) vehicles approaching on lanes whose connections
-  cross the ego's via lane.
+  cross the ego's via lane *and* whose link has priority now (SUMO's live letter 'G' / 'M' / 'O', or
+  'y' / 'Y' when the foe can no longer stop comfortably: a foe at red does not come). Lanes are
+  followed through the junction as chains of internal lanes (SUMO splits a left turn at an
+  internal junction, where it crosses the oncoming lanes), and the check goes on while the ego is
+  already inside the junction on an internal lane (its link is then no longer ahead).
 - pedestrian_crosswalk: the ego's footprint on a crosswalk while one of its pedestrians
   (constant velocity) is within PED_CLEARANCE_M of the footprint.
 - off_drivable: a footprint corner further than OFF_DRIVABLE_TOL_M outside roadmap.drivable_area.
+- wrong_way: a footprint corner more than OFF_DRIVABLE_TOL_M inside a normal lane whose direction
+  differs from the ego's heading by more than WRONG_WAY_ANGLE_RAD (an oncoming lane). A plan that
+  starts in an oncoming lane fails only if it does not leave it, or enters one again after it has.
 """
 
 from __future__ import annotations
@@ -27,11 +34,13 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from sncosim.fallback.legality_map import LegalityMap
+from sncosim.fallback.legality_map import LegalityMap, via_chain
+from sncosim.geometry import wrap_angle
 from sncosim.geometry import project_to_polyline
 from sncosim.types import THETA, AgentKind, Observation, V, X, Y
 
-CAUSES = ("red_light", "stop_sign", "right_of_way", "pedestrian_crosswalk", "off_drivable")
+CAUSES = ("red_light", "stop_sign", "right_of_way", "pedestrian_crosswalk", "off_drivable", "wrong_way")
+PRIORITY_STATES = "GMO"  # link letters with right of way (docs/sumo.md)
 RED_STATES = "ru"
 YELLOW_STATES = "yY"
 STOP_STATES = "sw"
@@ -40,12 +49,16 @@ FULL_STOP_SPEED = 0.1  # m/s: "full stop" (the issue's definition)
 STOP_ZONE_M = 5.0  # m: a stop within one car length of the line counts (SUMO stops 1 m short, jmStoplineGap)
 # SUMO jmTimegapMinor default: 1 s, the minimum gap a minor-road vehicle keeps ahead of a priority one.
 MINOR_TIME_GAP_S = 1.0
+MOVE_ON_M = 0.1  # m of travel that counts as moving on (below: standing, with numerical noise)
 CONFLICT_HALF_M = 2.5  # m, half length of a geometric conflict zone (a lane width plus slack)
 PED_CLEARANCE_M = 2.0  # m, pedestrian to ego footprint while the ego is on the crosswalk
 # SUMO's own vehicles touch the naive lane+junction union in turns but (off turnarounds) never
 # cross it (docs/sumo.md); 0.5 m leaves room for that plus the 0.2 m raster cell, while a
 # corner cut with a wheel on the sidewalk (netconvert sidewalks are 2 m wide) is still caught.
 OFF_DRIVABLE_TOL_M = 0.5
+# More than 120 deg off the lane's direction is driving against it (a lane change or a merge stays
+# within ~30 deg; an oncoming lane is at ~180 deg).
+WRONG_WAY_ANGLE_RAD = np.deg2rad(120.0)
 
 
 @dataclass(frozen=True)
@@ -97,44 +110,103 @@ def _arrival_time(dist: float, v: float, a: float) -> float:
 
 # --------------------------------------------------------------- geometric conflicts
 
-def _geometric_foes(obs: Observation, legality_map: LegalityMap, link, approaching: bool):
-    """(ego_dist, ego_exit, foe_dist, foe_exit, v, a) of vehicles on lanes crossing ``link.via_lane``."""
+def _link_state(obs: Observation, conn) -> str:
+    """A connection's live letter (the signal's, from obs.tls_states) or its static one."""
+    states = obs.tls_states.get(conn.tls_id, "") if conn.tls_id else ""
+    return states[conn.link_index] if 0 <= conn.link_index < len(states) else conn.state
+
+
+def _chain_position(lane_ids: tuple[str, ...], roadmap, lane_id: str, x: float, y: float) -> float | None:
+    """Arc length (m) of (x, y) along the chain ``lane_ids`` when it is on ``lane_id`` of the chain."""
+    if lane_id not in lane_ids:
+        return None
+    off = 0.0
+    for lid in lane_ids:
+        line = roadmap.lanes[lid].centerline
+        if lid == lane_id:
+            return off + float(project_to_polyline(np.array([[x, y]]), line)[0][0])
+        off += float(np.hypot(*np.diff(np.asarray(line), axis=0).T).sum())
+    return None
+
+
+def _geometric_foes(obs: Observation, legality_map: LegalityMap, ego_chain: tuple[str, ...], ego_offset: float,
+                    from_lane: str, junction_id: str, approaching: bool, comfort_decel: float):
+    """(ego_dist, ego_exit, foe_dist, foe_exit, v, a) of the vehicles whose path crosses ``ego_chain``.
+
+    ``ego_offset`` (m): the ego's front bumper to the start of the chain (> 0 before it). Vehicles
+    already on internal lanes count; with ``approaching``, also vehicles on the lanes ending at
+    ``junction_id`` whose connection crosses and has priority now (see the module docstring)."""
     out = []
     roadmap = legality_map.roadmap
-    via = link.via_lane
-    if not via or via not in roadmap.lanes:
+    if not ego_chain or ego_chain[0] not in roadmap.lanes:
         return out
     for ag in obs.agents:
-        if ag.kind == AgentKind.PEDESTRIAN or ag.lane_id not in roadmap.lanes or ag.lane_id == link.from_lane:
+        if ag.kind == AgentKind.PEDESTRIAN or ag.lane_id not in roadmap.lanes or ag.lane_id == from_lane:
+            continue
+        if ag.lane_id in ego_chain:
             continue
         lane = roadmap.lanes[ag.lane_id]
-        cands = []
+        cands = []  # (foe chain, foe's distance (m) from its box centre to the chain's start)
         if lane.is_internal:
-            cands.append((ag.lane_id, 0.0))
-        elif approaching:
+            chain = via_chain(roadmap, ag.lane_id)
+            s_ag = float(project_to_polyline(np.array([[ag.x, ag.y]]), lane.centerline)[0][0])
+            cands.append((chain, -s_ag))
+        elif approaching and roadmap.edge_to_node.get(lane.edge_id, "") == junction_id:
             ls = np.asarray(lane.centerline)
             seg = np.hypot(*np.diff(ls, axis=0).T).sum()
-            s_ag = project_to_polyline(np.array([[ag.x, ag.y]]), ls)[0][0]
+            pre = seg - float(project_to_polyline(np.array([[ag.x, ag.y]]), ls)[0][0])
             for c in roadmap.connections.get(ag.lane_id, ()):
-                if c.via and roadmap.edge_to_node.get(lane.edge_id, "") == link.junction_id:
-                    cands.append((c.via, seg - s_ag))
-        for foe_lane, pre in cands:
-            cr = legality_map.crossings.between(via, foe_lane)
+                if not c.via:
+                    continue
+                st = _link_state(obs, c)
+                can_stop = pre - 0.5 * ag.length > ag.v * ag.v / (2 * comfort_decel)
+                if st in PRIORITY_STATES or (st in YELLOW_STATES and not can_stop):
+                    cands.append((via_chain(roadmap, c.via), pre))
+        for foe_chain, pre in cands:
+            cr = legality_map.crossings.between_chains(ego_chain, foe_chain)
             if cr is None:
                 continue
             s_ego, s_foe = cr
-            if lane.is_internal:
-                s_ag = project_to_polyline(np.array([[ag.x, ag.y]]), roadmap.lanes[foe_lane].centerline)[0][0]
-                fd = s_foe - s_ag - 0.5 * ag.length
-            else:
-                fd = pre + s_foe - 0.5 * ag.length
+            fd = pre + s_foe - 0.5 * ag.length
             fe = fd + 2 * CONFLICT_HALF_M + ag.length
             if fe < 0:
                 continue  # already past the conflict
-            ed = link.distance + s_ego - CONFLICT_HALF_M
+            ed = ego_offset + s_ego - CONFLICT_HALF_M
+            if ed + 2 * CONFLICT_HALF_M + obs.vehicle.length < 0:
+                continue  # the ego is already past it
             out.append((ed, ed + 2 * CONFLICT_HALF_M + obs.vehicle.length, fd - CONFLICT_HALF_M, fe, ag.v, ag.a))
             break
     return out
+
+
+def _entered_link(obs: Observation, roadmap):
+    """(chain, ego offset (m), from lane, junction, state) of the link the ego is crossing while on a
+    junction-internal lane, or None."""
+    lane = roadmap.lanes.get(obs.ego_lane_id)
+    if lane is None or not lane.is_internal:
+        return None
+    seq = obs.route.lane_ids
+    if obs.ego_lane_id not in seq:
+        return None
+    n = seq.index(obs.ego_lane_id)
+    k = n
+    while k > 0 and roadmap.lanes[seq[k]].is_internal:
+        k -= 1
+    from_lane = seq[k]
+    if roadmap.lanes[from_lane].is_internal:
+        return None
+    conn = next((c for c in roadmap.connections.get(from_lane, ()) if c.via == seq[k + 1]), None)
+    if conn is None:
+        return None
+    chain = via_chain(roadmap, conn.via)
+    e, veh = obs.ego, obs.vehicle
+    fx = e.x + veh.front_from_rear_axle * np.cos(e.theta)
+    fy = e.y + veh.front_from_rear_axle * np.sin(e.theta)
+    s_front = _chain_position(chain, roadmap, obs.ego_lane_id, fx, fy)
+    if s_front is None:
+        return None
+    junction = roadmap.edge_to_node.get(roadmap.lanes[from_lane].edge_id, "")
+    return chain, -s_front, from_lane, junction, _link_state(obs, conn)
 
 
 # ------------------------------------------------------------------------ the checks
@@ -178,10 +250,17 @@ def legality_failures(
                 out["stop_sign"] |= overrun & ~stopped_plan
         if not crosses.any():
             continue
-        if st in MINOR_STATES:
-            foes = [] if legality_map is None else _geometric_foes(obs, legality_map, lk, approaching=(st == "g"))
+        if st in MINOR_STATES and legality_map is not None and lk.via_lane:
+            foes = _geometric_foes(obs, legality_map, via_chain(legality_map.roadmap, lk.via_lane), lk.distance,
+                                   lk.from_lane, lk.junction_id, st == "g", config.comfort_decel)
             for ed, ex, fd, fe, fv, fa in foes:
                 out["right_of_way"] |= _yield_violation(travel, times, ed, ex, fd, fe, fv, fa, config)
+    entered = None if legality_map is None else _entered_link(obs, legality_map.roadmap)
+    if entered is not None and entered[4] in MINOR_STATES:
+        chain, offset, from_lane, junction, st = entered
+        foes = _geometric_foes(obs, legality_map, chain, offset, from_lane, junction, st == "g", config.comfort_decel)
+        for ed, ex, fd, fe, fv, fa in foes:
+            out["right_of_way"] |= _yield_violation(travel, times, ed, ex, fd, fe, fv, fa, config)
     for jf in obs.junction_foes:
         if not jf.ego_must_yield:
             continue
@@ -197,7 +276,20 @@ def legality_failures(
     if legality_map is not None and legality_map.drivable is not None:
         inside = legality_map.drivable.contains(corners[..., 0], corners[..., 1])
         out["off_drivable"] = ~inside[:, 1:].all(axis=(1, 2))
+    if legality_map is not None and legality_map.directions is not None:
+        out["wrong_way"] = _wrong_way(s, corners, legality_map)
     return out
+
+
+def _wrong_way(s: np.ndarray, corners: np.ndarray, legality_map: LegalityMap) -> np.ndarray:
+    """(N,) a corner in an oncoming lane at a state after the plan was clear of them (or at every state)."""
+    heading = legality_map.directions.heading(corners[..., 0], corners[..., 1])  # (N, T, 4)
+    off = np.abs(wrap_angle(s[..., THETA][..., None] - heading))
+    against = (np.isfinite(heading) & (off > WRONG_WAY_ANGLE_RAD)).any(-1)  # (N, T)
+    clear = ~against
+    first_clear = np.where(clear.any(1), np.argmax(clear, axis=1), against.shape[1])
+    after = np.arange(against.shape[1])[None] > first_clear[:, None]
+    return (against & after).any(1) | ~clear.any(1)
 
 
 def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_v, foe_a, config) -> np.ndarray:
@@ -205,7 +297,8 @@ def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_
 
     Distances (m) are front-bumper distances to the zone's entry / exit; exits include the
     vehicle's own length (its rear must clear), so SUMO's exit distances get it added."""
-    t_in_e = _first_reach(travel, ego_dist, times)
+    # an ego already at the zone's edge (waiting at an internal junction) enters it only by moving on
+    t_in_e = _first_reach(travel, max(ego_dist, MOVE_ON_M), times)
     t_out_e = _first_reach(travel, ego_exit, times)
     f_in = _arrival_time(foe_dist, foe_v, foe_a)
     f_out = _arrival_time(foe_exit, foe_v, foe_a) if foe_exit > 0 else 0.0

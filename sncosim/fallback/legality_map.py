@@ -2,8 +2,13 @@
 
 - ``DrivableRaster``: the drivable area buffered by the off-drivable tolerance, rasterised lazily
   in tiles of RASTER_TILE_CELLS x RASTER_CELL_M (51.2 m) so a footprint check is an array lookup.
-- ``LaneCrossings``: where two lane centre lines first cross (arc lengths, m), computed on demand.
-- ``LegalityMap``: both, for one RoadMap; held by the fallback's per-episode context.
+- ``LaneDirectionRaster``: the travel direction (rad) of the normal (non-internal) car lanes, in
+  the same lazy tiles, over each lane's interior more than the tolerance inside its sides
+  (NaN off lanes, inside junctions and where lanes of different directions overlap): what the
+  wrong-way check reads.
+- ``LaneCrossings``: where two lane centre lines (or chains of junction-internal lanes) first
+  cross (arc lengths, m), computed on demand.
+- ``LegalityMap``: all three, for one RoadMap; held by the fallback's per-episode context.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ RASTER_CELL_M = 0.2
 RASTER_TILE_CELLS = 256  # 51.2 m tiles
 MAX_TILES_AT_ONCE = 16  # points spread over more tiles than this are looked up tile by tile
 SHARED_END_M = 0.5  # m: centre lines meeting this close to both ends merge or diverge, they do not cross
+MAX_CHAIN_LANES = 4  # junction-internal lanes followed after a via lane (SUMO splits left turns at internal junctions)
 
 
 class DrivableRaster:
@@ -48,20 +54,83 @@ class DrivableRaster:
 
     def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Boolean array like ``x``: the point (m) lies in the buffered area."""
-        gx = np.floor(np.ravel(x) / self.cell).astype(np.int64)
-        gy = np.floor(np.ravel(y) / self.cell).astype(np.int64)
-        tx0, tx1 = int(gx.min()) // self.tile, int(gx.max()) // self.tile
-        ty0, ty1 = int(gy.min()) // self.tile, int(gy.max()) // self.tile
-        if (tx1 - tx0 + 1) * (ty1 - ty0 + 1) > MAX_TILES_AT_ONCE:  # spread far apart: tile by tile
-            out = np.zeros(gx.shape, bool)
-            tx, ty = gx // self.tile, gy // self.tile
-            for kx, ky in set(zip(tx.tolist(), ty.tolist())):
-                m = (tx == kx) & (ty == ky)
-                out[m] = self._tile(kx, ky)[gx[m] - kx * self.tile, gy[m] - ky * self.tile]
-            return out.reshape(np.shape(x))
-        mosaic = np.block([[self._tile(kx, ky) for ky in range(ty0, ty1 + 1)] for kx in range(tx0, tx1 + 1)])
-        out = mosaic[gx - tx0 * self.tile, gy - ty0 * self.tile]
+        return _tile_lookup(self._tile, self.cell, self.tile, x, y, False)
+
+
+def _tile_lookup(tiles_of, cell: float, tile: int, x: np.ndarray, y: np.ndarray, fill) -> np.ndarray:
+    """Look up points (m) in lazily built tiles (``tiles_of(ix, iy)`` -> (tile, tile) array)."""
+    gx = np.floor(np.ravel(x) / cell).astype(np.int64)
+    gy = np.floor(np.ravel(y) / cell).astype(np.int64)
+    tx0, tx1 = int(gx.min()) // tile, int(gx.max()) // tile
+    ty0, ty1 = int(gy.min()) // tile, int(gy.max()) // tile
+    if (tx1 - tx0 + 1) * (ty1 - ty0 + 1) > MAX_TILES_AT_ONCE:  # spread far apart: tile by tile
+        out = np.full(gx.shape, fill)
+        tx, ty = gx // tile, gy // tile
+        for kx, ky in set(zip(tx.tolist(), ty.tolist())):
+            m = (tx == kx) & (ty == ky)
+            out[m] = tiles_of(kx, ky)[gx[m] - kx * tile, gy[m] - ky * tile]
         return out.reshape(np.shape(x))
+    mosaic = np.block([[tiles_of(kx, ky) for ky in range(ty0, ty1 + 1)] for kx in range(tx0, tx1 + 1)])
+    return mosaic[gx - tx0 * tile, gy - ty0 * tile].reshape(np.shape(x))
+
+
+class LaneDirectionRaster:
+    """Lazily rasterised travel direction (rad, NaN where none or ambiguous) of the normal car lanes'
+    interiors: each lane's centre line buffered by half its width less ``tol`` (m), flat caps."""
+
+    def __init__(self, roadmap: RoadMap, tol: float, cell: float = RASTER_CELL_M, tile: int = RASTER_TILE_CELLS):
+        self.cell, self.tile = cell, tile
+        self.lanes = [ln for ln in roadmap.lanes.values()
+                      if not ln.is_internal and ln.allows_car and len(ln.centerline) >= 2 and ln.width / 2 > tol]
+        self.lines = [LineString(ln.centerline) for ln in self.lanes]
+        self.polys = [line.buffer(ln.width / 2 - tol, cap_style="flat") for line, ln in zip(self.lines, self.lanes)]
+        self.tree = shapely.STRtree(self.polys) if self.polys else None
+        self.tiles: dict[tuple[int, int], np.ndarray] = {}
+
+    def _tile(self, ix: int, iy: int) -> np.ndarray:
+        key = (ix, iy)
+        if key not in self.tiles:
+            size = self.cell * self.tile
+            x0, y0 = ix * size, iy * size
+            out = np.full((self.tile, self.tile), np.nan)
+            ambiguous = np.zeros((self.tile, self.tile), bool)
+            if self.tree is not None:
+                c = (np.arange(self.tile) + 0.5) * self.cell
+                gx, gy = np.meshgrid(x0 + c, y0 + c, indexing="ij")
+                for k in self.tree.query(shapely.box(x0, y0, x0 + size, y0 + size)):
+                    inside = shapely.contains_xy(self.polys[k], gx, gy)
+                    if not inside.any():
+                        continue
+                    pts = self.lanes[k].centerline
+                    seg = np.hypot(*np.diff(pts, axis=0).T)
+                    ends = np.concatenate([[0.0], np.cumsum(seg)])
+                    s = shapely.line_locate_point(self.lines[k], shapely.points(gx[inside], gy[inside]))
+                    i = np.clip(np.searchsorted(ends, s, side="right") - 1, 0, len(seg) - 1)
+                    d = pts[i + 1] - pts[i]
+                    heading = np.arctan2(d[:, 1], d[:, 0])
+                    old = out[inside]
+                    clash = np.isfinite(old) & (np.cos(old - heading) < 0.5)  # lanes of different directions
+                    ambiguous[inside] |= clash
+                    out[inside] = np.where(np.isfinite(old), old, heading)
+            out[ambiguous] = np.nan
+            self.tiles[key] = out
+        return self.tiles[key]
+
+    def heading(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Lane direction (rad) at points (m), NaN off the normal lanes' interiors."""
+        return _tile_lookup(self._tile, self.cell, self.tile, x, y, np.nan)
+
+
+def via_chain(roadmap: RoadMap, via: str) -> tuple[str, ...]:
+    """``via`` and the junction-internal lanes that follow it (a SUMO left turn is split in two at an
+    internal junction: the crossing of the oncoming lanes lies on the second part)."""
+    chain = [via]
+    while len(chain) < MAX_CHAIN_LANES:
+        nxt = [n for n in roadmap.successors.get(chain[-1], ()) if n in roadmap.lanes and roadmap.lanes[n].is_internal]
+        if not nxt:
+            break
+        chain.append(nxt[0])
+    return tuple(chain)
 
 
 class LaneCrossings:
@@ -70,6 +139,7 @@ class LaneCrossings:
     def __init__(self, roadmap: RoadMap) -> None:
         self.roadmap = roadmap
         self._known: dict[tuple[str, str], tuple[float, float] | None] = {}
+        self._chains: dict[tuple[tuple[str, ...], tuple[str, ...]], tuple[float, float] | None] = {}
 
     def between(self, a: str, b: str) -> tuple[float, float] | None:
         """Arc lengths (m, along a and along b) of the first crossing of lanes a and b, or None."""
@@ -77,6 +147,32 @@ class LaneCrossings:
         if key not in self._known:
             self._known[key] = _first_crossing(self.roadmap, a, b)
         return self._known[key]
+
+    def between_chains(self, a: tuple[str, ...], b: tuple[str, ...]) -> tuple[float, float] | None:
+        """First crossing of two chains of consecutive lanes, as arc lengths (m) along each chain."""
+        key = (a, b)
+        if key not in self._chains:
+            best = None
+            off_a = 0.0
+            for la in a:
+                off_b = 0.0
+                for lb in b:
+                    cr = self.between(la, lb)
+                    if cr is not None and (best is None or off_a + cr[0] < best[0]):
+                        best = (off_a + cr[0], off_b + cr[1])
+                    off_b += _lane_length(self.roadmap, lb)
+                if best is not None:
+                    break
+                off_a += _lane_length(self.roadmap, la)
+            self._chains[key] = best
+        return self._chains[key]
+
+
+def _lane_length(roadmap: RoadMap, lane_id: str) -> float:
+    lane = roadmap.lanes.get(lane_id)
+    if lane is None or len(lane.centerline) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(np.asarray(lane.centerline), axis=0).T).sum())
 
 
 def _first_crossing(roadmap: RoadMap, a: str, b: str) -> tuple[float, float] | None:
@@ -105,10 +201,12 @@ class LegalityMap:
     roadmap: RoadMap
     drivable: DrivableRaster | None
     crossings: LaneCrossings
+    directions: LaneDirectionRaster | None = None
 
     @staticmethod
     def build(roadmap: RoadMap, off_drivable_tol: float) -> LegalityMap:
         """The map for ``roadmap``, its drivable area buffered by ``off_drivable_tol`` (m)."""
         area = getattr(roadmap, "drivable_area", None)
         drivable = DrivableRaster(area, off_drivable_tol) if area is not None else None
-        return LegalityMap(roadmap=roadmap, drivable=drivable, crossings=LaneCrossings(roadmap))
+        return LegalityMap(roadmap=roadmap, drivable=drivable, crossings=LaneCrossings(roadmap),
+                           directions=LaneDirectionRaster(roadmap, off_drivable_tol))

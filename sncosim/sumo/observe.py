@@ -394,7 +394,7 @@ def build_observation(
     return Observation(
         time=cur.time, ego=ego, ego_history=hist, agents=tuple(agents), lanes=tuple(lanes),
         crosswalks=tuple(crosswalks), links_ahead=links, junction_foes=foes, route=route, route_progress=progress,
-        ego_lane_id=ego_lane, speed_limit=speed_limit, vehicle=vehicle,
+        ego_lane_id=ego_lane, speed_limit=speed_limit, vehicle=vehicle, tls_states=dict(cur.tls_states),
     )
 
 
