@@ -62,3 +62,65 @@ def test_context_chooses_the_predictor_from_the_config():
     assert CONTEXT.predictor.name == "ctrv" and CONTEXT.legality_map.roadmap is RM
     assert FallbackContext.build(RM, FallbackConfig(predictor="lane")).predictor.name == "lane"
     assert FallbackContext.build(None).legality_map is None
+
+
+def _in_turn(s_along: float, v: float, radius: float = 6.0):
+    """The ego at arc length ``s_along`` (m from the route start) of a right turn of ``radius`` m (turn at 140 m)."""
+    r = ms.turn_route(radius=radius)
+    p = np.array([np.interp(s_along + d, r.arclength, r.centerline[:, k]) for d in (0.0, 0.5) for k in (0, 1)])
+    heading = float(np.arctan2(p[3] - p[1], p[2] - p[0]))
+    kappa = -1.0 / radius if 140.0 < s_along < 140.0 + np.pi / 2 * radius else 0.0
+    return ms.observation(v=v, x=float(p[0]), y=float(p[1]), theta=heading, route_=r, kappa=kappa, history_v=v)
+
+
+def _following_the_route(obs, v_end: float, T: float = 3.0):
+    """A proposal that follows the route centre line to ``v_end`` but has one jerk spike (10 m/s³)."""
+    from sncosim.fallback.candidates import generate_candidates, quartic_speed, reference_line
+    from sncosim.types import Trajectory
+
+    cands, ref = generate_candidates(obs, 40, 0.1)
+    t = 0.1 * np.arange(41)
+    s, sd, sdd, sddd = quartic_speed(cands.s0, obs.ego.v, 0.0, v_end, T, t)
+    zero = np.zeros_like(s)
+    from sncosim.fallback.candidates import frenet_to_states
+
+    states = frenet_to_states(ref, s, sd, sdd, sddd, zero, zero, zero)[0]
+    states[20, 4] += 1.0  # one 1 m/s² bump: |jerk| 10 m/s³ > the comfort 4.13
+    return Trajectory(t0=0.0, dt=0.1, states=states)
+
+
+def test_frozen_in_a_turn_drives_on_at_the_curve_speed():
+    """Hole 1: only dynamic feasibility fails; a route-following candidate at the curve speed wins over stopping,
+    also from rest in the turn (the 0.3 m/s creep of the issue) and before it."""
+    context = FallbackContext.build()
+    for s_along, v in ((144.0, 0.0), (146.0, 0.3), (143.0, 4.0), (130.0, 8.0)):
+        obs = _in_turn(s_along, v)
+        d = decide(obs, _following_the_route(obs, v_end=3.0), context)
+        assert d.label == "fallback" and set(d.failed_checks) <= {"infeasible_jerk", "infeasible_curvature_rate",
+                                                                   "infeasible_steering_jerk"}, d.failed_checks
+        assert d.candidate_family == "speed_keeping"
+        assert d.executed.states[-1, 3] >= 1.5, (s_along, v, d.executed.states[-1, 3])
+
+
+def test_curve_speed_respects_the_comfort_limits():
+    from sncosim.fallback.candidates import curve_speed, generate_candidates
+    from sncosim.fallback.limits import COMFORT
+
+    obs = _in_turn(130.0, 8.0)
+    _, ref = generate_candidates(obs, 40, 0.1)
+    v = curve_speed(ref, 130.0, 4.0, 13.89)
+    assert 1.0 <= v < np.sqrt(COMFORT.max_lat_accel * 6.0)  # slower than the lateral-acceleration bound alone
+    straight = ms.observation(v=8.0)
+    _, ref = generate_candidates(straight, 40, 0.1)
+    assert curve_speed(ref, 100.0, 4.0, 13.89) == 13.89
+
+
+def test_off_lane_pose_returns_to_the_route_lane():
+    """Hole 3: the ego 2.6-3.2 m to the left in the oncoming lane, heading further away; the lane-aligned
+    returns over 8-16 m are too sharp, the off-lane returns sized to the comfort curvature bring it back."""
+    for y, heading, v in ((3.2, 0.15, 4.0), (2.6, 0.2, 3.0)):
+        obs = ms.observation(v=v, y=y, theta=heading)
+        d = decide(obs, ms.constant(obs), CONTEXT)
+        assert d.label == "fallback" and d.candidate_family == "speed_keeping", (y, d.label)
+        assert d.executed.states[-1, 3] > 0.5 * v  # keeps driving
+        assert abs(d.executed.states[-1, 1]) < 1.0  # back in its own lane (|y| < 1 m from the centre)

@@ -4,8 +4,13 @@ Longitudinal s(t) families (Werling et al. 2012, sample grids after his code, se
 docs/fallback.md): speed keeping (quartic to a target speed), distance keeping behind the
 leader (quintic to the constant-time-gap target), stopping at the stop line of the next link
 that is not a priority link (quintic to rest), and an emergency stop (maximum physical
-deceleration, jerk-limited). Lateral motion back to the lane centre is a quintic d(s) in arc
-length (Werling's low-speed form, used at all speeds so a car at rest does not move sideways).
+deceleration, jerk-limited). Speed keeping also aims at the *curve speed*: the fastest constant
+speed at which following the reference line over the horizon stays within the comfort limits on
+lateral acceleration, curvature rate and steering jerk (so a turn is driven through, and a car
+stopped in a turn starts again, instead of only slowing to a stop). Lateral motion back to the lane
+centre is a quintic d(s) in arc length (Werling's low-speed form, used at all speeds so a car at
+rest does not move sideways); off the lane (|d| > OFF_LANE_M) a longer return, sized so the
+quintic's curvature stays within the comfort bounds, is added.
 Everything is vectorised: (N, T) arrays, converted to Trajectory rows with the reference line's
 heading and curvature.
 """
@@ -16,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sncosim.fallback.limits import PHYSICAL, FeasibilityLimits
+from sncosim.fallback.limits import COMFORT, PHYSICAL, FeasibilityLimits
 from sncosim.geometry import polyline_arclength, project_to_polyline
 from sncosim.types import AgentKind, Observation
 
@@ -32,6 +37,14 @@ STOP_DS_M = (-1.5, 0.0)  # only short of the line
 STOP_LINE_GAP_M = 0.5  # m, front bumper short of the stop line when stopped
 LATERAL_T_S = (2.5, 4.0)  # s at the current speed -> lateral return distance
 LATERAL_MIN_M = (8.0, 16.0)  # m, minimum lateral return distances
+CURVE_SPEED_FRACTIONS = (1.0, 0.7)  # speed-keeping targets as fractions of the curve speed
+CURVE_LIMIT_MARGIN = 0.9  # of the comfort limits the curve speed uses (the Frenet -> Cartesian map adds a little)
+CURVE_MIN_SPEED = 1.0  # m/s: below this the curve speed is not worth a candidate (a stop is one)
+OFF_LANE_M = 1.0  # m from the route centre line: off the lane, a return sized to the comfort curvature is added
+QUINTIC_CURVATURE_GAIN = 5.78  # max |d''| of a rest-to-rest quintic over L is 5.77 |h| / L² (10/sqrt(3))
+QUINTIC_CURVATURE_RATE_GAIN = 60.0  # max |d'''| of a rest-to-rest quintic over L is 60 |h| / L³ (at its ends)
+OFF_LANE_LONGER = 1.5  # a second, gentler off-lane return
+OFF_LANE_MAX_M = 150.0  # m, longest off-lane return tried
 PRIORITY_STATES = "GMO"
 REF_DS_M = 0.5  # m, reference-line resampling
 REF_SMOOTH_M = 4.0  # m, moving-average window on the reference heading
@@ -180,6 +193,44 @@ def leader_on_route(obs: Observation, ref: ReferenceLine, s_ego: float):
     return s[i] - 0.5 * ln[i], max(v, 0.0)
 
 
+def curve_speed(ref: ReferenceLine, s0: float, horizon: float, v_max: float,
+                limits: FeasibilityLimits = COMFORT) -> float:
+    """The fastest constant speed (m/s, <= ``v_max``) at which the ego can follow ``ref`` from arc length
+    ``s0`` for ``horizon`` s within CURVE_LIMIT_MARGIN of ``limits``' lateral acceleration (v² κ),
+    curvature rate (v dκ/ds) and steering jerk (v² dκ/ds); 0 when it is below CURVE_MIN_SPEED."""
+    dk = np.abs(np.gradient(ref.kappa, REF_DS_M))
+    k = np.abs(ref.kappa)
+    m = CURVE_LIMIT_MARGIN
+    with np.errstate(divide="ignore"):
+        v_point = np.minimum.reduce([
+            np.sqrt(m * limits.max_lat_accel / k),
+            m * limits.max_curvature_rate / dk,
+            np.sqrt(m * limits.max_steering_jerk / dk),
+            np.full(k.shape, v_max),
+        ])
+    v_point = np.where(k > m * limits.max_curvature, 0.0, v_point)
+    for v in np.linspace(v_max, CURVE_MIN_SPEED, 25):  # the largest v whose reach at v is within the limit
+        reach = (ref.s >= s0 - 1.0) & (ref.s <= s0 + v * horizon + 2.0)
+        if not reach.any() or v <= v_point[reach].min():
+            return float(v)
+    return 0.0
+
+
+def off_lane_return_length(d0: float, dp0: float, v: float, shortest: float,
+                           limits: FeasibilityLimits = COMFORT) -> float:
+    """Shortest return length L (m, >= ``shortest``) from lateral offset ``d0`` (m) and slope ``dp0`` whose
+    quintic d(s) keeps curvature (5.78 h / L²), curvature rate (60 h v / L³) and steering jerk (60 h v² / L³)
+    within CURVE_LIMIT_MARGIN of ``limits`` at speed ``v`` (h = |d0 + dp0 L|, the offset to undo)."""
+    m, v = CURVE_LIMIT_MARGIN, max(v, 1.0)
+    k_ok = m * min(limits.max_curvature, limits.max_lat_accel / v**2)
+    dk_ok = m * min(limits.max_curvature_rate / v, limits.max_steering_jerk / v**2)
+    for length in np.geomspace(max(shortest, 1.0), OFF_LANE_MAX_M, 24):
+        h = abs(d0 + dp0 * length)
+        if QUINTIC_CURVATURE_GAIN * h / length**2 <= k_ok and QUINTIC_CURVATURE_RATE_GAIN * h / length**3 <= dk_ok:
+            return float(length)
+    return OFF_LANE_MAX_M
+
+
 def generate_candidates(obs: Observation, steps: int, dt: float) -> tuple[Candidates, ReferenceLine]:
     """Candidates of ``steps`` + 1 states at ``dt`` from the ego's current state."""
     ego, veh, route = obs.ego, obs.vehicle, obs.route
@@ -200,7 +251,9 @@ def generate_candidates(obs: Observation, steps: int, dt: float) -> tuple[Candid
     dpp0 = one / cos_d**2 * (ego.kappa * one / cos_d - k_r) - k_r * dp0 * np.tan(dth)
 
     lon: list[tuple] = []  # (family, s, sd, sdd, sddd) each (n, T)
-    v1 = np.unique(np.clip(np.concatenate([v_lim + np.array(SPEED_KEEP_DV), [ego.v, 0.5 * ego.v, 0.0]]), 0, v_lim))
+    v_curve = curve_speed(ref, s0, t[-1], v_lim)
+    v1 = np.unique(np.clip(np.concatenate([v_lim + np.array(SPEED_KEEP_DV), [ego.v, 0.5 * ego.v, 0.0],
+                                           v_curve * np.array(CURVE_SPEED_FRACTIONS)]), 0, v_lim))
     V1, TT = np.meshgrid(v1, SPEED_KEEP_T_S, indexing="ij")
     lon.append(("speed_keeping", *quartic_speed(s0, sd0, sdd0, V1.ravel(), TT.ravel(), t)))
     lead = leader_on_route(obs, ref, s0)
@@ -223,7 +276,11 @@ def generate_candidates(obs: Observation, steps: int, dt: float) -> tuple[Candid
     SDD = np.concatenate([x[3] for x in lon])
     SDDD = np.concatenate([x[4] for x in lon])
     n_lon = len(S)
-    lat_len = np.array([max(m, ego.v * T) for T, m in zip(LATERAL_T_S, LATERAL_MIN_M)])
+    lat_len = [max(m, ego.v * T) for T, m in zip(LATERAL_T_S, LATERAL_MIN_M)]
+    if abs(d0) > OFF_LANE_M:  # off the lane: returns whose curvature and its rate stay comfortable
+        off_len = off_lane_return_length(d0, dp0, ego.v, max(lat_len))
+        lat_len += [off_len, OFF_LANE_LONGER * off_len]
+    lat_len = np.array(lat_len)
     L = np.repeat(lat_len, n_lon)[:, None]
     S, SD, SDD, SDDD = (np.tile(x, (len(lat_len), 1)) for x in (S, SD, SDD, SDDD))
     fam = np.tile(fam, len(lat_len))

@@ -35,8 +35,7 @@ import numpy as np
 import shapely
 
 from sncosim.fallback.legality_map import LegalityMap, via_chain
-from sncosim.geometry import wrap_angle
-from sncosim.geometry import project_to_polyline
+from sncosim.geometry import project_to_polyline, wrap_angle
 from sncosim.types import THETA, AgentKind, Observation, V, X, Y
 
 CAUSES = ("red_light", "stop_sign", "right_of_way", "pedestrian_crosswalk", "off_drivable", "wrong_way")
