@@ -75,7 +75,7 @@ def _in_turn(s_along: float, v: float, radius: float = 6.0):
 
 def _following_the_route(obs, v_end: float, T: float = 3.0):
     """A proposal that follows the route centre line to ``v_end`` but has one jerk spike (10 m/s³)."""
-    from sncosim.fallback.candidates import generate_candidates, quartic_speed, reference_line
+    from sncosim.fallback.candidates import generate_candidates, quartic_speed
     from sncosim.types import Trajectory
 
     cands, ref = generate_candidates(obs, 40, 0.1)
