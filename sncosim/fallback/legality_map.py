@@ -23,7 +23,6 @@ from sncosim.roadmap import RoadMap
 
 RASTER_CELL_M = 0.2
 RASTER_TILE_CELLS = 256  # 51.2 m tiles
-MAX_TILES_AT_ONCE = 16  # points spread over more tiles than this are looked up tile by tile
 SHARED_END_M = 0.5  # m: centre lines meeting this close to both ends merge or diverge, they do not cross
 MAX_CHAIN_LANES = 4  # junction-internal lanes followed after a via lane (SUMO splits left turns at internal junctions)
 
@@ -33,45 +32,65 @@ class DrivableRaster:
 
     def __init__(self, area, tol: float, cell: float = RASTER_CELL_M, tile: int = RASTER_TILE_CELLS) -> None:
         self.area, self.tol, self.cell, self.tile = area, tol, cell, tile
-        self.tiles: dict[tuple[int, int], np.ndarray] = {}
+        self.cache = TileCache(self._tile, tile, bool)
 
     def _tile(self, ix: int, iy: int) -> np.ndarray:
-        key = (ix, iy)
-        if key not in self.tiles:
-            size = self.cell * self.tile
-            x0, y0 = ix * size, iy * size
-            local = shapely.clip_by_rect(self.area, x0 - 2 * self.tol - 1, y0 - 2 * self.tol - 1,
-                                         x0 + size + 2 * self.tol + 1, y0 + size + 2 * self.tol + 1)
-            if local.is_empty:
-                self.tiles[key] = np.zeros((self.tile, self.tile), bool)
-            else:
-                local = local.buffer(self.tol)
-                shapely.prepare(local)
-                c = (np.arange(self.tile) + 0.5) * self.cell
-                gx, gy = np.meshgrid(x0 + c, y0 + c, indexing="ij")
-                self.tiles[key] = shapely.contains_xy(local, gx, gy)
-        return self.tiles[key]
+        size = self.cell * self.tile
+        x0, y0 = ix * size, iy * size
+        local = shapely.clip_by_rect(self.area, x0 - 2 * self.tol - 1, y0 - 2 * self.tol - 1,
+                                     x0 + size + 2 * self.tol + 1, y0 + size + 2 * self.tol + 1)
+        if local.is_empty:
+            return np.zeros((self.tile, self.tile), bool)
+        local = local.buffer(self.tol)
+        shapely.prepare(local)
+        c = (np.arange(self.tile) + 0.5) * self.cell
+        gx, gy = np.meshgrid(x0 + c, y0 + c, indexing="ij")
+        return shapely.contains_xy(local, gx, gy)
 
     def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Boolean array like ``x``: the point (m) lies in the buffered area."""
-        return _tile_lookup(self._tile, self.cell, self.tile, x, y, False)
+        return self.cache.lookup(self.cell, x, y)
 
 
-def _tile_lookup(tiles_of, cell: float, tile: int, x: np.ndarray, y: np.ndarray, fill) -> np.ndarray:
-    """Look up points (m) in lazily built tiles (``tiles_of(ix, iy)`` -> (tile, tile) array)."""
-    gx = np.floor(np.ravel(x) / cell).astype(np.int64)
-    gy = np.floor(np.ravel(y) / cell).astype(np.int64)
-    tx0, tx1 = int(gx.min()) // tile, int(gx.max()) // tile
-    ty0, ty1 = int(gy.min()) // tile, int(gy.max()) // tile
-    if (tx1 - tx0 + 1) * (ty1 - ty0 + 1) > MAX_TILES_AT_ONCE:  # spread far apart: tile by tile
-        out = np.full(gx.shape, fill)
-        tx, ty = gx // tile, gy // tile
-        for kx, ky in set(zip(tx.tolist(), ty.tolist())):
-            m = (tx == kx) & (ty == ky)
-            out[m] = tiles_of(kx, ky)[gx[m] - kx * tile, gy[m] - ky * tile]
-        return out.reshape(np.shape(x))
-    mosaic = np.block([[tiles_of(kx, ky) for ky in range(ty0, ty1 + 1)] for kx in range(tx0, tx1 + 1)])
-    return mosaic[gx - tx0 * tile, gy - ty0 * tile].reshape(np.shape(x))
+DENSE_TILE_TABLE = 16  # points within this many tiles' bounding box: slot table over the box
+
+
+class TileCache:
+    """Lazily built (tile, tile) arrays in one growing (K, tile, tile) block, so a lookup of points
+    spread over several tiles is one fancy-index (no mosaic copies). ``build(ix, iy)`` makes a tile."""
+
+    def __init__(self, build, tile: int, dtype) -> None:
+        self.build, self.tile = build, tile
+        self.block = np.zeros((0, tile, tile), dtype)
+        self.slots: dict[tuple[int, int], int] = {}
+
+    def slot(self, ix: int, iy: int) -> int:
+        key = (ix, iy)
+        if key not in self.slots:
+            tile = self.build(ix, iy)
+            if len(self.slots) == len(self.block):  # grow by doubling
+                grown = np.zeros((max(4, 2 * len(self.block)), self.tile, self.tile), self.block.dtype)
+                grown[: len(self.block)] = self.block
+                self.block = grown
+            self.block[len(self.slots)] = tile
+            self.slots[key] = len(self.slots)
+        return self.slots[key]
+
+    def lookup(self, cell: float, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The cells' values at points (m), shaped like ``x``."""
+        gx = np.floor(np.ravel(x) / cell).astype(np.int64)
+        gy = np.floor(np.ravel(y) / cell).astype(np.int64)
+        tx, ty = gx // self.tile, gy // self.tile
+        tx0, tx1, ty0, ty1 = int(tx.min()), int(tx.max()), int(ty.min()), int(ty.max())
+        if (tx1 - tx0 + 1) * (ty1 - ty0 + 1) <= DENSE_TILE_TABLE:  # a few neighbouring tiles: a dense table
+            table = np.array([[self.slot(kx, ky) for ky in range(ty0, ty1 + 1)] for kx in range(tx0, tx1 + 1)])
+            slots = table[tx - tx0, ty - ty0]
+        else:
+            code = (tx - tx.min()) * (int(ty.max() - ty.min()) + 1) + (ty - ty.min())
+            _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
+            table = np.array([self.slot(int(tx[f]), int(ty[f])) for f in first])
+            slots = table[inverse]
+        return self.block[slots, gx - tx * self.tile, gy - ty * self.tile].reshape(np.shape(x))
 
 
 class LaneDirectionRaster:
@@ -85,40 +104,37 @@ class LaneDirectionRaster:
         self.lines = [LineString(ln.centerline) for ln in self.lanes]
         self.polys = [line.buffer(ln.width / 2 - tol, cap_style="flat") for line, ln in zip(self.lines, self.lanes)]
         self.tree = shapely.STRtree(self.polys) if self.polys else None
-        self.tiles: dict[tuple[int, int], np.ndarray] = {}
+        self.cache = TileCache(self._tile, tile, np.float32)
 
     def _tile(self, ix: int, iy: int) -> np.ndarray:
-        key = (ix, iy)
-        if key not in self.tiles:
-            size = self.cell * self.tile
-            x0, y0 = ix * size, iy * size
-            out = np.full((self.tile, self.tile), np.nan)
-            ambiguous = np.zeros((self.tile, self.tile), bool)
-            if self.tree is not None:
-                c = (np.arange(self.tile) + 0.5) * self.cell
-                gx, gy = np.meshgrid(x0 + c, y0 + c, indexing="ij")
-                for k in self.tree.query(shapely.box(x0, y0, x0 + size, y0 + size)):
-                    inside = shapely.contains_xy(self.polys[k], gx, gy)
-                    if not inside.any():
-                        continue
-                    pts = self.lanes[k].centerline
-                    seg = np.hypot(*np.diff(pts, axis=0).T)
-                    ends = np.concatenate([[0.0], np.cumsum(seg)])
-                    s = shapely.line_locate_point(self.lines[k], shapely.points(gx[inside], gy[inside]))
-                    i = np.clip(np.searchsorted(ends, s, side="right") - 1, 0, len(seg) - 1)
-                    d = pts[i + 1] - pts[i]
-                    heading = np.arctan2(d[:, 1], d[:, 0])
-                    old = out[inside]
-                    clash = np.isfinite(old) & (np.cos(old - heading) < 0.5)  # lanes of different directions
-                    ambiguous[inside] |= clash
-                    out[inside] = np.where(np.isfinite(old), old, heading)
-            out[ambiguous] = np.nan
-            self.tiles[key] = out
-        return self.tiles[key]
+        size = self.cell * self.tile
+        x0, y0 = ix * size, iy * size
+        out = np.full((self.tile, self.tile), np.nan)
+        ambiguous = np.zeros((self.tile, self.tile), bool)
+        if self.tree is not None:
+            c = (np.arange(self.tile) + 0.5) * self.cell
+            gx, gy = np.meshgrid(x0 + c, y0 + c, indexing="ij")
+            for k in self.tree.query(shapely.box(x0, y0, x0 + size, y0 + size)):
+                inside = shapely.contains_xy(self.polys[k], gx, gy)
+                if not inside.any():
+                    continue
+                pts = self.lanes[k].centerline
+                seg = np.hypot(*np.diff(pts, axis=0).T)
+                ends = np.concatenate([[0.0], np.cumsum(seg)])
+                s = shapely.line_locate_point(self.lines[k], shapely.points(gx[inside], gy[inside]))
+                i = np.clip(np.searchsorted(ends, s, side="right") - 1, 0, len(seg) - 1)
+                d = pts[i + 1] - pts[i]
+                heading = np.arctan2(d[:, 1], d[:, 0])
+                old = out[inside]
+                clash = np.isfinite(old) & (np.cos(old - heading) < 0.5)  # lanes of different directions
+                ambiguous[inside] |= clash
+                out[inside] = np.where(np.isfinite(old), old, heading)
+        out[ambiguous] = np.nan
+        return out
 
     def heading(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Lane direction (rad) at points (m), NaN off the normal lanes' interiors."""
-        return _tile_lookup(self._tile, self.cell, self.tile, x, y, np.nan)
+        return self.cache.lookup(self.cell, x, y)
 
 
 def via_chain(roadmap: RoadMap, via: str) -> tuple[str, ...]:
