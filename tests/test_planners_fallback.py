@@ -1,7 +1,8 @@
 """The '<base>+fallback' wrapper on micro-scenes: it wraps any planner and remembers full stops."""
 
+from sncosim.fallback import FallbackConfig
 from sncosim.planners.base import Planner, PlannerInit, PlannerOutput
-from sncosim.planners.fallback import FallbackPlanner, StopMemory
+from sncosim.planners.fallback import FallbackPlanner, StopMemory, split_fallback_name
 from sncosim.planners.registry import make_planner
 from sncosim.types import Observation
 from tests import junction_microscenes as ms
@@ -57,3 +58,36 @@ def test_stop_memory_forgets_links_no_longer_ahead():
     memory = StopMemory().after(stopped, stop_zone=5.0)
     assert memory.lanes == {"e_0"}
     assert memory.after(ms.observation(v=5.0, x=40.0), stop_zone=5.0).lanes == frozenset()
+
+
+def test_ablation_names_round_trip_and_switch_families_off():
+    import pytest
+
+    from sncosim.fallback.config import ABLATIONS
+    from sncosim.planners.registry import UnknownPlannerError, is_planner_name
+
+    p = make_planner("idm+fallback[no-legality,no-stopping]")
+    assert p.name == "idm+fallback[no-legality,no-stopping]" and p.config.off == {"legality", "stopping"}
+    assert make_planner("idm+fallback").config.off == frozenset()
+    for family in ABLATIONS:
+        assert is_planner_name(f"ml+fallback[no-{family}]")
+    for bad in ("ml+fallback[no-nothing]", "ml[no-legality]", "expert+fallback[no-legality]", "ml+fallback[legality]"):
+        assert not is_planner_name(bad)
+        with pytest.raises(UnknownPlannerError):
+            make_planner(bad)
+    # a red light: with legality off the proposal runs; with it on the layer stops
+    obs = ms.with_stop_line(ms.observation(v=10), "r", 40.0)
+    for name, label in (("const+fallback", "fallback"), ("const+fallback[no-legality]", "feasible")):
+        fp = FallbackPlanner(_Constant(), FallbackConfig(off=split_fallback_name(name)[2]))
+        fp.initialize(PlannerInit(route=ms.route(), roadmap=RM, vehicle=ms.VehicleParams(), dt=0.1, seed=0))
+        assert fp.name == name and fp.plan(obs).decision.label == label
+
+
+def test_a_matrix_selects_ablations_by_planner_name(tmp_path):
+    from sncosim.runner.spec import parse_matrix, planner_takes_model
+
+    (tmp_path / "grid.toml").write_text("")  # the loader checks the file exists; spec does not read it
+    raw = {"name": "abl", "scenarios": ["grid.toml"], "planners": ["ml+fallback", "ml+fallback[no-collision]"]}
+    spec = parse_matrix(raw, tmp_path / "m.toml", tmp_path)
+    assert spec.planners == ("ml+fallback", "ml+fallback[no-collision]")
+    assert planner_takes_model("ml+fallback[no-collision]", ("ml",))

@@ -209,11 +209,13 @@ def curve_speed(ref: ReferenceLine, s0: float, horizon: float, v_max: float,
             np.full(k.shape, v_max),
         ])
     v_point = np.where(k > m * limits.max_curvature, 0.0, v_point)
-    for v in np.linspace(v_max, CURVE_MIN_SPEED, 25):  # the largest v whose reach at v is within the limit
-        reach = (ref.s >= s0 - 1.0) & (ref.s <= s0 + v * horizon + 2.0)
-        if not reach.any() or v <= v_point[reach].min():
-            return float(v)
-    return 0.0
+    ahead = ref.s >= s0 - 1.0
+    if not ahead.any():
+        return float(v_max)
+    s_ahead, v_min_ahead = ref.s[ahead], np.minimum.accumulate(v_point[ahead])  # slowest bound up to s
+    speeds = np.linspace(v_max, CURVE_MIN_SPEED, 25)
+    ok = speeds <= np.interp(s0 + speeds * horizon + 2.0, s_ahead, v_min_ahead)
+    return float(speeds[np.argmax(ok)]) if ok.any() else 0.0
 
 
 def off_lane_return_length(d0: float, dp0: float, v: float, shortest: float,
@@ -231,8 +233,10 @@ def off_lane_return_length(d0: float, dp0: float, v: float, shortest: float,
     return OFF_LANE_MAX_M
 
 
-def generate_candidates(obs: Observation, steps: int, dt: float) -> tuple[Candidates, ReferenceLine]:
-    """Candidates of ``steps`` + 1 states at ``dt`` from the ego's current state."""
+def generate_candidates(obs: Observation, steps: int, dt: float,
+                        off: frozenset[str] = frozenset()) -> tuple[Candidates, ReferenceLine]:
+    """Candidates of ``steps`` + 1 states at ``dt`` from the ego's current state; ``off``: candidate
+    families not to generate (config.CANDIDATE_FAMILIES; the emergency stop is always there)."""
     ego, veh, route = obs.ego, obs.vehicle, obs.route
     t = dt * np.arange(steps + 1)
     v_lim = max(min(obs.speed_limit, veh.max_speed), 0.0)
@@ -251,12 +255,16 @@ def generate_candidates(obs: Observation, steps: int, dt: float) -> tuple[Candid
     dpp0 = one / cos_d**2 * (ego.kappa * one / cos_d - k_r) - k_r * dp0 * np.tan(dth)
 
     lon: list[tuple] = []  # (family, s, sd, sdd, sddd) each (n, T)
-    v_curve = curve_speed(ref, s0, t[-1], v_lim)
-    v1 = np.unique(np.clip(np.concatenate([v_lim + np.array(SPEED_KEEP_DV), [ego.v, 0.5 * ego.v, 0.0],
-                                           v_curve * np.array(CURVE_SPEED_FRACTIONS)]), 0, v_lim))
-    V1, TT = np.meshgrid(v1, SPEED_KEEP_T_S, indexing="ij")
-    lon.append(("speed_keeping", *quartic_speed(s0, sd0, sdd0, V1.ravel(), TT.ravel(), t)))
-    lead = leader_on_route(obs, ref, s0)
+    targets = []
+    if "speed_keeping" not in off:
+        targets += [*(v_lim + np.array(SPEED_KEEP_DV)), ego.v, 0.5 * ego.v, 0.0]
+    if "curve_speed" not in off:
+        targets += list(curve_speed(ref, s0, t[-1], v_lim) * np.array(CURVE_SPEED_FRACTIONS))
+    if targets:
+        v1 = np.unique(np.clip(targets, 0, v_lim))
+        V1, TT = np.meshgrid(v1, SPEED_KEEP_T_S, indexing="ij")
+        lon.append(("speed_keeping", *quartic_speed(s0, sd0, sdd0, V1.ravel(), TT.ravel(), t)))
+    lead = leader_on_route(obs, ref, s0) if "distance_keeping" not in off else None
     if lead is not None:
         s_lead, v_lead = lead
         TT, DS = np.meshgrid(FOLLOW_T_S, FOLLOW_DS_M, indexing="ij")
@@ -264,7 +272,7 @@ def generate_candidates(obs: Observation, steps: int, dt: float) -> tuple[Candid
         target = s_lead + v_lead * TT - (FOLLOW_D0_M + FOLLOW_TAU_S * v_lead) - veh.front_from_rear_axle + DS
         lon.append(("distance_keeping", *quintic(s0, sd0, sdd0, target, v_lead, 0.0, TT, t)))
     stop = next((lk for lk in obs.links_ahead if lk.state not in PRIORITY_STATES and lk.distance > 0), None)
-    if stop is not None:
+    if stop is not None and "stopping" not in off:
         TT, DS = np.meshgrid(STOP_T_S, STOP_DS_M, indexing="ij")
         target = s0 + stop.distance - STOP_LINE_GAP_M + DS.ravel()
         lon.append(("stopping", *quintic(s0, sd0, sdd0, target, 0.0, 0.0, TT.ravel(), t)))
@@ -277,7 +285,7 @@ def generate_candidates(obs: Observation, steps: int, dt: float) -> tuple[Candid
     SDDD = np.concatenate([x[4] for x in lon])
     n_lon = len(S)
     lat_len = [max(m, ego.v * T) for T, m in zip(LATERAL_T_S, LATERAL_MIN_M)]
-    if abs(d0) > OFF_LANE_M:  # off the lane: returns whose curvature and its rate stay comfortable
+    if abs(d0) > OFF_LANE_M and "off_lane_return" not in off:  # off the lane: returns whose curvature and its rate stay comfortable
         off_len = off_lane_return_length(d0, dp0, ego.v, max(lat_len))
         lat_len += [off_len, OFF_LANE_LONGER * off_len]
     lat_len = np.array(lat_len)

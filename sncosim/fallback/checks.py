@@ -37,10 +37,16 @@ def failed_checks(
     """Every check on ``states`` (N, T, 7) at ``dt`` (s): cause -> (N,) failure mask.
 
     ``limits`` defaults to the config's feasibility preset (COMFORT); ``stopped_at`` are the
-    from-lanes of stop links where the ego already made its full stop."""
-    out = feasibility_failures(states, dt, observation.ego, limits or config.feasibility)
-    out.update(legality_failures(states, dt, observation, legality_map, config.legality, stopped_at))
-    out.update(collision_failures(states, observation.vehicle, forecast, config.collision)[0])
+    from-lanes of stop links where the ego already made its full stop. A family switched off in
+    ``config.off`` reports no failures."""
+    count = len(states)
+    out = {cause: np.zeros(count, bool) for cause in ALL_CAUSES}
+    if config.uses("feasibility"):
+        out.update(feasibility_failures(states, dt, observation.ego, limits or config.feasibility))
+    if config.uses("legality"):
+        out.update(legality_failures(states, dt, observation, legality_map, config.legality, stopped_at))
+    if config.uses("collision"):
+        out.update(collision_failures(states, observation.vehicle, forecast, config.collision)[0])
     return out
 
 

@@ -181,10 +181,13 @@ class LazyCollisionCheck:
     checked at most once, the first time an index of it is passed to ``check``."""
 
     def __init__(self, states: np.ndarray, vehicle: VehicleParams, forecast: AgentForecast,
-                 config: CollisionConfig) -> None:
+                 config: CollisionConfig, enabled: bool = True) -> None:
+        """``enabled`` False (the collision family ablated): every candidate is collision-free."""
         self.states, self.vehicle, self.forecast, self.config = states, vehicle, forecast, config
+        self.enabled = enabled
         count, steps = states.shape[:2]
         self.collides = np.zeros(count, bool)  # (N,) fails any collision-likelihood cause
+        self.hits = np.zeros(count, bool)  # (N,) boxes overlap (collision_agent / collision_static)
         self.first_hit = np.full(count, steps)  # (N,) first colliding state index (T if none)
         self.checked = np.zeros(count, bool)
 
@@ -193,10 +196,14 @@ class LazyCollisionCheck:
         todo = indices[~self.checked[indices]]
         if not len(todo):
             return
+        if not self.enabled:
+            self.checked[todo] = True
+            return
         masks, first_hit = collision_failures(self.states[todo], self.vehicle, self.forecast, self.config)
         collides = np.zeros(len(todo), bool)
         for mask in masks.values():
             collides |= mask
         self.collides[todo] = collides
+        self.hits[todo] = masks["collision_agent"] | masks["collision_static"]
         self.first_hit[todo] = first_hit
         self.checked[todo] = True

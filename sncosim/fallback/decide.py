@@ -44,11 +44,12 @@ def decide(
         return Decision(label="feasible", failed_checks=(), executed=proposal, proposal=proposal)
 
     # 3 generate candidates
-    candidates, _ = generate_candidates(observation, steps, dt)
+    candidates, _ = generate_candidates(observation, steps, dt, off=config.off)
 
     # 4 cheap filters
     screen = screen_candidates(candidates, dt, observation, config, legality_map, stopped_at)
-    collisions = LazyCollisionCheck(candidates.states, observation.vehicle, forecast, config.collision)
+    collisions = LazyCollisionCheck(candidates.states, observation.vehicle, forecast, config.collision,
+                                    enabled=config.uses("collision"))
 
     # 5 select (eq. 6)
     chosen = context.selector.select(proposal.states, screen, collisions)

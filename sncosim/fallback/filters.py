@@ -36,12 +36,18 @@ def screen_candidates(candidates: Candidates, dt: float, observation: Observatio
     """Comfort, physical feasibility and legality of every candidate (see the module docstring)."""
     states = candidates.states
     count = len(states)
-    comfort_failures = feasibility_failures(states, dt, observation.ego, config.feasibility)
-    physical_failures = feasibility_failures(states, dt, observation.ego, config.physical)
+    if config.uses("feasibility"):
+        comfort_failures = feasibility_failures(states, dt, observation.ego, config.feasibility)
+        physical_failures = feasibility_failures(states, dt, observation.ego, config.physical)
+    else:
+        comfort_failures = physical_failures = {}
     physical_ok = ~any_failure(physical_failures, count)
     checked = np.flatnonzero(physical_ok | (candidates.family == EMERGENCY_STOP))
     legality_masks = {cause: np.ones(count, bool) for cause in LEGALITY_CAUSES}
-    found = legality_failures(states[checked], dt, observation, legality_map, config.legality, stopped_at)
+    if config.uses("legality"):
+        found = legality_failures(states[checked], dt, observation, legality_map, config.legality, stopped_at)
+    else:
+        found = {cause: np.zeros(len(checked), bool) for cause in LEGALITY_CAUSES}
     for cause, mask in found.items():
         legality_masks[cause][checked] = mask
     failure_count = sum(mask.astype(int) for mask in (*physical_failures.values(), *legality_masks.values()))

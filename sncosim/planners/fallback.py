@@ -16,6 +16,24 @@ from sncosim.planners.base import Planner, PlannerInit, PlannerOutput
 from sncosim.types import Observation
 
 FALLBACK_SUFFIX = "+fallback"
+ABLATION_PREFIX = "no-"  # '<base>+fallback[no-legality,no-stopping]': families switched off (FallbackConfig.off)
+
+
+def split_fallback_name(name: str) -> tuple[str, bool, frozenset[str]]:
+    """(base planner, wrapped in the fallback?, families switched off) of a planner name such as
+    'ml', 'ml+fallback' or 'ml+fallback[no-legality,no-stopping]'; ValueError on a malformed one."""
+    off: frozenset[str] = frozenset()
+    if name.endswith("]") and "[" in name:
+        head, _, inner = name[:-1].partition("[")
+        items = [item.strip() for item in inner.split(",")]
+        if not head.endswith(FALLBACK_SUFFIX) or not all(i.startswith(ABLATION_PREFIX) for i in items):
+            raise ValueError(f"'{name}': ablations go as '<base>{FALLBACK_SUFFIX}[{ABLATION_PREFIX}family,...]'")
+        off = frozenset(i[len(ABLATION_PREFIX):] for i in items)
+        FallbackConfig(off=off)  # raises on an unknown family
+        name = head
+    if name.endswith(FALLBACK_SUFFIX):
+        return name[: -len(FALLBACK_SUFFIX)], True, off
+    return name, False, off
 
 
 @dataclass(frozen=True)
@@ -38,11 +56,11 @@ class StopMemory:
 class FallbackPlanner:
     """Wraps any Planner: its trajectory goes through ``fallback.decide`` every step."""
 
-
     def __init__(self, base: Planner, config: FallbackConfig = DEFAULT_CONFIG) -> None:
         self.base = base
         self.config = config
-        self.name = f"{base.name}{FALLBACK_SUFFIX}"
+        ablated = ",".join(ABLATION_PREFIX + f for f in sorted(config.off))
+        self.name = f"{base.name}{FALLBACK_SUFFIX}" + (f"[{ablated}]" if ablated else "")
         self.context: FallbackContext | None = None
         self.stop_memory = StopMemory()
 

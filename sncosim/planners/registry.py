@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from sncosim.fallback import FallbackConfig
 from sncosim.planners.base import Planner
-from sncosim.planners.fallback import FALLBACK_SUFFIX, FallbackPlanner
+from sncosim.planners.fallback import FALLBACK_SUFFIX, FallbackPlanner, split_fallback_name
 
 
 class UnknownPlannerError(ValueError):
@@ -49,12 +50,22 @@ def planner_names() -> list[str]:
     return names + [n + FALLBACK_SUFFIX for n in names if n != "expert"]
 
 
+def is_planner_name(name: str) -> bool:
+    """Whether ``name`` is a planner: a known one, or '<base>+fallback[no-family,...]' (an ablation)."""
+    try:
+        base, wrapped, _ = split_fallback_name(name)
+    except ValueError:
+        return False
+    return base in PLANNERS and not (base == "expert" and wrapped)
+
+
 def make_planner(name: str, model: str | None = None) -> Planner:
     """Build a planner by name (raises UnknownPlannerError with the list of known names)."""
-    base = name[: -len(FALLBACK_SUFFIX)] if name.endswith(FALLBACK_SUFFIX) else name
-    if base not in PLANNERS or (base == "expert" and base != name):
-        raise UnknownPlannerError(f"unknown planner '{name}' (known: {', '.join(planner_names())})")
+    if not is_planner_name(name):
+        raise UnknownPlannerError(f"unknown planner '{name}' (known: {', '.join(planner_names())}; "
+                                  f"ablations: '<base>{FALLBACK_SUFFIX}[no-legality,no-stopping]')")
+    base, wrapped, off = split_fallback_name(name)
     planner = PLANNERS[base](model)
-    if base != name:
-        planner = FallbackPlanner(planner)
+    if wrapped:
+        planner = FallbackPlanner(planner, FallbackConfig(off=off))
     return planner

@@ -61,11 +61,11 @@ def parse_matrix(raw: Mapping, path: Path | str, base: Path, check_planners: boo
     """Validate a matrix dict (``path`` names it in errors; relative paths resolve against ``base``)."""
     m = validate(MatrixFile, raw, path, base)
     if check_planners:
-        from sncosim.planners.registry import planner_names
+        from sncosim.planners.registry import is_planner_name, planner_names
 
         known = planner_names()
         for i, p in enumerate(m.planners):
-            if p not in known:
+            if not is_planner_name(p):
                 raise fail(path, f"planners[{i}]", f"unknown planner '{p}' (known: {', '.join(known)})")
     return MatrixSpec(
         path=Path(path) if path else None,
@@ -123,10 +123,9 @@ class Cell:
 
 def planner_takes_model(planner: str, model_planners: Iterable[str]) -> bool:
     """Whether ``planner`` (or the base of ``<base>+fallback``) is one of ``model_planners``."""
-    from sncosim.planners.registry import FALLBACK_SUFFIX
+    from sncosim.planners.fallback import split_fallback_name
 
-    base = planner[: -len(FALLBACK_SUFFIX)] if planner.endswith(FALLBACK_SUFFIX) else planner
-    return base in tuple(model_planners)
+    return split_fallback_name(planner)[0] in tuple(model_planners)
 
 
 def scenario_specs(spec: MatrixSpec) -> list[ScenarioSpec]:
