@@ -285,7 +285,8 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
     SDDD = np.concatenate([x[4] for x in lon])
     n_lon = len(S)
     lat_len = [max(m, ego.v * T) for T, m in zip(LATERAL_T_S, LATERAL_MIN_M)]
-    if abs(d0) > OFF_LANE_M and "off_lane_return" not in off:  # off the lane: returns whose curvature and its rate stay comfortable
+    # off the lane: returns whose curvature and its rate stay comfortable
+    if abs(d0) > OFF_LANE_M and "off_lane_return" not in off:
         off_len = off_lane_return_length(d0, dp0, ego.v, max(lat_len))
         lat_len += [off_len, OFF_LANE_LONGER * off_len]
     lat_len = np.array(lat_len)
