@@ -113,8 +113,13 @@ class LaneDirectionRaster:
         ambiguous = np.zeros((self.tile, self.tile), bool)
         if self.tree is not None:
             c = (np.arange(self.tile) + 0.5) * self.cell
-            gx, gy = np.meshgrid(x0 + c, y0 + c, indexing="ij")
             for k in self.tree.query(shapely.box(x0, y0, x0 + size, y0 + size)):
+                bx0, by0, bx1, by1 = self.polys[k].bounds  # only the cells under the lane's bounding box
+                i0, i1 = np.searchsorted(x0 + c, [bx0, bx1])
+                j0, j1 = np.searchsorted(y0 + c, [by0, by1])
+                if i1 <= i0 or j1 <= j0:
+                    continue
+                gx, gy = np.meshgrid(x0 + c[i0:i1], y0 + c[j0:j1], indexing="ij")
                 inside = shapely.contains_xy(self.polys[k], gx, gy)
                 if not inside.any():
                     continue
@@ -125,10 +130,10 @@ class LaneDirectionRaster:
                 i = np.clip(np.searchsorted(ends, s, side="right") - 1, 0, len(seg) - 1)
                 d = pts[i + 1] - pts[i]
                 heading = np.arctan2(d[:, 1], d[:, 0])
-                old = out[inside]
-                clash = np.isfinite(old) & (np.cos(old - heading) < 0.5)  # lanes of different directions
-                ambiguous[inside] |= clash
-                out[inside] = np.where(np.isfinite(old), old, heading)
+                sub_out, sub_amb = out[i0:i1, j0:j1], ambiguous[i0:i1, j0:j1]  # views
+                old = sub_out[inside]
+                sub_amb[inside] |= np.isfinite(old) & (np.cos(old - heading) < 0.5)  # lanes of different directions
+                sub_out[inside] = np.where(np.isfinite(old), old, heading)
         out[ambiguous] = np.nan
         return out
 
