@@ -124,3 +124,31 @@ def test_off_lane_pose_returns_to_the_route_lane():
         assert d.label == "fallback" and d.candidate_family == "speed_keeping", (y, d.label)
         assert d.executed.states[-1, 3] > 0.5 * v  # keeps driving
         assert abs(d.executed.states[-1, 1]) < 1.0  # back in its own lane (|y| < 1 m from the centre)
+
+
+def test_a_close_call_candidate_beats_an_emergency_stop_but_a_collision_does_not():
+    """Hole 5: when every feasible legal candidate fails a collision-likelihood cause, the closest one
+    that only fails TTC / headway (boxes clear, RSS distance kept) is taken; one that collides never is."""
+    from sncosim.fallback.collision import LazyCollisionCheck
+    from sncosim.fallback.filters import CandidateScreen
+    from sncosim.fallback.selection import ClosestFeasibleSelector
+
+    obs = ms.observation(v=10)
+    proposal = ms.constant(obs)
+    states = np.stack([ms.constant(obs, a0=a).states for a in (0.0, -1.0, -2.0)])  # closest first
+    ok = np.ones(3, bool)
+    screen = CandidateScreen(comfort_ok=ok, physical_ok=ok, legal_ok=ok, failure_count=np.zeros(3, int))
+
+    class _Verdicts(LazyCollisionCheck):
+        """The real lazy check with fixed verdicts: candidate 0 collides, 1 and 2 are close calls."""
+
+        def check(self, indices):
+            self.checked[indices] = True
+            self.collides[indices] = True
+            self.unsafe[indices] = indices == 0
+
+    check = _Verdicts(states, obs.vehicle, None, CONTEXT.config.collision)
+    assert ClosestFeasibleSelector().select(proposal.states, screen, check) == 1
+    check.unsafe[:] = True  # every candidate would collide: a real emergency
+    check.check = lambda indices: None
+    assert ClosestFeasibleSelector().select(proposal.states, screen, check) is None

@@ -187,7 +187,7 @@ class LazyCollisionCheck:
         self.enabled = enabled
         count, steps = states.shape[:2]
         self.collides = np.zeros(count, bool)  # (N,) fails any collision-likelihood cause
-        self.hits = np.zeros(count, bool)  # (N,) boxes overlap (collision_agent / collision_static)
+        self.unsafe = np.zeros(count, bool)  # (N,) boxes overlap or the RSS distance is violated
         self.first_hit = np.full(count, steps)  # (N,) first colliding state index (T if none)
         self.checked = np.zeros(count, bool)
 
@@ -204,6 +204,6 @@ class LazyCollisionCheck:
         for mask in masks.values():
             collides |= mask
         self.collides[todo] = collides
-        self.hits[todo] = masks["collision_agent"] | masks["collision_static"]
+        self.unsafe[todo] = masks["collision_agent"] | masks["collision_static"] | masks["unsafe_distance"]
         self.first_hit[todo] = first_hit
         self.checked[todo] = True

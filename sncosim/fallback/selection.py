@@ -5,8 +5,8 @@ pass the cheap checks (filters.py) are walked in order of distance and collision
 ``chunk_size`` at a time, until one is collision-free: the result equals the full argmin, only the
 collision checks of farther candidates are skipped. Comfort-feasible candidates are tried first,
 then physically feasible ones; when every one of those fails a collision-likelihood cause, the
-closest physically feasible, legal candidate whose boxes stay clear (only the close-call metrics --
-TTC, headway, RSS distance -- fail) still beats an emergency stop: that is kept for real
+closest physically feasible, legal candidate whose boxes stay clear and that keeps the RSS safe
+distance (only the close-call metrics TTC and headway fail) still beats an emergency stop: that is kept for real
 emergencies, where every candidate would collide, break a rule or exceed the physical limits.
 """
 
@@ -48,8 +48,9 @@ class ClosestFeasibleSelector:
                 collision_free = chunk[~collisions.collides[chunk]]
                 if len(collision_free):
                     return int(collision_free[0])
-        # every tier-1/2 candidate was collision-checked above: the closest whose boxes stay clear
-        order = np.flatnonzero(screen.physical_ok & screen.legal_ok & ~collisions.hits & collisions.checked)
+        # every tier-1/2 candidate was collision-checked above: the closest that is safe (boxes clear,
+        # RSS distance kept) though a close call (TTC or headway)
+        order = np.flatnonzero(screen.physical_ok & screen.legal_ok & ~collisions.unsafe & collisions.checked)
         if len(order):
             return int(order[np.argmin(distance[order])])
         return None
