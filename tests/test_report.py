@@ -319,3 +319,10 @@ def test_report_reads_only_the_traces_of_the_pages_it_writes(results_dir, tmp_pa
     assert main(["report", str(root), "--scene", "no/such"]) == 2
     assert main(["report", str(root), "--all-pages"]) == 0
     assert len(list((root / "report" / "scenes").glob("*.html"))) == len(df)
+
+
+def test_ablation_planners_pair_with_their_base():
+    from sncosim.report.tables import planner_order
+
+    names = ["ml+fallback[no-legality]", "expert", "idm", "ml", "ml+fallback", "idm+fallback"]
+    assert planner_order(names) == ["idm", "idm+fallback", "ml", "ml+fallback", "ml+fallback[no-legality]", "expert"]

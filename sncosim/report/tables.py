@@ -16,7 +16,7 @@ import pandas as pd
 
 from sncosim.metrics.rates import compare_rates, event_rates
 from sncosim.metrics.registry import EVENT_NAMES
-from sncosim.planners.registry import FALLBACK_SUFFIX
+from sncosim.planners.registry import split_fallback_name
 
 REFERENCE_PLANNER = "expert"
 EVENT_TITLES = {
@@ -37,17 +37,30 @@ def ok_rows(df: pd.DataFrame) -> pd.DataFrame:
     return df[df["status"] == "ok"] if len(df) else df
 
 
+def _fallback_of(planner: str) -> str | None:
+    """The base planner that ``planner`` wraps in the fallback ('ml' for 'ml+fallback' and for an
+    ablation such as 'ml+fallback[no-legality]'), or None for a planner without the fallback."""
+    try:
+        base, wrapped, _ = split_fallback_name(planner)
+    except ValueError:
+        return None
+    return base if wrapped else None
+
+
+def _variants(base: str, planners) -> list[str]:
+    """The fallback-wrapped variants of ``base`` among ``planners``: the plain one, then ablations."""
+    return sorted((p for p in planners if _fallback_of(p) == base), key=lambda p: (p != f"{base}+fallback", p))
+
+
 def planner_order(planners) -> list[str]:
-    """X, X+fallback pairs first (in name order), then the rest, the expert reference last."""
+    """X, X+fallback (and X's ablations) first (in name order), then the rest, the expert reference last."""
     planners = sorted(set(planners))
     out = []
     for p in planners:
-        if p.endswith(FALLBACK_SUFFIX) or p == REFERENCE_PLANNER:
+        if _fallback_of(p) is not None or p == REFERENCE_PLANNER:
             continue
-        out.append(p)
-        if p + FALLBACK_SUFFIX in planners:
-            out.append(p + FALLBACK_SUFFIX)
-    out += [p for p in planners if p.endswith(FALLBACK_SUFFIX) and p not in out]
+        out += [p, *_variants(p, planners)]
+    out += [p for p in planners if _fallback_of(p) is not None and p not in out]
     if REFERENCE_PLANNER in planners:
         out.append(REFERENCE_PLANNER)
     return out
@@ -63,7 +76,7 @@ def table_one(df: pd.DataFrame) -> tuple[pd.DataFrame, list[tuple[str, str]]]:
         return pd.DataFrame(columns=RATE_COLUMNS), []
     rates = event_rates(ok, by=("planner",))
     present = set(ok["planner"])
-    pairs = [(p, p + FALLBACK_SUFFIX) for p in sorted(present) if p + FALLBACK_SUFFIX in present]
+    pairs = [(p, v) for p in sorted(present) if _fallback_of(p) is None for v in _variants(p, present)]
     return rates, pairs
 
 
@@ -192,7 +205,7 @@ def checkpoint_table(df: pd.DataFrame, manifest: dict) -> CheckpointTable | None
         order = ["", *order]
     x = {m: (sized[m][0] if all_sized and m else float(i)) for i, m in enumerate(order)}
     unit = next((k for _, k in sized.values() if k), "") if all_sized else "checkpoint"
-    base_planners = sorted({p for p in ok["planner"] if not p.endswith(FALLBACK_SUFFIX)
+    base_planners = sorted({p for p in ok["planner"] if _fallback_of(p) is None
                             and ok.loc[ok["planner"] == p, "model"].nunique() > 1})
     if not base_planners:
         return None
