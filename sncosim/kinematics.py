@@ -56,14 +56,17 @@ def rollout(
     out = np.zeros((n + 1, 7))
     x, y, th, v, a = start.x, start.y, start.theta, start.v, start.a
     out[0] = [x, y, th, v, a, np.clip(start.kappa, -limits.max_curvature, limits.max_curvature), start.jerk]
+    kc, jc = limits.max_curvature, limits.max_jerk
+    lo_a, hi_a = -limits.max_decel, limits.max_accel
+    kappa_l, jerk_l = kappa.tolist(), jerk.tolist()  # python floats: min/max = np.clip, ~10x cheaper per call
     for t in range(n):
-        k = float(np.clip(kappa[t], -limits.max_curvature, limits.max_curvature))
-        j = float(np.clip(jerk[t], -limits.max_jerk, limits.max_jerk))
+        k = min(max(kappa_l[t], -kc), kc)
+        j = min(max(jerk_l[t], -jc), jc)
         x_n = x + v * np.cos(th) * dt
         y_n = y + v * np.sin(th) * dt
         th_n = th + k * v * dt
         v_n = v + a * dt
-        a_n = float(np.clip(a + j * dt, -limits.max_decel, limits.max_accel))
+        a_n = min(max(a + j * dt, lo_a), hi_a)
         if v_n <= 0.0:  # no reversing: come to rest and hold
             v_n, a_n = 0.0, max(a_n, 0.0)
         elif v_n >= limits.max_speed:

@@ -8,6 +8,8 @@ current state in the world frame, clipped by the ego's own limits.
 
 from __future__ import annotations
 
+import functools
+import os
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +22,24 @@ from sncosim.planners.base import PLAN_DT_S, PlannerInit, PlannerOutput
 from sncosim.types import Observation, VehicleParams
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent.parent / "models" / "ml_planner.pt"
+MODEL_CACHE_SIZE = 4  # checkpoints kept loaded per process (a dataset-size study has a few)
+
+
+@functools.lru_cache(maxsize=MODEL_CACHE_SIZE)
+def _cached_model(path: str, mtime_ns: int, size: int):
+    """load_model once per process and checkpoint file version: a worker runs many cells, and the
+    model is only read (eval mode, inference_mode), so every planner of the process can share it."""
+    return load_model(path)
+
+
+def shared_model(path: Path):
+    """(model, feature config, meta) of the checkpoint at ``path``, loaded once per process
+    (reloaded when the file changes; a missing file raises CheckpointError as load_model does)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return load_model(path)  # the checkpoint module's own one-line error
+    return _cached_model(str(path), st.st_mtime_ns, st.st_size)
 
 
 class MLPlanner:
@@ -33,8 +53,7 @@ class MLPlanner:
 
     def __init__(self, checkpoint_path: str | Path | None = None) -> None:
         self.checkpoint_path = Path(checkpoint_path) if checkpoint_path else DEFAULT_CHECKPOINT
-        self.model, self.feature_cfg, self.meta = load_model(self.checkpoint_path)
-        self.model.eval()
+        self.model, self.feature_cfg, self.meta = shared_model(self.checkpoint_path)
         self.limits = KinematicLimits.from_vehicle(VehicleParams())
         self.dt = self.model.cfg.dt
 
