@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sncosim.files import atomic_write_parquet
+from sncosim.files import atomic_write, atomic_write_parquet
 from sncosim.metrics.score import score_episode
 from sncosim.planners.expert import EXPERT_NAME
 from sncosim.planners.registry import make_planner
@@ -27,20 +27,31 @@ from sncosim.scenario import Scene
 from sncosim.types import STATE_COLUMNS, EpisodeLog
 
 PLAN_LOG_EVERY = 5  # steps between logged plans (0.5 s at 0.1 s): enough to draw them in a report
+# traces and plans: zstd (pyarrow's level 1 is the fastest; lossless, values read back identical).
+# Measured on bench/throughput.py's matrix: see write_compressed.
+TRACE_COMPRESSION = "zstd"
+
+
+def write_compressed(df: pd.DataFrame, path: Path) -> Path:
+    """``df`` as a zstd-compressed Parquet file, written atomically."""
+    return atomic_write(path, lambda tmp: df.to_parquet(tmp, index=False, compression=TRACE_COMPRESSION))
 
 
 def plans_frame(ep: Episode) -> pd.DataFrame:
     """Planned x/y of the executed trajectory and of the planner's own proposal, every
     PLAN_LOG_EVERY steps: columns step, which ('executed' | 'proposal'), k (state index), x, y."""
-    parts = []
-    for step in range(0, len(ep.proposals), PLAN_LOG_EVERY):
-        executed, proposal = ep.proposals[step]
-        for which, arr in (("executed", executed), ("proposal", proposal)):
-            parts.append(pd.DataFrame({"step": step, "which": which, "k": np.arange(len(arr)), "x": arr[:, 0],
-                                       "y": arr[:, 1]}))
-    if not parts:
+    steps = range(0, len(ep.proposals), PLAN_LOG_EVERY)
+    arrs = [(step, which, arr) for step in steps
+            for which, arr in zip(("executed", "proposal"), ep.proposals[step])]
+    if not arrs:
         return pd.DataFrame({"step": [], "which": [], "k": [], "x": [], "y": []})
-    return pd.concat(parts, ignore_index=True)
+    # one frame built at once (the same columns, dtypes and order as one small frame per plan)
+    lens = [len(a) for _, _, a in arrs]
+    xy = np.concatenate([a[:, :2] for _, _, a in arrs])
+    which = np.repeat(np.array([w for _, w, _ in arrs], dtype=object), lens)
+    return pd.DataFrame({"step": np.repeat(np.array([s for s, _, _ in arrs], dtype=np.int64), lens),
+                         "which": which, "k": np.concatenate([np.arange(n) for n in lens]),
+                         "x": xy[:, 0], "y": xy[:, 1]})
 
 
 def reference_ego(scene: Scene, out_dir: Path | None) -> np.ndarray:
@@ -48,9 +59,15 @@ def reference_ego(scene: Scene, out_dir: Path | None) -> np.ndarray:
     path = out_dir / reference_path(scene) if out_dir else None
     if path is not None and path.is_file():
         return pd.read_parquet(path).to_numpy()
-    ep = run_expert(scene)
+    return write_reference(run_expert(scene), scene, out_dir)
+
+
+def write_reference(ep: Episode, scene: Scene, out_dir: Path | None) -> np.ndarray:
+    """The reference array of an expert episode, cached under out_dir (unless there already):
+    the expert cell of a scene writes it, so the scene's other planners need no expert run."""
     ref = np.column_stack([ep.log.times, ep.log.ego])
-    if path is not None:
+    path = out_dir / reference_path(scene) if out_dir else None
+    if path is not None and not path.is_file():
         atomic_write_parquet(pd.DataFrame(ref, columns=["time", *STATE_COLUMNS]), path)
     return ref
 
@@ -134,16 +151,16 @@ def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None =
         _one_thread_per_scene()
         expert = planner_name == EXPERT_NAME
         ep = run_expert(scene) if expert else run_episode(scene, planner, keep_plans=True)
-        if expert:
-            ref = np.column_stack([ep.log.times, ep.log.ego])
+        if expert:  # the scene's reference, for the scene's other planners
+            ref = write_reference(ep, scene, out_dir)
         else:
             ref = reference_ego(scene, out_dir)
         row.update(score(ep, ref))
         rel = trace_path(scene, planner_name)
-        atomic_write_parquet(trace_frame(ep), out_dir / rel)
+        write_compressed(trace_frame(ep), out_dir / rel)
         row["trace"] = str(rel)
         if ep.proposals:
-            atomic_write_parquet(plans_frame(ep), out_dir / plans_path(scene, planner_name))
+            write_compressed(plans_frame(ep), out_dir / plans_path(scene, planner_name))
             row["plans"] = str(plans_path(scene, planner_name))
     except Exception as e:  # a failing scene becomes a row; the matrix goes on
         msg = f"{type(e).__name__}: {e}".splitlines()[0]

@@ -6,6 +6,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 from sncosim.config import ConfigError
+from sncosim.planners.expert import EXPERT_NAME
 from sncosim.runner.progress import Progress
 from sncosim.runner.task import Task
 
@@ -25,3 +26,10 @@ class Executor(Protocol):
     def run(self, tasks: list[Task], on_result: OnResult, progress: Progress | None = None) -> None:
         """Run every task (a failing or timed-out cell is an error row, not an exception)."""
         ...
+
+
+def run_order(tasks: list[Task]) -> list[Task]:
+    """The order an executor starts ``tasks`` in: the expert cells first (each writes its scene's
+    reference, so the scene's other planners read it instead of running the expert again), the
+    rest in the order given (the matrix runs planner by planner: one reference run per scene)."""
+    return sorted(tasks, key=lambda t: t.planner != EXPERT_NAME)

@@ -16,7 +16,7 @@ import time
 from collections import deque
 from multiprocessing.connection import wait as mp_wait
 
-from sncosim.runner.executors.base import OnResult
+from sncosim.runner.executors.base import OnResult, run_order
 from sncosim.runner.progress import Progress
 from sncosim.runner.task import Task, run_task, task_error_row
 
@@ -101,7 +101,7 @@ class LocalExecutor:
         if not tasks:
             return
         ctx = mp.get_context(self.start_method)
-        pending = deque(tasks)
+        pending = deque(run_order(tasks))
         pool: list[_Worker | None] = []
         start_failures = 0
         try:

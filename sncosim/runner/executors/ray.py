@@ -6,7 +6,7 @@ import os
 import time
 from collections import deque
 
-from sncosim.runner.executors.base import ExecutorError, OnResult
+from sncosim.runner.executors.base import ExecutorError, OnResult, run_order
 from sncosim.runner.progress import Progress
 from sncosim.runner.task import Task, run_task_timed, task_error_row
 
@@ -14,19 +14,23 @@ MAX_TASKS_PER_WORKER = 25  # cells a Ray worker process runs before it is replac
 BACKSTOP_FACTOR, BACKSTOP_S = 2.0, 60.0  # a Ray task is cancelled past 2 x timeout + 60 s (worker start,
 #                                         a hang in C code the alarm cannot interrupt)
 POLL_S = 0.2  # s between looks at the running tasks
+CELL_RETRIES = 2  # a cell whose Ray worker process or node died is run again this many times (Ray's
+#                   max_retries: system failures only; a failing scene is an error row, never retried)
 
 
 class RayExecutor:
-    """``address`` of a running cluster, or None for a local one. One scene per Ray worker process
-    at a time (``num_cpus=1``), at most ``workers`` (or the cluster's CPUs) in flight. The timeout
-    is an alarm in the worker from the cell's start; a task that outlives it by far is cancelled
-    (force=True)."""
+    """``address`` of a running cluster ('auto', 'HOST:PORT' of its head, 'ray://HOST:PORT'), or None
+    for a local one. One scene per Ray worker process at a time (``num_cpus=1``), at most ``workers``
+    (or the cluster's CPUs) in flight. A cell whose worker process or node died is run again
+    (``retries`` times). The timeout is an alarm in the worker from the cell's start; a task that
+    outlives it by far is cancelled (force=True)."""
 
     name = "ray"
 
     def __init__(self, workers: int | None = None, timeout_s: float | None = None, address: str | None = None,
-                 max_tasks_per_child: int = MAX_TASKS_PER_WORKER, **_):
+                 max_tasks_per_child: int = MAX_TASKS_PER_WORKER, retries: int = CELL_RETRIES, **_):
         self.workers = workers
+        self.retries = max(0, retries)
         self.timeout_s = timeout_s
         self.address = address
         self.max_tasks_per_child = max_tasks_per_child
@@ -37,9 +41,10 @@ class RayExecutor:
         if not ray.is_initialized():
             kw = {"address": self.address} if self.address else {"num_cpus": self.workers or os.cpu_count()}
             ray.init(ignore_reinit_error=True, log_to_driver=False, include_dashboard=False, **kw)
-        remote = ray.remote(num_cpus=1, max_calls=self.max_tasks_per_child, max_retries=0)(run_task_timed)
+        remote = ray.remote(num_cpus=1, max_calls=self.max_tasks_per_child, max_retries=self.retries,
+                            retry_exceptions=False)(run_task_timed)
         slots = self.workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-        pending = deque(tasks)
+        pending = deque(run_order(tasks))
         running: dict = {}  # ref -> (task, start)
         while pending or running:
             while pending and len(running) < slots:

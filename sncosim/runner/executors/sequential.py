@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from sncosim.runner.executors.base import OnResult
+from sncosim.runner.executors.base import OnResult, run_order
 from sncosim.runner.progress import Progress
 from sncosim.runner.task import Task, run_task_timed
 
@@ -17,7 +17,7 @@ class SequentialExecutor:
         self.timeout_s = timeout_s
 
     def run(self, tasks: list[Task], on_result: OnResult, progress: Progress | None = None) -> None:
-        for task in tasks:
+        for task in run_order(tasks):
             if progress:
                 progress.set_running(1)
             row = run_task_timed(task, self.timeout_s)
