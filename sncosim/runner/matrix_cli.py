@@ -36,7 +36,9 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                    help="cells run at the same time (default: os.cpu_count())")
     p.add_argument("--executor", choices=("local", "sequential", "ray"), default="local",
                    help="local: process pool (default); sequential: this process; ray: Ray tasks (sncosim[ray])")
-    p.add_argument("--ray-address", default=None, help="address of a running Ray cluster (default: start one)")
+    p.add_argument("--address", "--ray-address", dest="ray_address", default=None, metavar="auto|HOST:PORT",
+                   help="with --executor ray: a running Ray cluster ('auto', or the head's HOST:PORT; "
+                        "default: start a local one)")
     p.add_argument("--resume", action="store_true", help="keep the finished cells in --out and run the rest")
     p.add_argument("--timeout", type=_positive_float, default=None, metavar="S",
                    help="per-cell timeout in seconds (a late cell becomes an error row)")
