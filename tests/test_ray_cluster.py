@@ -52,22 +52,26 @@ def test_cell_of_a_dead_node_is_run_again_on_another(tmp_path):
     # ~10 s of SUMO warm-up: time to kill the node while the cell runs there
     scenario_file(tmp_path, "slow", egos=1, duration_s=1.0, warmup_s=3000.0)
     spec = parse_matrix({"name": "m", "scenarios": ["slow.toml"], "planners": ["idm"]}, "m", tmp_path)
-    c, (first,) = _cluster(1)
-    moved: list = []
+    c, nodes = _cluster(2)
+    killed: list = []
 
-    def move_the_cell():
-        """Once the only CPU is taken (the cell runs on ``first``): add a node, kill ``first``."""
+    def kill_the_cells_node():
+        """Once a node's CPU is taken (the cell runs there), kill that node (not gracefully)."""
+        from ray._private.state import available_resources_per_node  # no public per-node view in Ray 2.x
+
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
-            if ray.is_initialized() and ray.available_resources().get("CPU", 1.0) == 0:
-                time.sleep(2.0)  # the worker has started the cell
-                c.add_node(num_cpus=1)
-                c.remove_node(first, allow_graceful=False)
-                moved.append(True)
-                return
+            if ray.is_initialized():
+                free = available_resources_per_node()
+                busy = [n for n in nodes if free.get(n.node_id, {}).get("CPU", 0.0) < 1.0]
+                if len(busy) == 1:
+                    time.sleep(2.0)  # the worker has started the cell
+                    c.remove_node(busy[0], allow_graceful=False)
+                    killed.append(busy[0].node_id)
+                    return
             time.sleep(0.1)
 
-    t = threading.Thread(target=move_the_cell, daemon=True)
+    t = threading.Thread(target=kill_the_cells_node, daemon=True)
     t.start()
     try:
         run = run_matrix(spec, tmp_path / "ray", executor="ray", ray_address=c.address, progress=False,
@@ -75,6 +79,6 @@ def test_cell_of_a_dead_node_is_run_again_on_another(tmp_path):
     finally:
         t.join(10)
         _shutdown(c)
-    assert moved, "the cell never started"
+    assert killed, "the cell never started"
     row = run.results.iloc[0]
     assert row["status"] == "ok", row["error"]
