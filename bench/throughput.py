@@ -133,11 +133,12 @@ def instrumented(timers: Timers):
 
     def run_task(t):
         timers.current = (t.scene.scene_id, t.planner)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             return orig_run_task(t)
         finally:
             timers.add("cell total", time.perf_counter() - t0)
+            timers.add("cell cpu", time.process_time() - c0)
             timers.current = ("matrix",)
 
     task.run_task = run_task
@@ -196,13 +197,16 @@ def main() -> int:
     if out.exists():
         shutil.rmtree(out)
     timers = Timers()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with instrumented(timers):
         run = run_matrix(spec, out, executor="sequential", progress=False, report=False)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     df = run.results
     print(f"{len(cells)} cells ({', '.join(args.scenarios)}; scenes {args.scenes}, seed {args.seed}; "
-          f"{', '.join(args.planners)}), sequential, 1 core: {wall:.1f} s wall, {run.failed} failed")
+          f"{', '.join(args.planners)}), sequential, 1 core: {wall:.1f} s wall, {cpu:.1f} s CPU, "
+          f"{run.failed} failed")
+    print("mi/core-h: miles per hour of wall time of this one process (on a busy machine, mi/CPU-h: "
+          "per hour of its CPU time, the steadier figure)")
 
     # per cell split; the reference is shared evenly among the cells of the scene that used one
     split = {}
@@ -224,7 +228,7 @@ def main() -> int:
 
     matrix_s = wall - sum(timers.t[k].get("cell total", 0.0) for k in split)
     parts = [*STEP_PARTS, *OVERHEAD_PARTS, "other"]
-    print(f"\n{'planner':<14}{'cells':>6}{'miles':>8}{'core-s':>8}{'mi/core-h':>11}  "
+    print(f"\n{'planner':<14}{'cells':>6}{'miles':>8}{'core-s':>8}{'mi/core-h':>11}{'cpu-s':>8}{'mi/CPU-h':>10}  "
           f"{'episode %':>9}{'overhead %':>11}")
     totals = defaultdict(float)
     for p in args.planners:
@@ -233,13 +237,19 @@ def main() -> int:
         miles = float(sub["miles"].sum())
         secs = sum(sum(split[k].values()) for k in keys)
         step = sum(split[k][x] for k in keys for x in STEP_PARTS)
+        # CPU: the cells' own, plus the reference share scaled by the cells' CPU/wall ratio
+        cell_wall = sum(timers.t[k].get("cell total", 0.0) for k in keys)
+        cell_cpu = sum(timers.t[k].get("cell cpu", 0.0) for k in keys)
+        cpu_s = cell_cpu * secs / cell_wall if cell_wall else float("nan")
         for k in keys:
             for x in parts:
                 totals[(p, x)] += split[k][x]
-        print(f"{p:<14}{len(keys):>6}{miles:>8.2f}{secs:>8.1f}{miles / (secs / 3600):>11.0f}  "
+        print(f"{p:<14}{len(keys):>6}{miles:>8.2f}{secs:>8.1f}{miles / (secs / 3600):>11.0f}"
+              f"{cpu_s:>8.1f}{miles / (cpu_s / 3600):>10.0f}  "
               f"{100 * step / secs:>8.0f}%{100 * (secs - step) / secs:>10.0f}%")
     all_miles = float(df["miles"].sum())
-    print(f"{'all':<14}{len(cells):>6}{all_miles:>8.2f}{wall:>8.1f}{all_miles / (wall / 3600):>11.0f}  "
+    print(f"{'all':<14}{len(cells):>6}{all_miles:>8.2f}{wall:>8.1f}{all_miles / (wall / 3600):>11.0f}"
+          f"{cpu:>8.1f}{all_miles / (cpu / 3600):>10.0f}  "
           f"(matrix bookkeeping {matrix_s:.1f} s)")
 
     print("\nseconds per part (all cells of the planner)")

@@ -259,3 +259,32 @@ def test_checkpoints_get_their_own_traces_and_share_the_reference(tmp_path):
     assert df["trace"].nunique() == 2 and all((out / t).is_file() for t in df["trace"])
     assert df["trace"].iloc[1].startswith("models/") and (out / "reference").is_dir()
     assert "data-fig3='collision'" in (out / "report.html").read_text()
+
+
+def test_executors_start_expert_cells_first(tmp_path):
+    from sncosim.runner.executors.base import run_order
+    from sncosim.runner.task import task_for
+
+    scenario_file(tmp_path, "s", egos=2)
+    spec = parse_matrix({"name": "m", "scenarios": ["s.toml"], "planners": ["idm", "expert", "idm+fallback"]}, "m",
+                        tmp_path)
+    tasks = [task_for(c, tmp_path) for c in expand_cells(spec)]
+    order = run_order(tasks)
+    assert [t.planner for t in order] == ["expert", "expert", "idm", "idm+fallback", "idm", "idm+fallback"]
+    assert [t.cell_id for t in order if t.planner != "expert"] == [t.cell_id for t in tasks if t.planner != "expert"]
+
+
+def test_expert_cell_writes_the_reference_the_other_planners_read(tmp_path):
+    import numpy as np
+
+    from sncosim.runner.cell import reference_ego, run_cell
+    from sncosim.runner.store import reference_path
+    from sncosim.scenario import load_scenes
+
+    scene = load_scenes(scenario_file(tmp_path, "s", egos=1))[0]
+    shared, alone = tmp_path / "shared", tmp_path / "alone"
+    run_cell(scene, "expert", shared)
+    assert (shared / reference_path(scene)).is_file()
+    np.testing.assert_array_equal(reference_ego(scene, shared), reference_ego(scene, alone))  # alone: a fresh run
+    a, b = run_cell(scene, "idm", shared), run_cell(scene, "idm", alone)
+    pd.testing.assert_series_equal(pd.Series(a).drop("wall_s"), pd.Series(b).drop("wall_s"))
