@@ -20,7 +20,9 @@ from sncosim.runner.executors.base import OnResult, run_order
 from sncosim.runner.progress import Progress
 from sncosim.runner.task import Task, run_task, task_error_row
 
-MAX_TASKS_PER_CHILD = 25  # cells a worker runs before it is replaced (bounds memory growth)
+MAX_TASKS_PER_CHILD = 250  # cells a worker runs before it is replaced (bounds memory growth). A new worker costs
+# ~2.5 s CPU (imports, torch, the model); bench/matrix.py measured peak RSS flat over 200 cells in one
+# worker (+3.1 % from its 5th cell), so 25 (~8 % of a demo cell's CPU) was mostly restarts
 KILL_GRACE_S = 2.0  # s between SIGTERM and SIGKILL of a timed-out worker
 MAX_START_FAILURES = 3  # consecutive workers that die before "ready": give up (broken install)
 POLL_S = 0.2  # s between looks at the workers

@@ -10,7 +10,9 @@ from sncosim.runner.executors.base import ExecutorError, OnResult, run_order
 from sncosim.runner.progress import Progress
 from sncosim.runner.task import Task, run_task_timed, task_error_row
 
-MAX_TASKS_PER_WORKER = 25  # cells a Ray worker process runs before it is replaced (bounds memory growth)
+MAX_TASKS_PER_WORKER = 250  # cells a worker runs before it is replaced (bounds memory growth). A new worker costs
+# ~2.5 s CPU (imports, torch, the model); bench/matrix.py measured peak RSS flat over 200 cells in one
+# worker (+3.1 % from its 5th cell), so 25 (~8 % of a demo cell's CPU) was mostly restarts
 BACKSTOP_FACTOR, BACKSTOP_S = 2.0, 60.0  # a Ray task is cancelled past 2 x timeout + 60 s (worker start,
 #                                         a hang in C code the alarm cannot interrupt)
 POLL_S = 0.2  # s between looks at the running tasks
@@ -40,7 +42,11 @@ class RayExecutor:
         ray = import_ray()
         if not ray.is_initialized():
             kw = {"address": self.address} if self.address else {"num_cpus": self.workers or os.cpu_count()}
-            ray.init(ignore_reinit_error=True, log_to_driver=False, include_dashboard=False, **kw)
+            try:
+                ray.init(ignore_reinit_error=True, log_to_driver=False, include_dashboard=False, **kw)
+            except ConnectionError as e:  # no cluster at --address
+                msg = _first_line(e)[:200]
+                raise ExecutorError(f"--address {self.address}: no Ray cluster there ({msg})") from None
         remote = ray.remote(num_cpus=1, max_calls=self.max_tasks_per_child, max_retries=self.retries,
                             retry_exceptions=False)(run_task_timed)
         slots = self.workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
