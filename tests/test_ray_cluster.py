@@ -3,6 +3,7 @@ the local executor, and a cell whose node dies is run again on another node."""
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 
@@ -17,12 +18,15 @@ ray = pytest.importorskip("ray")
 pytest.importorskip("libsumo")
 from ray.cluster_utils import Cluster  # noqa: E402
 
+_RAY_ADDRESS = os.environ.get("RAY_ADDRESS")
+
 
 def _cluster(worker_nodes: int):
     """A head node without CPUs (it only schedules) and ``worker_nodes`` one-CPU nodes."""
     if ray.is_initialized():
         ray.shutdown()
     c = Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
+    c.saved_ray_address = _RAY_ADDRESS  # Cluster exports RAY_ADDRESS; later tests must not join a dead one
     nodes = [c.add_node(num_cpus=1) for _ in range(worker_nodes)]
     c.wait_for_nodes()
     return c, nodes
@@ -31,6 +35,10 @@ def _cluster(worker_nodes: int):
 def _shutdown(c) -> None:
     ray.shutdown()
     c.shutdown()
+    if c.saved_ray_address is None:
+        os.environ.pop("RAY_ADDRESS", None)
+    else:
+        os.environ["RAY_ADDRESS"] = c.saved_ray_address
 
 
 def test_cluster_rows_equal_local_executor(tmp_path):

@@ -41,12 +41,15 @@ class RayExecutor:
     def run(self, tasks: list[Task], on_result: OnResult, progress: Progress | None = None) -> None:
         ray = import_ray()
         if not ray.is_initialized():
-            kw = {"address": self.address} if self.address else {"num_cpus": self.workers or os.cpu_count()}
+            # no address: a new local Ray of our own ("local"; with None, ray.init would join the last
+            # cluster started on this machine, e.g. another user's); RAY_ADDRESS counts as --address
+            address = self.address or os.environ.get("RAY_ADDRESS")
+            kw = {"address": address} if address else {"address": "local", "num_cpus": self.workers or os.cpu_count()}
             try:
                 ray.init(ignore_reinit_error=True, log_to_driver=False, include_dashboard=False, **kw)
             except ConnectionError as e:  # no cluster at --address
                 msg = _first_line(e)[:200]
-                raise ExecutorError(f"--address {self.address}: no Ray cluster there ({msg})") from None
+                raise ExecutorError(f"--address {address}: no Ray cluster there ({msg})") from None
         remote = ray.remote(num_cpus=1, max_calls=self.max_tasks_per_child, max_retries=self.retries,
                             retry_exceptions=False)(run_task_timed)
         slots = self.workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
