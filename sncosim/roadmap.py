@@ -13,10 +13,17 @@ import shapely
 from shapely.geometry import LineString, Polygon
 from shapely.ops import unary_union
 
-from sncosim.geometry import polyline_arclength, project_to_polyline
-from sncosim.types import Lane, Route
+from sncosim.geometry import box_corners, interpolate_polyline, polyline_arclength, project_to_polyline
+from sncosim.paper import COLLISION_DISTANCE_M
+from sncosim.types import Lane, Route, VehicleParams
 
 LANE_CHANGE_LENGTH_M = 30.0  # m over which a route's centre line blends into the next lane
+# The road surface the kerb rule is applied to (see road_surface()):
+ENVELOPE_VEHICLE = VehicleParams()  # the ego's size (= sncosim/data/ego_vtype.add.xml, 4.8 m x 1.9 m)
+ENVELOPE_STEP_M = 0.25  # m between the sampled positions of the swept car
+# m the kerb lies outside the swept path at least: the paper's 5 cm (COLLISION_DISTANCE_M) plus
+# 1 cm for the sampling (chord scallops < 1 mm at 0.25 m) and the buffer's polygonal arcs
+ENVELOPE_MARGIN_M = COLLISION_DISTANCE_M + 0.01
 
 
 class RouteError(ValueError):
@@ -53,6 +60,8 @@ class RoadMap:
     lane_tree: object  # shapely STRtree over car lane centre lines
     lane_tree_ids: tuple[str, ...]
     stop_lines: dict[str, np.ndarray]  # lane id -> (2, 2) end points of the line across its end
+    # the road surface for the kerb rule of the metrics (see road_surface()); None: drivable_area
+    road_surface: object = None
 
     def lanes_near(self, x: float, y: float, radius: float) -> list[str]:
         """Ids of car lanes whose centre line passes within ``radius`` m of (x, y)."""
@@ -79,12 +88,13 @@ def assemble_roadmap(
     drivable area (car lanes, then the shapes of ``road_junctions``), the lane index and stop lines."""
     successors = {lane_id: tuple(dict.fromkeys(c.via or c.to_lane for c in cs)) for lane_id, cs in connections.items()}
     tree_ids = tuple(lid for lid, lane in lanes.items() if lane.allows_car and len(lane.centerline) >= 2)
+    area = drivable_area(lanes, [junction_shapes[j] for j in road_junctions])
     return RoadMap(
         path=path,
         lanes=lanes,
         connections=connections,
         successors=successors,
-        drivable_area=drivable_area(lanes, [junction_shapes[j] for j in road_junctions]),
+        drivable_area=area,
         crosswalks=crosswalks,
         junction_shapes=junction_shapes,
         edge_lanes=edge_lanes,
@@ -93,6 +103,7 @@ def assemble_roadmap(
         lane_tree=shapely.STRtree([LineString(lanes[i].centerline) for i in tree_ids]),
         lane_tree_ids=tree_ids,
         stop_lines={lid: stop_line(lane) for lid, lane in lanes.items() if len(lane.centerline) >= 2},
+        road_surface=road_surface(area, lanes, connections, successors),
     )
 
 
@@ -111,6 +122,94 @@ def drivable_area(lanes: dict[str, Lane], junction_polygons: list[np.ndarray]):
     area = unary_union(parts)
     shapely.prepare(area)
     return area
+
+
+def turning_envelopes(
+    lanes: dict[str, Lane], connections: dict[str, tuple[Connection, ...]], successors: dict[str, tuple[str, ...]],
+    vehicle: VehicleParams = ENVELOPE_VEHICLE, step: float = ENVELOPE_STEP_M, within=None,
+) -> list:
+    """Per car lane of a normal edge and per car connection through a junction (approach lane's
+    last ``length`` m, junction lanes, exit lane's first ``length`` m): the area a car of
+    ``vehicle``'s size sweeps when it follows the lanes exactly, placed as SUMO places its
+    vehicles (front bumper on the lane centre line, heading from the back position ``length``
+    behind it along the lanes to the front, so the box cuts the inside of a curve). Shapely
+    polygons, one per path; with ``within`` (a prepared geometry) only the boxes not inside it
+    are kept (most are: a car is narrower than its lane)."""
+    out = []
+    length = vehicle.length
+    paths = [lane.centerline for lane in lanes.values()
+             if lane.allows_car and not lane.is_internal and len(lane.centerline) >= 2]  # lanes of normal edges
+    for from_lane, cs in connections.items():
+        src_lane = lanes.get(from_lane)
+        if src_lane is None or not src_lane.allows_car or src_lane.is_internal:
+            continue
+        for c in cs:
+            dst = lanes.get(c.to_lane)
+            if not c.via or dst is None or not dst.allows_car:
+                continue
+            chain, lane = [], c.via
+            while lane and lane in lanes and lanes[lane].is_internal:
+                chain.append(lanes[lane].centerline)
+                nxt = successors.get(lane, ())
+                lane = nxt[0] if nxt else ""
+            if not chain:
+                continue
+            paths.append(np.concatenate([_tail(src_lane.centerline, length), *chain, _head(dst.centerline, length)]))
+    for line in paths:
+        keep = np.concatenate([[True], np.hypot(*np.diff(line, axis=0).T) > 1e-6])
+        line = line[keep]
+        if len(line) < 2:
+            continue
+        s_line = polyline_arclength(line)
+        s = np.arange(min(length, s_line[-1]), s_line[-1] + step, step).clip(max=s_line[-1])
+        front, _ = interpolate_polyline(line, s_line, s)
+        back, _ = interpolate_polyline(line, s_line, s - length)
+        heading = np.arctan2(front[:, 1] - back[:, 1], front[:, 0] - back[:, 0])
+        cx = front[:, 0] - np.cos(heading) * length / 2.0
+        cy = front[:, 1] - np.sin(heading) * length / 2.0
+        boxes = shapely.polygons(box_corners(cx, cy, heading, length, vehicle.width))
+        if within is not None:
+            boxes = boxes[~shapely.contains(within, boxes)]
+        if len(boxes):
+            out.append(shapely.union_all(boxes))
+    return out
+
+
+def _tail(line: np.ndarray, length: float) -> np.ndarray:
+    """The last ``length`` m of a polyline (the whole line when shorter)."""
+    s = polyline_arclength(line)
+    keep = s >= s[-1] - length
+    start, _ = interpolate_polyline(line, s, np.array([max(s[-1] - length, 0.0)]))
+    return np.concatenate([start, line[keep]])
+
+
+def _head(line: np.ndarray, length: float) -> np.ndarray:
+    """The first ``length`` m of a polyline (the whole line when shorter)."""
+    s = polyline_arclength(line)
+    keep = s <= min(length, s[-1])
+    end, _ = interpolate_polyline(line, s, np.array([min(length, s[-1])]))
+    return np.concatenate([line[keep], end])
+
+
+def road_surface(
+    area, lanes: dict[str, Lane], connections: dict[str, tuple[Connection, ...]], successors: dict[str, tuple[str, ...]]
+):
+    """The road surface whose boundary stands for the kerb in the metrics' collision rule.
+
+    SUMO's networks have no kerbs, and its drivers overrun the bare union of lanes and junction
+    shapes (``area``) in tight turns: its vehicles pivot about the front bumper on the lane centre
+    line, so the box cuts the inside of a curve (docs/sumo.md "Map geometry"). The surface is
+    ``area`` plus, per junction connection, the path a car of the ego's size sweeps following it
+    (:func:`turning_envelopes`) widened by ENVELOPE_MARGIN_M, so SUMO's reference driver keeps the
+    paper's 5 cm there by construction; everywhere else the kerb is the lane edge or the junction
+    outline as the network has it. Prepared for fast tests.
+    """
+    env = turning_envelopes(lanes, connections, successors, within=area)
+    if not env:
+        return area
+    surface = shapely.union_all([area, shapely.buffer(shapely.union_all(env), ENVELOPE_MARGIN_M, quad_segs=4)])
+    shapely.prepare(surface)
+    return surface
 
 
 def stop_line(lane: Lane) -> np.ndarray:
@@ -176,6 +275,25 @@ def route_lane_sequence(roadmap: RoadMap, edges: tuple[str, ...]) -> list[str]:
                 nxt = roadmap.successors.get(nxt[0], ())
         current = c.to_lane
     return seq
+
+
+def route_lane_lines(roadmap: RoadMap, route: Route) -> tuple[np.ndarray, ...]:
+    """Centre lines (K, 2) of every car lane of the route's edges, plus the junction (internal)
+    lanes of every car connection between consecutive route edges and those of ``route.lane_ids``:
+    the lanes a driver following the route may use, lane changes included (off-route is measured
+    from them)."""
+    ids: list[str] = []
+    for i, e in enumerate(route.edges):
+        ids += [lid for lid in roadmap.edge_lanes.get(e, ()) if roadmap.lanes[lid].allows_car]
+        if i + 1 < len(route.edges):
+            for c in _car_connections(roadmap, e, route.edges[i + 1]):
+                lane = c.via
+                while lane and roadmap.lanes[lane].is_internal:
+                    ids.append(lane)
+                    nxt = roadmap.successors.get(lane, ())
+                    lane = nxt[0] if nxt else ""
+    ids += [lid for lid in route.lane_ids if lid in roadmap.lanes]
+    return tuple(roadmap.lanes[lid].centerline for lid in dict.fromkeys(ids) if len(roadmap.lanes[lid].centerline) >= 2)
 
 
 def build_route(roadmap: RoadMap, edges: tuple[str, ...]) -> Route:

@@ -292,6 +292,8 @@ class EpisodeLog:
     (expert) ego of the same scene at the same times, (N, 7), NaN where the log had ended.
     ``route_centerline`` is (R, 2). ``decisions`` has one entry per step when a fallback ran.
     ``drivable_area`` is a shapely geometry (road surface incl. junctions) or None.
+    ``route_lanes`` holds the centre lines (K, 2) of every car lane of the route's edges and of
+    the junction lanes between them (empty: only ``route_centerline`` is known).
     """
 
     scene_id: str
@@ -307,3 +309,4 @@ class EpisodeLog:
     decisions: tuple[Decision | None, ...] = ()
     drivable_area: object | None = None
     sumo_collisions: tuple[tuple[float, str], ...] = ()  # (time, other id) SUMO reported for the ego
+    route_lanes: tuple[np.ndarray, ...] = ()

@@ -19,7 +19,7 @@ import numpy as np
 from sncosim.control import VehicleState, step_vehicle, track
 from sncosim.planners.base import Planner, PlannerInit, PlannerOutput
 from sncosim.planners.expert import EXPERT_NAME
-from sncosim.roadmap import RoadMap
+from sncosim.roadmap import RoadMap, route_lane_lines
 from sncosim.scenario import Scene
 from sncosim.sumo import ego as ego_mod
 from sncosim.sumo.network import load_roadmap
@@ -163,7 +163,9 @@ class EpisodeRecorder:
             scene_id=s.scene_id, planner=self.planner, seed=s.seed, dt=s.step_s, times=np.asarray(self.times),
             ego=np.asarray(self.ego_rows).reshape(-1, 7), vehicle=self.vehicle, agents=_agent_table(self.agent_chunks),
             route_centerline=self.route.centerline, decisions=tuple(self.decisions),
-            drivable_area=self.roadmap.drivable_area, sumo_collisions=tuple(self.sumo_collisions),
+            drivable_area=self.roadmap.road_surface if self.roadmap.road_surface is not None else
+            self.roadmap.drivable_area, sumo_collisions=tuple(self.sumo_collisions),
+            route_lanes=route_lane_lines(self.roadmap, self.route),
         )
         if sumo_drove and len(log.ego) > 2:
             log = _with_finite_difference_controls(log)
