@@ -10,7 +10,7 @@ import shapely
 
 from sncosim.metrics import events as ev
 from sncosim.metrics import footprints as fp
-from sncosim.metrics.registry import EVENT_NAMES, score_events
+from sncosim.metrics.registry import BUILTIN_NAMES, score_events
 from sncosim.types import JERK
 from tests.episode_logs import AG_W, DT, HALF_W, VEH, agent, lane_area, lead_x, make_log, one_step, straight
 
@@ -20,7 +20,7 @@ def test_clean_episode_fires_nothing():
     ego = straight()
     log = make_log(ego, [agent("lead", x0=lead_x(25.0), v=10.0)], drivable=lane_area())
     res = score_events(log)
-    assert tuple(res) == EVENT_NAMES
+    assert tuple(res) == BUILTIN_NAMES
     assert not any(r.fired for r in res.values()), {k: r.detail for k, r in res.items()}
     assert all(r.first_time is None for r in res.values())
 
@@ -75,31 +75,42 @@ def test_collision_includes_pedestrians():
 def test_road_boundary_inside_lane_is_clean():
     r = ev.collision(make_log(straight(), drivable=lane_area()))
     assert not r.fired
-    # kerb at 1.6 + 0.5 m, footprint edge at 0.95 m
-    assert r.value == pytest.approx(1.6 + fp.CURB_TOLERANCE_M - HALF_W, abs=1e-6)
+    # no tolerance: the kerb is the drivable area's edge at 1.6 m, the footprint edge at 0.95 m
+    assert r.value == pytest.approx(1.6 - HALF_W, abs=1e-6)
+    assert not ev.collision_kerb(make_log(straight(), drivable=lane_area())).fired
 
 
-def test_road_boundary_touching_lane_edge_is_clean_thanks_to_curb():
-    # SUMO's own cars touch (or slightly cross) the lane union in junction turns: 35 cm over the
-    # lane edge is still 15 cm inside the kerb line
-    log = make_log(straight(y0=1.6 - HALF_W + 0.35), drivable=lane_area())
-    assert not ev.collision(log).fired
-
-
-def test_road_boundary_within_5cm_of_kerb_fires():
-    # footprint edge 3 cm inside the kerb: "< 5 cm from the road boundary"
-    log = make_log(straight(y0=1.6 + fp.CURB_TOLERANCE_M - 0.03 - HALF_W), drivable=lane_area())
+def test_road_boundary_within_5cm_fires_as_kerb_collision():
+    # footprint edge 3 cm inside the boundary: "< 5 cm from the road boundary"
+    log = make_log(straight(y0=1.6 - 0.03 - HALF_W), drivable=lane_area())
     r = ev.collision(log)
     assert r.fired and r.other == "road_boundary"
     assert r.value == pytest.approx(0.03, abs=1e-6)
+    k = ev.collision_kerb(log)
+    assert k.fired and k.first_time == 0.0
+    assert not ev.collision_agent(log).fired and not ev.collision_static(log).fired
+    assert ev.collision_at_fault(log).fired  # a kerb strike is always the ego's doing
+    # 6 cm inside: clean
+    assert not ev.collision(make_log(straight(y0=1.6 - 0.06 - HALF_W), drivable=lane_area())).fired
 
 
-def test_road_boundary_one_metre_outside_kerb_fires():
-    kerb = 1.6 + fp.CURB_TOLERANCE_M
-    log = make_log(straight(y0=kerb + 1.0 + HALF_W), drivable=lane_area())
+def test_road_boundary_one_metre_outside_reports_the_penetration_depth():
+    log = make_log(straight(y0=1.6 + 1.0 + HALF_W), drivable=lane_area())
     r = ev.collision(log)
     assert r.fired and r.other == "road_boundary" and r.first_time == 0.0
-    assert r.value == pytest.approx(-(1.0 + VEH.width), abs=1e-6)  # farthest corner beyond the kerb
+    assert r.value == pytest.approx(-(1.0 + VEH.width), abs=1e-6)  # farthest point beyond the kerb
+
+
+def test_penetration_depth_is_not_corner_overhang():
+    # a rounded sidewalk corner (disc of radius 3 m at the origin) that the box's long edge cuts
+    # across: all four corners are on the road, the edge's middle is 0.67 m into the kerb
+    depth = 0.67
+    road = shapely.box(-50, -50, 50, 50).difference(shapely.Point(0, depth - 3.0).buffer(3.0, quad_segs=64))
+    box = shapely.box(-2.0, 0.0, 2.0, 1.9)
+    assert all(road.contains(shapely.Point(c)) or road.touches(shapely.Point(c)) for c in box.exterior.coords[:4])
+    d = fp.penetration_depth(np.array([box]), road)[0]
+    assert d == pytest.approx(depth, abs=fp.PENETRATION_GRID_M)
+    assert fp.penetration_depth(np.array([shapely.box(10, 10, 12, 11)]), road)[0] == 0.0
 
 
 def test_road_boundary_cutting_a_corner_fires():
@@ -173,12 +184,14 @@ def test_oncoming_in_other_lane_is_not_a_leader():
     assert not ev.collision(log).fired
 
 
-def test_oncoming_head_on_counts_for_ttc_but_is_no_leader():
+def test_head_on_in_the_ego_lane_has_no_ssm_ttc_and_is_no_leader():
+    # SSM computes an ONCOMING TTC only for a vehicle driving on the opposite lane (overtaking),
+    # which SUMO's drivers here never do: a head-on car in the ego's lane is left to the
+    # distance and collision rules
     log = one_step(30.0, ego_v=10.0, lead_v=10.0, lead_theta=math.pi)
     ttc, hw, leader = fp.ttc_and_headway(log)
-    assert ttc[0] == pytest.approx(30.0 / 20.0) and np.isinf(hw[0]) and leader[0] == ""
-    r = ev.close_call(one_step(28.0, ego_v=10.0, lead_v=10.0, lead_theta=math.pi))
-    assert r.fired and r.other == "lead"
+    assert np.isinf(ttc[0]) and np.isinf(hw[0]) and leader[0] == ""
+    assert fp.agent_encounters(log).kind[0] == ""
 
 
 def test_following_at_safe_gap_is_clean():

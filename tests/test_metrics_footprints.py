@@ -49,7 +49,8 @@ def test_ttc_in_rotated_frame():
     ego = straight(n=1, v=10.0, theta=th)
     d = lead_x(14.0)
     lead = agent("lead", n=1, x0=d * math.cos(th), y0=d * math.sin(th), theta=th, v=0.0)
-    ttc, hw, leader = fp.ttc_and_headway(make_log(ego, [lead]))
+    route = np.array([[-100.0 * math.cos(th), -100.0 * math.sin(th)], [500.0 * math.cos(th), 500.0 * math.sin(th)]])
+    ttc, hw, leader = fp.ttc_and_headway(make_log(ego, [lead], route=route))
     assert ttc[0] == pytest.approx(1.4) and hw[0] == pytest.approx(1.4) and leader[0] == "lead"
 
 

@@ -26,12 +26,13 @@ def decision(label: str, *failed: str) -> Decision:
 
 # ------------------------------------------------------------------------------------ registry
 def test_registry_lists_the_paper_events():
-    assert registry.registered_names() == registry.EVENT_NAMES
+    assert registry.registered_names() == registry.BUILTIN_NAMES
+    assert registry.BUILTIN_NAMES == (*registry.EVENT_NAMES, *registry.COLLISION_KIND_NAMES)
     assert registry.get_event("collision") is ev.collision
     with pytest.raises(KeyError):
         registry.get_event("nope")
     log = make_log(straight())
-    assert registry.score_events(log) == {name: getattr(ev, name)(log) for name in registry.EVENT_NAMES}
+    assert registry.score_events(log) == {name: getattr(ev, name)(log) for name in registry.BUILTIN_NAMES}
 
 
 def test_registry_register_extra_event():
@@ -40,7 +41,7 @@ def test_registry_register_extra_event():
 
     registry.register_event("always", always)
     try:
-        assert registry.registered_names() == (*registry.EVENT_NAMES, "always")
+        assert registry.registered_names() == (*registry.BUILTIN_NAMES, "always")
         with pytest.raises(KeyError):
             registry.register_event("always", always)
         assert registry.score_events(make_log(straight()), ["always"])["always"].fired
@@ -48,9 +49,10 @@ def test_registry_register_extra_event():
         assert row["always"] is True and row["always_time"] == 0.0 and row["always_detail"] == "always"
     finally:
         registry.unregister_event("always")
-    assert registry.registered_names() == registry.EVENT_NAMES
-    with pytest.raises(KeyError):
-        registry.unregister_event("collision")
+    assert registry.registered_names() == registry.BUILTIN_NAMES
+    for name in ("collision", "collision_kerb"):
+        with pytest.raises(KeyError):
+            registry.unregister_event(name)
 
 
 # ------------------------------------------------------------------------------------ distance
@@ -81,7 +83,7 @@ def test_score_episode_row():
     log = replace(log, decisions=(decision("fallback", "ttc"),) + (decision("feasible"),) * 50,
                   sumo_collisions=((1.0, "x"),))
     row = score_episode(log, **BOOKKEEPING)
-    names = registry.EVENT_NAMES
+    names = registry.BUILTIN_NAMES
     assert list(row) == ["miles", "duration_s", *names, "fallback_fraction", "route_completion", "end_reason",
                          "sumo_collision", "wall_s", *[f"{n}_{c}" for n in names for c in ("time", "detail")],
                          "cause_ttc"]

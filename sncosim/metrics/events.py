@@ -28,12 +28,18 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
+from sncosim.geometry import wrap_angle
 from sncosim.metrics.footprints import (
+    agent_distances,
+    agent_footprints,
+    ego_footprints,
     min_agent_distance,
-    path_encounters,
     road_boundary_clearance,
     route_arclength,
+    route_lane_distance,
+    step_encounters,
 )
 from sncosim.paper import (
     CLOSE_CALL_DISTANCE_M,
@@ -44,7 +50,13 @@ from sncosim.paper import (
     OFF_ROUTE_DISTANCE_M,
     PASSIVE_SPEED_DELTA,
 )
-from sncosim.types import JERK, EpisodeLog, V, X, Y
+from sncosim.types import JERK, THETA, EpisodeLog, V, X, Y
+
+# Choices of this harness / nuPlan's, not the paper's:
+STATIC_SPEED_MPS = 0.1  # m/s: an agent below this at every logged step is a static obstacle
+# nuplan-devkit nuplan/planning/metrics/evaluation_metrics/common/no_ego_at_fault_collisions.py:
+AT_FAULT_STOPPED_SPEED_MPS = 5e-2  # m/s: stopped_speed_threshold
+AT_FAULT_BEHIND_ANGLE_RAD = math.radians(150.0)  # is_agent_behind(..., angle_tolerance=150 deg)
 
 
 @dataclass(frozen=True)
@@ -74,45 +86,161 @@ def _time(log: EpisodeLog, k: int | None) -> float | None:
 
 
 # --------------------------------------------------------------------------------------------
-# 1. Collision
+# 1. Collision, split by what the ego touched
 # --------------------------------------------------------------------------------------------
-def collision(log: EpisodeLog) -> EventResult:
-    """Ego footprint < COLLISION_DISTANCE_M (5 cm, paper) from an agent box or the road boundary.
+def _static_rows(log: EpisodeLog) -> np.ndarray:
+    """Agent rows (M,) of agents that never moved in the episode (max speed < STATIC_SPEED_MPS)."""
+    ag = log.agents
+    if len(ag.step) == 0:
+        return np.zeros(0, dtype=bool)
+    ids = np.asarray(ag.id, dtype=object)
+    uniq, inv = np.unique(ids.astype(str), return_inverse=True)
+    vmax = np.full(len(uniq), -np.inf)
+    np.maximum.at(vmax, inv, np.abs(np.asarray(ag.v, dtype=float)))
+    return (vmax < STATIC_SPEED_MPS)[inv]
 
-    (a) Agents: shapely distance between the ego box (VehicleParams length/width, centred
-    ``center_from_rear_axle`` ahead of the rear axle) and every agent box at the same step.
-    (b) Road boundary (skipped when ``log.drivable_area`` is None): SUMO's lane union is not a
-    kerb. Measured (docs: sumo.md "Map geometry"), SUMO's own cars come within 5 cm of the naive
-    lane-plus-junction union in about half of their junction turns (they touch, never cross, it on
-    a netgenerate grid). So the kerb is modelled as ``drivable_area`` buffered outward by
-    footprints.CURB_TOLERANCE_M = 0.5 m, and the event fires when the footprint comes within 5 cm of
-    crossing it. Why 0.5 m: (1) it clears every touch of the naive boundary by SUMO's reference
-    driver on the grid with a 0.45 m margin, so the reference scores no boundary collisions
-    there; (2) it is about the width of a gutter / the painted edge-line-to-kerb-face offset of
-    an urban street (0.3-0.6 m), i.e. tyres rolling over the gutter are not a kerb strike;
-    (3) it is small next to a cut corner: a footprint that mounts the sidewalk by half a car
-    width (~1 m) still fires. Not covered: SUMO's own 1.37 m overshoot on the Bologna
-    turnaround lane ``:47_1_0`` — ego routes should avoid turnarounds.
 
-    ``value``: the smallest clearance over the episode (m): agent distance (0 when overlapping)
-    or signed kerb clearance (negative beyond the kerb), whichever is smaller.
-    ``other``: the agent id, or ``'road_boundary'``, of the first step's closest contact.
-    """
+def _nearest(log: EpisodeLog, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per step: distance (N,) to the nearest agent box among ``rows`` (inf if none) and its id."""
     n = len(log.times)
-    d_agent, who = min_agent_distance(log)
-    d_road = road_boundary_clearance(log)
-    if d_road is None:
-        d_road = np.full(n, np.inf)
-    road_is_min = d_road < d_agent
-    d = np.where(road_is_min, d_road, d_agent)
-    names = np.where(road_is_min, "road_boundary", who)
+    d = np.full(n, np.inf)
+    who = np.full(n, "", dtype=object)
+    if not rows.any():
+        return d, who
+    dist = agent_distances(log)
+    step = np.asarray(log.agents.step, dtype=int)
+    idx = np.flatnonzero(rows)
+    order = idx[np.lexsort((dist[idx], step[idx]))]
+    first = order[np.r_[True, step[order][1:] != step[order][:-1]]]
+    d[step[first]] = dist[first]
+    who[step[first]] = np.asarray(log.agents.id, dtype=object)[first]
+    return d, who
+
+
+def _contact_event(log: EpisodeLog, d: np.ndarray, who: np.ndarray, what: str) -> EventResult:
+    n = len(log.times)
     value = float(d.min()) if n else math.inf
     k = _first(d < COLLISION_DISTANCE_M)
     if k is None:
+        return EventResult(False, None, value, f"no {what} collision (min clearance {value:.3f} m)")
+    other = str(who[k])
+    return EventResult(True, _time(log, k), value, f"{what} {other} at t={log.times[k]:.2f} s, clearance {d[k]:.3f} m",
+                       other)
+
+
+def collision_agent(log: EpisodeLog) -> EventResult:
+    """Ego box < COLLISION_DISTANCE_M (5 cm, paper) from the box of an agent that moved in the
+    episode (vehicles and pedestrians; shapely distance at the same step, 0 when overlapping).
+
+    ``value``: the smallest distance (m); ``other``: the agent id at the first step.
+    """
+    static = _static_rows(log)
+    d, who = _nearest(log, ~static)
+    return _contact_event(log, d, who, "agent")
+
+
+def collision_static(log: EpisodeLog) -> EventResult:
+    """As :func:`collision_agent`, with the paper's *static obstacles*: agents that never moved
+    in the episode (max speed below STATIC_SPEED_MPS at every logged step: parked or stopped
+    vehicles, standing pedestrians)."""
+    d, who = _nearest(log, _static_rows(log))
+    return _contact_event(log, d, who, "static obstacle")
+
+
+def collision_kerb(log: EpisodeLog) -> EventResult:
+    """Ego footprint < COLLISION_DISTANCE_M (5 cm, paper) from the road boundary.
+
+    The boundary is that of ``log.drivable_area`` with no tolerance: the road surface that
+    SUMO's own drivers stay on (lanes, junction shapes and the turning envelopes they sweep:
+    :func:`sncosim.roadmap.drivable_area`, measured on every shipped network, docs/results.md).
+    Skipped (never fires, value inf) without a drivable area. ``value``: the smallest signed
+    clearance (m): negative = minus the true penetration depth past the boundary
+    (:func:`sncosim.metrics.footprints.road_boundary_clearance`).
+    """
+    n = len(log.times)
+    d = road_boundary_clearance(log)
+    if d is None:
+        d = np.full(n, np.inf)
+    return _contact_event(log, d, np.full(n, "road_boundary", dtype=object), "road boundary (kerb):")
+
+
+def collision(log: EpisodeLog) -> EventResult:
+    """The paper's collision: "the simulated SDV is < 5cm from the road boundaries, static
+    obstacles, or agents" = :func:`collision_agent` or :func:`collision_static` or
+    :func:`collision_kerb`, whichever fires first.
+
+    ``value``: the smallest clearance over the three (m); ``other``: the agent id, or
+    ``'road_boundary'``, of the first contact; ``detail`` names its kind.
+    """
+    parts = (collision_agent(log), collision_static(log), collision_kerb(log))
+    value = min((p.value for p in parts), default=math.inf)
+    fired = [p for p in parts if p.fired]
+    if not fired:
         return EventResult(False, None, value, f"no collision (min clearance {value:.3f} m)")
-    other = str(names[k])
-    kind = "road boundary (kerb)" if other == "road_boundary" else f"agent {other}"
-    return EventResult(True, _time(log, k), value, f"{kind} at t={log.times[k]:.2f} s, clearance {d[k]:.3f} m", other)
+    first = min(fired, key=lambda p: p.first_time)
+    return EventResult(True, first.first_time, value, first.detail, first.other)
+
+
+def _collision_type(log: EpisodeLog, k: int, row: int) -> str:
+    """nuPlan's collision type of the ego's contact with agent row ``row`` at step ``k``."""
+    ego = np.asarray(log.ego, dtype=float)[k]
+    ag = log.agents
+    if ego[V] <= AT_FAULT_STOPPED_SPEED_MPS:
+        return "stopped_ego"
+    if abs(float(ag.v[row])) <= AT_FAULT_STOPPED_SPEED_MPS:
+        return "stopped_track"
+    bearing = math.atan2(float(ag.y[row]) - ego[Y], float(ag.x[row]) - ego[X]) - ego[THETA]
+    if abs(float(wrap_angle(bearing))) > AT_FAULT_BEHIND_ANGLE_RAD:
+        return "active_rear"
+    box = ego_footprints(log)[k]
+    c = shapely.get_coordinates(box)
+    front = shapely.LineString(c[[0, 3]])  # geometry.box_corners: 0 front-left, 3 front-right
+    agent_box = agent_footprints(log)[row]
+    if shapely.intersects(front, agent_box) or shapely.distance(front, agent_box) < COLLISION_DISTANCE_M:
+        return "active_front"
+    return "active_lateral"
+
+
+AT_FAULT_TYPES = ("stopped_track", "active_front", "active_lateral")  # nuPlan's at-fault types (lateral: see below)
+
+
+def collision_at_fault(log: EpisodeLog) -> EventResult:
+    """A collision the ego caused, by nuPlan's at-fault rule (nuplan-devkit,
+    ``no_ego_at_fault_collisions``): each new contact with an agent (first step of each run of
+    steps < COLLISION_DISTANCE_M, per agent) is typed in nuPlan's order: *stopped_ego* (ego speed
+    <= AT_FAULT_STOPPED_SPEED_MPS), *stopped_track* (the agent's speed <= that), *active_rear*
+    (the agent's centre lies more than AT_FAULT_BEHIND_ANGLE_RAD off the ego's heading, seen from
+    its rear axle: the ego is rear-ended), *active_front* (the ego's front edge touches the
+    agent), else *active_lateral*. At fault: stopped_track, active_front and active_lateral
+    (nuPlan excuses a lateral contact when the ego keeps to one lane and the drivable area; the
+    log has no lane occupancy, so it is counted: conservative). A kerb collision is always the
+    ego's fault. ``value``: the number of at-fault contacts; ``detail`` lists every contact.
+    """
+    ag = log.agents
+    n = len(log.times)
+    contacts: list[tuple[int, str, str]] = []  # (step, agent id, type)
+    if len(ag.step) and n:
+        dist = agent_distances(log)
+        touch = dist < COLLISION_DISTANCE_M
+        step = np.asarray(ag.step, dtype=int)
+        ids = np.asarray(ag.id, dtype=object).astype(str)
+        rows = np.flatnonzero(touch)
+        rows = rows[np.lexsort((step[rows], ids[rows]))]
+        prev_id, prev_step = None, -2
+        for r in rows:
+            if ids[r] != prev_id or step[r] != prev_step + 1:
+                contacts.append((int(step[r]), ids[r], _collision_type(log, int(step[r]), int(r))))
+            prev_id, prev_step = ids[r], int(step[r])
+    kerb = collision_kerb(log)
+    if kerb.fired:
+        contacts.append((int(np.searchsorted(log.times, kerb.first_time)), "road_boundary", "kerb"))
+    contacts.sort()
+    fault = [c for c in contacts if c[2] in AT_FAULT_TYPES or c[2] == "kerb"]
+    listing = ", ".join(f"{who} {kind} t={log.times[k]:.2f} s" for k, who, kind in contacts)
+    if not fault:
+        return EventResult(False, None, 0.0, f"no at-fault collision ({listing or 'no contact'})")
+    k, who, _ = fault[0]
+    return EventResult(True, _time(log, k), float(len(fault)), f"at fault: {listing}", who)
 
 
 # --------------------------------------------------------------------------------------------
@@ -120,20 +248,22 @@ def collision(log: EpisodeLog) -> EventResult:
 # --------------------------------------------------------------------------------------------
 def close_call(log: EpisodeLog) -> EventResult:
     """No collision in the episode, but (a) within CLOSE_CALL_DISTANCE_M (25 cm) of an agent box,
-    (b) TTC < CLOSE_CALL_TTC_S (1.5 s) or (c) headway < CLOSE_CALL_HEADWAY_S (1 s) to a leader.
+    (b) TTC < CLOSE_CALL_TTC_S (1.5 s) or (c) time headway < CLOSE_CALL_HEADWAY_S (1 s).
 
     "no collision" is read at the episode level (the paper's events are binary per scene and it
     lists close calls as the no-collision case): an episode with a collision never counts a close
-    call; ``detail`` then says the close call was suppressed. TTC and headway: see
-    :func:`sncosim.metrics.footprints.ttc_and_headway`. The road boundary plays no part (the
-    paper says "another agent").
+    call; ``detail`` then says the close call was suppressed. TTC and headway are SUMO's SSM
+    device's (:func:`sncosim.metrics.footprints.agent_encounters`): TTC over following, oncoming
+    and crossing / merging encounters with vehicles, headway (TGAP) to the leader only. The road
+    boundary plays no part (the paper says "another agent").
 
-    ``value``: the minimum TTC over the episode (s, inf if never closing in on anything);
-    ``detail`` also gives the minimum distance and headway; ``other``: the agent involved at the
-    first firing step.
+    ``value``: the minimum TTC over the episode (s, inf if never on a collision course);
+    ``detail`` also gives the minimum distance and headway and the TTC's encounter kind;
+    ``other``: the agent involved at the first firing step.
     """
     d, who = min_agent_distance(log)
-    ttc, headway, leader, partner = path_encounters(log)
+    enc = step_encounters(log)
+    ttc, headway = enc.ttc, enc.headway
     near, fast, tight = d < CLOSE_CALL_DISTANCE_M, ttc < CLOSE_CALL_TTC_S, headway < CLOSE_CALL_HEADWAY_S
     value = float(ttc.min()) if len(ttc) else math.inf
     stats = (
@@ -146,7 +276,9 @@ def close_call(log: EpisodeLog) -> EventResult:
     if collision(log).fired:
         return EventResult(False, None, value, f"suppressed: the episode has a collision ({stats})")
     causes = [name for name, m in (("distance", near), ("ttc", fast), ("headway", tight)) if m[k]]
-    other = str(who[k]) if near[k] else str(partner[k]) if fast[k] else str(leader[k])
+    if fast[k]:
+        causes[causes.index("ttc")] = f"ttc ({enc.ttc_kind[k]})"
+    other = str(who[k]) if near[k] else str(enc.ttc_partner[k]) if fast[k] else str(enc.leader[k])
     return EventResult(
         True, _time(log, k), value, f"{'+'.join(causes)} at t={log.times[k]:.2f} s with {other} ({stats})", other
     )
@@ -212,20 +344,21 @@ def passiveness(log: EpisodeLog) -> EventResult:
 # 5. Off-route
 # --------------------------------------------------------------------------------------------
 def off_route(log: EpisodeLog) -> EventResult:
-    """Ego rear axle farther than OFF_ROUTE_DISTANCE_M (10 m, paper) from ``log.route_centerline``.
+    """Ego rear axle farther than OFF_ROUTE_DISTANCE_M (10 m, paper) from its route.
 
-    The paper says "the dataset route center line"; here that is the route's lane centre line
-    the scene was built with. ``value``: the largest distance (m).
+    The paper says "the dataset route center line"; a route's centre line here is any lane of it:
+    the distance is to the nearest centre line of a car lane of a route edge or a junction lane
+    between route edges (``log.route_lanes``, :func:`sncosim.metrics.footprints.route_lane_distance`),
+    so changing lanes on the route is not a deviation. ``value``: the largest distance (m).
     """
     ego = np.asarray(log.ego, dtype=float)
     if len(ego) == 0:
         return EventResult(False, None, 0.0, "empty episode")
-    _, d = route_arclength(log, ego[:, [X, Y]])
-    dist = np.abs(d)
+    dist = route_lane_distance(log, ego[:, [X, Y]])
     value = float(dist.max())
     k = _first(dist > OFF_ROUTE_DISTANCE_M)
     if k is None:
         return EventResult(False, None, value, f"on route (max deviation {value:.2f} m)")
     return EventResult(
-        True, _time(log, k), value, f"{dist[k]:.2f} m from the route centre line at t={log.times[k]:.2f} s"
+        True, _time(log, k), value, f"{dist[k]:.2f} m from the route's lanes at t={log.times[k]:.2f} s"
     )

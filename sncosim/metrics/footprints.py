@@ -9,19 +9,32 @@ units. The events that use them and the paper's thresholds are in :mod:`sncosim.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
 
-from sncosim.geometry import box_corners, project_to_polyline, rear_axle_to_center, wrap_angle
-from sncosim.types import THETA, EpisodeLog, V, X, Y
+from sncosim.geometry import (
+    box_corners,
+    interpolate_polyline,
+    polyline_arclength,
+    project_to_polyline,
+    rear_axle_to_center,
+    wrap_angle,
+)
+from sncosim.types import THETA, AgentKind, EpisodeLog, V, X, Y
 
+# SUMO's SSM device as this harness runs it (sncosim/sumo/session.py: --device.ssm.range 60):
+SSM_RANGE_M = 60.0  # m: foes farther than this from the ego are not encounters
 # Choices of this harness, not the paper's (documented where used):
-CURB_TOLERANCE_M = 0.5  # m the kerb line lies outside the lane-union drivable area (see events.collision)
 HEADWAY_MIN_SPEED_MPS = 0.5  # m/s; below it the time headway gap / v_ego is undefined (inf)
-LEADER_LATERAL_MARGIN_M = 0.2  # m of lateral slack for "in the ego's path" (see ttc_and_headway())
-LEADER_MAX_HEADING_DIFF_RAD = math.pi / 2.0  # a leader heads within 90 deg of the ego
+LEADER_LATERAL_MARGIN_M = 0.2  # m of lateral slack for "in the ego's path" (see agent_encounters())
+# a follower / oncoming agent heads within 45 deg of the path (resp. of its reverse); SSM asks for
+# the same lane, whose direction a car in it follows to well within that
+FOLLOW_MAX_HEADING_DIFF_RAD = math.pi / 4.0
+CROSSING_MIN_ANGLE_RAD = math.radians(10.0)  # heading lines closer to parallel do not cross (merge late)
 MIN_CLOSING_SPEED_MPS = 1e-6  # m/s; TTC is inf unless the ego closes in faster than this
+PENETRATION_GRID_M = 0.02  # m: sampling step of the true kerb penetration depth (error <= 1.4 cm)
 ROAD_CLIP_MARGIN_M = 10.0  # m around the episode's footprints kept when clipping drivable_area
 
 
@@ -74,128 +87,301 @@ def min_agent_distance(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray]:
     return dmin, who
 
 
-def _kerb(log: EpisodeLog, ego_polys: np.ndarray):
-    """The kerb region: ``drivable_area`` near the episode, buffered outward by CURB_TOLERANCE_M."""
-    area = log.drivable_area
+def _road(log: EpisodeLog, ego_polys: np.ndarray):
+    """``drivable_area`` clipped to the episode's surroundings (ROAD_CLIP_MARGIN_M), prepared."""
     xmin, ymin, xmax, ymax = shapely.total_bounds(ego_polys)
     m = ROAD_CLIP_MARGIN_M
-    local = shapely.intersection(area, shapely.box(xmin - m, ymin - m, xmax + m, ymax + m))
+    local = shapely.intersection(log.drivable_area, shapely.box(xmin - m, ymin - m, xmax + m, ymax + m))
     if shapely.is_empty(local):
         return None
-    kerb = shapely.buffer(local, CURB_TOLERANCE_M)
-    shapely.prepare(kerb)
-    return kerb
+    shapely.prepare(local)
+    return local
+
+
+def penetration_depth(boxes: np.ndarray, road) -> np.ndarray:
+    """How far (m) each box (shapely polygons) reaches past the boundary of ``road``: the largest
+    distance from ``road`` of any point of the box (0 when the box lies on the road).
+
+    Not only the corners: a box edge that cuts across a rounded kerb corner has its deepest point
+    inside the edge. Computed on the part of the box off the road, sampled on a
+    PENETRATION_GRID_M grid plus its outline at that spacing (distance to the road is 1-Lipschitz, so the
+    error is below PENETRATION_GRID_M / sqrt(2)).
+    """
+    out = np.zeros(len(boxes))
+    off = shapely.difference(boxes, road)
+    for i in np.flatnonzero(~shapely.is_empty(off)):
+        part = off[i]
+        xmin, ymin, xmax, ymax = part.bounds
+        h = PENETRATION_GRID_M
+        gx, gy = np.meshgrid(np.arange(xmin, xmax + h, h), np.arange(ymin, ymax + h, h))
+        gx, gy = gx.ravel(), gy.ravel()
+        inside = shapely.intersects_xy(part, gx, gy)
+        edge = shapely.get_coordinates(shapely.segmentize(part, h))
+        pts = np.concatenate([np.stack([gx[inside], gy[inside]], -1), edge])
+        out[i] = float(shapely.distance(shapely.points(pts), road).max())
+    return out
 
 
 def road_boundary_clearance(log: EpisodeLog) -> np.ndarray | None:
-    """Signed clearance (N,) of the ego footprint to the kerb line (m); None without drivable_area.
+    """Signed clearance (N,) of the ego footprint to the road boundary (m); None without drivable_area.
 
-    Kerb = ``drivable_area`` buffered outward by CURB_TOLERANCE_M. Positive: the footprint is
-    inside the kerb and this far from it (exact, shapely distance to the kerb boundary, which
-    includes holes such as medians). Negative: the footprint crosses the kerb and its farthest
-    corner lies this far beyond it. ``clearance < paper.COLLISION_DISTANCE_M`` is exactly "the
-    footprint is not within ``kerb.buffer(-COLLISION_DISTANCE_M)``", computed without the
-    polygonal approximation of a negative buffer. Clearances are exact only up to
-    ROAD_CLIP_MARGIN_M (the area is clipped to the episode's surroundings for speed).
+    The road boundary is the boundary of ``log.drivable_area`` as it is, without a tolerance: the
+    road surface the network builds for the metrics (:func:`sncosim.roadmap.drivable_area`:
+    lanes, junction shapes and the turning envelopes SUMO's own drivers sweep). Positive: the
+    footprint lies on the road and this far from its boundary (exact, shapely distance to the
+    boundary, which includes holes such as medians). Negative: the footprint reaches past the
+    boundary and this is minus its penetration depth (:func:`penetration_depth`).
+    ``clearance < paper.COLLISION_DISTANCE_M`` is the paper's kerb collision. Clearances are exact
+    only up to ROAD_CLIP_MARGIN_M (the area is clipped to the episode's surroundings for speed).
     """
     if log.drivable_area is None:
         return None
     polys = ego_footprints(log)
-    kerb = _kerb(log, polys)
     n = len(polys)
-    if kerb is None:
+    if n == 0:
+        return np.zeros(0)
+    road = _road(log, polys)
+    if road is None:
         return np.full(n, -np.inf)
-    inside = shapely.within(polys, kerb)
+    inside = shapely.within(polys, road)
     clearance = np.empty(n)
     if inside.any():
-        clearance[inside] = shapely.distance(polys[inside], shapely.boundary(kerb))
+        clearance[inside] = shapely.distance(polys[inside], shapely.boundary(road))
     if (~inside).any():
-        corners = shapely.get_coordinates(polys[~inside]).reshape(-1, 5, 2)[:, :4]
-        overhang = shapely.distance(shapely.points(corners), kerb).max(axis=1)
-        clearance[~inside] = -overhang
+        clearance[~inside] = -penetration_depth(polys[~inside], road)
     return clearance
 
 
 # --------------------------------------------------------------------------------------------
-# In-path encounters: time-to-collision and time headway
+# Encounters as SUMO's SSM device defines them: following, oncoming, crossing / merging
 # --------------------------------------------------------------------------------------------
-def ttc_and_headway(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-step time-to-collision (N,), time headway (N,) (s, inf when undefined) and leader id (N,).
+# Encounter kinds of one agent row (after SUMO's MSDevice_SSM::EncounterType, see docs/results.md)
+FOLLOWING, CROSSING = "following", "crossing"
 
-    Defined as SUMO's SSM device does for a following encounter (TTC, SGAP, TGAP), so the two can
-    be cross-checked (align SSM's record at t with the state read after the step ending at
-    t + dt, see sumo.md "Oracles"):
 
-    - Each agent box centre is expressed in the ego frame (origin rear axle, x along heading).
-      It is *in the ego's path* when its longitudinal coordinate is > 0 and its box, projected
-      on the ego's lateral axis, overlaps the ego's width widened by LEADER_LATERAL_MARGIN_M on
-      each side: ``|lat| < W_ego/2 + (L/2)|sin dth| + (W/2)|cos dth| + margin`` (for an aligned
-      agent: half widths + margin).
-    - Bumper gap = longitudinal distance from the ego's front bumper to the agent's rear edge
-      along the ego heading, ``lon - (L/2)|cos dth| - (W/2)|sin dth| - front_from_rear_axle``.
-      Only agents with gap >= 0 are *ahead*: a box overlapping the ego longitudinally is beside
-      it (or in contact), which the distance criteria of close_call / collision cover.
-    - The nearest in-path agent (smallest gap) gives the TTC = gap / (v_ego - v_agent cos dth)
-      when that closing speed is > 0, else inf. It may be oncoming (head-on in the path), which
-      only makes the closing speed larger.
-    - The nearest in-path agent heading within 90 deg of the ego is the *leader*; headway (SSM's
-      TGAP) = gap / v_ego when v_ego > HEADWAY_MIN_SPEED_MPS, else inf. An oncoming vehicle is
-      never a leader; a vehicle in the neighbouring lane is not in the path.
-    - A crossing agent (|dth| near 90 deg) currently in the path is treated as an obstacle at its
-      current position (closing speed ~ v_ego). That is more conservative than SSM's crossing
-      encounters, which extrapolate both paths to the conflict point: cross-check against SSM on
-      following encounters only.
+@dataclass(frozen=True)
+class AgentEncounters:
+    """Per agent row (M,) of ``log.agents``: the encounter with the ego as SSM classifies it.
 
-    Speeds: ego ``log.ego[:, V]``, agents ``log.agents.v`` (along their own heading).
+    ``kind``: FOLLOWING (the agent leads in the ego's path), CROSSING (its path crosses or merges
+    into the ego's, or it is already in the ego's path at an angle), '' (none). ``gap``:
+    following: bumper gap along the ego's path (m);
+    crossing: the ego's distance to the conflict area entry (m, < 0 once inside).
+    ``ttc`` (s, inf when SSM writes NA). ``foe_entry``: crossing only, the agent's distance to
+    the conflict area entry (m, NaN otherwise).
     """
-    ttc, headway, leader, _ = path_encounters(log)
-    return ttc, headway, leader
+
+    kind: np.ndarray
+    gap: np.ndarray
+    ttc: np.ndarray
+    foe_entry: np.ndarray
 
 
-def _nearest_per_step(mask: np.ndarray, gap: np.ndarray, step: np.ndarray) -> np.ndarray:
-    """Rows (agent-table indices) of the smallest ``gap`` per step among the rows where ``mask`` holds."""
-    rows = np.flatnonzero(mask)
-    order = rows[np.lexsort((gap[rows], step[rows]))]
-    return order[np.r_[True, step[order][1:] != step[order][:-1]]] if len(order) else order
+def _path(log: EpisodeLog) -> tuple[shapely.LineString, np.ndarray, np.ndarray]:
+    """The ego's path (the route centre line) as a LineString, its arc lengths and headings."""
+    line = np.asarray(log.route_centerline, dtype=float)
+    return shapely.LineString(line), polyline_arclength(line), np.arctan2(*np.diff(line, axis=0).T[::-1])
 
 
-def path_encounters(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`ttc_and_headway` plus the id (N,) of the in-path agent the TTC refers to."""
-    n = len(log.times)
-    ttc = np.full(n, np.inf)
-    headway = np.full(n, np.inf)
-    leader = np.full(n, "", dtype=object)
-    partner = np.full(n, "", dtype=object)
+def _on_path(path: shapely.LineString, arclength: np.ndarray, headings: np.ndarray, xy: np.ndarray):
+    """Arc length s (M,), signed lateral offset d (M,) and path heading (M,) of points on the path."""
+    line = np.asarray(path.coords)
+    s = shapely.line_locate_point(path, shapely.points(xy))
+    foot, heading = interpolate_polyline(line, arclength, s)
+    rel = xy - foot
+    d = -rel[:, 0] * np.sin(heading) + rel[:, 1] * np.cos(heading)
+    return s, d, heading
+
+
+def agent_encounters(log: EpisodeLog) -> AgentEncounters:
+    """Classify every agent row against the ego at the same step, as SUMO's SSM device does.
+
+    Path: the ego drives along its route (``log.route_centerline``); positions are taken in that
+    path's frame (arc length s, lateral offset d), so following is measured along the lane through
+    turns, not along the straight line ahead. The ego's front bumper is at s_e (offset d_e).
+    Only vehicles take part (SSM ignores persons); only agents within SSM_RANGE_M of s_e.
+
+    - *In the path*: the agent box projected on the path's normal overlaps the ego's width widened
+      by LEADER_LATERAL_MARGIN_M on each side (``|d_a - d_e| < W/2 + ext_lat + margin``).
+      Bumper gap g = s_a - ext_lon - s_e (the agent's near edge along the path).
+      FOLLOWING when g >= 0 and its heading is within FOLLOW_MAX_HEADING_DIFF_RAD of the path's:
+      TTC = g / (v_e - v_a cos dth) if that closing speed is > 0 (SSM ``computeTTC``), else NA.
+      Heading against the path (within the same angle of reversed): no encounter (SSM's
+      ONCOMING is only computed for a vehicle driving on the opposite lane, which SUMO's drivers
+      here never do; a car coming the other way through a junction the ego turns across is a
+      CROSSING, found below). In the path at a larger angle: a vehicle already in the conflict
+      area, handled as CROSSING with foe entry <= 0.
+    - *Crossing / merging* (SSM ``determineTTCandDRAC``, CROSSING_LEADER / _FOLLOWER and the
+      entered-conflict-area states): the agent's heading line meets the ego's path at the
+      conflict point c (arc length s_c, agent coordinate u_c along its heading from its centre),
+      at an angle of at least CROSSING_MIN_ANGLE_RAD. Conflict area: SSM's, the other vehicle's
+      width long on each path. Ego: entry e_in = s_c - s_e - W_a/2, exit e_out = e_in + W_a + L_e.
+      Agent: entry f_in = u_c - L_a/2 - W_e/2, exit f_out = f_in + W_e + L_a. Times at constant
+      speed (t = dist / v, inf at standstill; 0 once past the entry). The later to arrive is the
+      follower; if it arrives before the leader has left (t_follower_in <= t_leader_out),
+      TTC = follower's entry distance / its speed, else NA; NA too once both are inside (SSM's
+      BOTH_ENTERED_CONFLICT_AREA has no TTC branch). The merging
+      case ``leader exits before follower enters`` then becomes a following encounter once the
+      agent is in the path.
+    """
     ag = log.agents
-    if len(ag.step) == 0 or n == 0:
-        return ttc, headway, leader, partner
+    m = len(ag.step)
+    kind = np.full(m, "", dtype=object)
+    gap = np.full(m, np.inf)
+    ttc = np.full(m, np.inf)
+    foe_entry = np.full(m, np.nan)
+    if m == 0 or len(log.times) == 0 or len(log.route_centerline) < 2:
+        return AgentEncounters(kind, gap, ttc, foe_entry)
     veh = log.vehicle
     ego = np.asarray(log.ego, dtype=float)
+    path, arclen, headings = _path(log)
+    front = np.stack(rear_axle_to_center(ego[:, X], ego[:, Y], ego[:, THETA], veh.front_from_rear_axle), -1)
+    s_front, d_front, _ = _on_path(path, arclen, headings, front)
     step = np.asarray(ag.step, dtype=int)
-    ex, ey, eth, ev = ego[step, X], ego[step, Y], ego[step, THETA], ego[step, V]
-    c, s = np.cos(eth), np.sin(eth)
-    dx, dy = np.asarray(ag.x) - ex, np.asarray(ag.y) - ey
-    lon = dx * c + dy * s
-    lat = -dx * s + dy * c
-    dth = np.asarray(wrap_angle(np.asarray(ag.theta) - eth))
-    hl, hw = np.asarray(ag.length) / 2.0, np.asarray(ag.width) / 2.0
+    ev = ego[step, V]
+    se, de = s_front[step], d_front[step]
+    axy = np.stack([np.asarray(ag.x, dtype=float), np.asarray(ag.y, dtype=float)], -1)
+    sa, da, ha = _on_path(path, arclen, headings, axy)
+    th = np.asarray(ag.theta, dtype=float)
+    dth = np.asarray(wrap_angle(th - ha))
+    hl, hw = np.asarray(ag.length, dtype=float) / 2.0, np.asarray(ag.width, dtype=float) / 2.0
+    va = np.asarray(ag.v, dtype=float)
     ext_lon = hl * np.abs(np.cos(dth)) + hw * np.abs(np.sin(dth))
     ext_lat = hl * np.abs(np.sin(dth)) + hw * np.abs(np.cos(dth))
-    gap = lon - ext_lon - veh.front_from_rear_axle
-    lateral_overlap = np.abs(lat) < veh.width / 2.0 + ext_lat + LEADER_LATERAL_MARGIN_M
-    in_path = (lon > 0.0) & (gap >= 0.0) & lateral_overlap
-    closing = ev - np.asarray(ag.v) * np.cos(dth)
-    is_leader = in_path & (np.abs(dth) < LEADER_MAX_HEADING_DIFF_RAD)
+    vehicle = np.asarray(ag.kind, dtype=object) != AgentKind.PEDESTRIAN.value
+    near = vehicle & (np.hypot(axy[:, 0] - front[step, 0], axy[:, 1] - front[step, 1]) < SSM_RANGE_M)
+
+    # in the path: following; oncoming (SSM's ONCOMING exists only for driving on the opposite
+    # lane, which SUMO's drivers here never do) is no encounter; at an angle: crossing (below)
+    g = sa - ext_lon - se
+    in_band = near & (np.abs(da - de) < veh.width / 2.0 + ext_lat + LEADER_LATERAL_MARGIN_M)
+    ahead = in_band & (g >= 0.0) & (sa > se)
+    follow = ahead & (np.abs(dth) < FOLLOW_MAX_HEADING_DIFF_RAD)
+    opposite = in_band & (np.abs(dth) > math.pi - FOLLOW_MAX_HEADING_DIFF_RAD)
+    kind[follow] = FOLLOWING
+    gap[follow] = g[follow]
+    closing = ev - va * np.cos(dth)
+    ok = follow & (closing > MIN_CLOSING_SPEED_MPS)
+    ttc[ok] = g[ok] / closing[ok]
+
+    # crossing / merging: the agent's heading line against the ego's path
+    c, s = np.cos(th), np.sin(th)
+    reach = SSM_RANGE_M
+    rays = shapely.linestrings(
+        np.stack([axy - np.stack([c, s], -1) * (hl + veh.width)[:, None], axy + np.stack([c, s], -1) * reach], 1)
+    )
+    cand = near & ~follow & ~opposite & ~(in_band & (sa < se - veh.length))
+    rows = np.flatnonzero(cand)
+    if len(rows):
+        hits = shapely.intersection(rays[rows], path)
+        pts, which = shapely.get_parts(hits, return_index=True)
+        keep = shapely.get_type_id(pts) == 0  # points only (a collinear overlap is no crossing)
+        pts, which = pts[keep], which[keep]
+        if len(pts):
+            r = rows[which]
+            pxy = shapely.get_coordinates(pts)
+            s_c = shapely.line_locate_point(path, pts)
+            _, h_c = interpolate_polyline(np.asarray(path.coords), arclen, s_c)
+            angle = np.abs(np.asarray(wrap_angle(th[r] - h_c)))
+            angle = np.minimum(angle, math.pi - angle)
+            u_c = (pxy[:, 0] - axy[r, 0]) * c[r] + (pxy[:, 1] - axy[r, 1]) * s[r]
+            e_in = s_c - se[r] - hw[r]
+            e_out = e_in + 2.0 * hw[r] + veh.length
+            f_in = u_c - hl[r] - veh.width / 2.0
+            f_out = f_in + veh.width + 2.0 * hl[r]
+            valid = (angle >= CROSSING_MIN_ANGLE_RAD) & (e_out > 0.0) & (f_out > 0.0) & (e_in < reach)
+            # the first conflict along the ego's path per row
+            order = np.lexsort((s_c, ~valid, r))
+            first = order[np.r_[True, r[order][1:] != r[order][:-1]]]
+            first = first[valid[first]]
+            rr = r[first]
+            ttc_c = _crossing_ttc(e_in[first], e_out[first], ev[rr], f_in[first], f_out[first], va[rr])
+            kind[rr] = CROSSING
+            gap[rr] = e_in[first]
+            foe_entry[rr] = f_in[first]
+            ttc[rr] = ttc_c
+    return AgentEncounters(kind, gap, ttc, foe_entry)
+
+
+def _crossing_ttc(e_in, e_out, ve, f_in, f_out, vf) -> np.ndarray:
+    """SSM's crossing TTC (s, inf = NA) from entry / exit distances (m) and speeds (m/s)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        def times(d_in, d_out, v):
+            moving = v > MIN_CLOSING_SPEED_MPS
+            t_in = np.where(d_in <= 0.0, 0.0, np.where(moving, d_in / np.where(moving, v, 1.0), np.inf))
+            t_out = np.where(moving, d_out / np.where(moving, v, 1.0), np.inf)
+            return t_in, t_out
+
+        te_in, te_out = times(e_in, e_out, ve)
+        tf_in, tf_out = times(f_in, f_out, vf)
+    ego_follows = te_in > tf_in  # the later to arrive is the follower (ties: the ego leads)
+    both_in = (e_in <= 0.0) & (f_in <= 0.0)
+    f_dist, f_speed = np.where(ego_follows, e_in, f_in), np.where(ego_follows, ve, vf)
+    follower_in = np.where(ego_follows, te_in, tf_in)
+    leader_out = np.where(ego_follows, tf_out, te_out)
+    conflict = (follower_in <= leader_out) & np.isfinite(follower_in)
+    out = np.full(len(e_in), np.inf)
+    ok = conflict & (f_speed > MIN_CLOSING_SPEED_MPS)
+    out[ok] = np.maximum(f_dist[ok], 0.0) / f_speed[ok]
+    out[both_in] = np.inf  # SSM: BOTH_ENTERED_CONFLICT_AREA has no TTC (NA)
+    return out
+
+
+@dataclass(frozen=True)
+class StepEncounters:
+    """Per step (N,): the smallest TTC (s) over all encounters and whose it is, the time headway
+    (s, TGAP) and space gap (m, SGAP) to the leader and the leader's id ('' / inf when none)."""
+
+    ttc: np.ndarray
+    ttc_partner: np.ndarray
+    ttc_kind: np.ndarray
+    headway: np.ndarray
+    space_gap: np.ndarray
+    leader: np.ndarray
+
+
+def step_encounters(log: EpisodeLog, enc: AgentEncounters | None = None) -> StepEncounters:
+    """Reduce :func:`agent_encounters` per step: min TTC over every encounter; the leader is
+    the nearest FOLLOWING agent (smallest gap), headway = gap / v_e (SSM's TGAP; inf when
+    v_e <= HEADWAY_MIN_SPEED_MPS)."""
+    n = len(log.times)
+    ttc = np.full(n, np.inf)
+    partner = np.full(n, "", dtype=object)
+    tkind = np.full(n, "", dtype=object)
+    headway = np.full(n, np.inf)
+    sgap = np.full(n, np.inf)
+    leader = np.full(n, "", dtype=object)
+    ag = log.agents
+    if len(ag.step) == 0 or n == 0:
+        return StepEncounters(ttc, partner, tkind, headway, sgap, leader)
+    enc = agent_encounters(log) if enc is None else enc
+    step = np.asarray(ag.step, dtype=int)
     ids = np.asarray(ag.id, dtype=object)
-    r = _nearest_per_step(in_path, gap, step)
-    ok = closing[r] > MIN_CLOSING_SPEED_MPS
-    ttc[step[r[ok]]] = gap[r[ok]] / closing[r[ok]]
+    r = _nearest_per_step(np.isfinite(enc.ttc), enc.ttc, step)
+    ttc[step[r]] = enc.ttc[r]
     partner[step[r]] = ids[r]
-    r = _nearest_per_step(is_leader, gap, step)
+    tkind[step[r]] = enc.kind[r]
+    r = _nearest_per_step(enc.kind == FOLLOWING, enc.gap, step)
     leader[step[r]] = ids[r]
-    moving = ev[r] > HEADWAY_MIN_SPEED_MPS
-    headway[step[r[moving]]] = gap[r[moving]] / ev[r[moving]]
-    return ttc, headway, leader, partner
+    sgap[step[r]] = enc.gap[r]
+    ev = np.asarray(log.ego, dtype=float)[step[r], V]
+    moving = ev > HEADWAY_MIN_SPEED_MPS
+    headway[step[r[moving]]] = enc.gap[r[moving]] / ev[moving]
+    return StepEncounters(ttc, partner, tkind, headway, sgap, leader)
+
+
+def ttc_and_headway(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per step: min TTC (N,) over SSM encounters, time headway (N,) to the leader (s, inf when
+    undefined) and the leader's id (N,). See :func:`agent_encounters`."""
+    e = step_encounters(log)
+    return e.ttc, e.headway, e.leader
+
+
+def _nearest_per_step(mask: np.ndarray, key: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """Rows (agent-table indices) of the smallest ``key`` per step among the rows where ``mask`` holds."""
+    rows = np.flatnonzero(mask)
+    order = rows[np.lexsort((key[rows], step[rows]))]
+    return order[np.r_[True, step[order][1:] != step[order][:-1]]] if len(order) else order
 
 
 # --------------------------------------------------------------------------------------------
@@ -205,3 +391,18 @@ def route_arclength(log: EpisodeLog, xy: np.ndarray) -> tuple[np.ndarray, np.nda
     """Arc length s (M,) and signed lateral offset d (M,) of points on ``log.route_centerline``."""
     s, d, _ = project_to_polyline(xy, np.asarray(log.route_centerline, dtype=float))
     return s, d
+
+
+def route_lane_distance(log: EpisodeLog, xy: np.ndarray) -> np.ndarray:
+    """Distance (M,) of points to the nearest centre line of the route's lanes (m).
+
+    Any car lane of a route edge or a junction lane between route edges counts
+    (``log.route_lanes``), so a lane change does not move the ego away from its route. Without
+    ``route_lanes`` the distance to ``log.route_centerline``.
+    """
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if not log.route_lanes:
+        return np.abs(route_arclength(log, xy)[1])
+    lanes = shapely.multilinestrings([shapely.linestrings(c) for c in log.route_lanes])
+    shapely.prepare(lanes)
+    return shapely.distance(shapely.points(xy), lanes)
