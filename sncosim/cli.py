@@ -136,6 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     nb.add_argument("names", nargs="*", help="only these networks")
     nb.add_argument("--out", default=None, help="output folder (default: networks/ in place)")
     nb.set_defaults(func=cmd_networks_build)
+    from sncosim.networks import register_generate
+
+    register_generate(nsub)
 
     pl = sub.add_parser("planners", help="list planner names")
     pl.set_defaults(func=cmd_planners)

@@ -17,10 +17,12 @@ from __future__ import annotations
 import os
 import re
 import subprocess
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["NETWORKS", "NetworkRecipe", "build_all", "build_network", "networks_dir", "sumo_home", "sumo_tool"]
+__all__ = ["NETWORKS", "GeneratedSpec", "NetworkRecipe", "build_all", "build_network", "generate", "networks_dir",
+           "sumo_home", "sumo_tool"]
 
 
 def networks_dir() -> Path:
@@ -202,3 +204,146 @@ def build_all(out_dir: Path | None = None, names: list[str] | None = None) -> li
     if unknown:
         raise KeyError(f"unknown network(s) {unknown}; known: {sorted(NETWORKS)}")
     return [build_network(NETWORKS[n], Path(out_dir) if out_dir is not None else None) for n in selected]
+
+
+# ------------------------------------------------------------------ generated networks (netgenerate + randomTrips)
+
+GENERATED_KINDS = ("grid", "spider", "random")
+JUNCTION_TYPES = ("traffic_light", "priority")
+MIN_SPEED_MPS, MAX_SPEED_MPS = 13.9, 22.0  # m/s: the range of road speeds asked of generated networks
+MIN_LANES, MAX_LANES = 1, 3
+EGO_DEMAND_ROUTES = 4  # ego entries (routes drawn through junctions) written into a generated scenario
+
+_SHAPE_OPTIONS = {
+    "grid": ("--grid", "--grid.number", "3", "--grid.length", "160", "--grid.attach-length", "120"),
+    "spider": ("--spider", "--spider.arm-number", "5", "--spider.circle-number", "3", "--spider.space-radius", "90",
+               "--spider.omit-center", "--spider.attach-length", "120"),
+    "random": ("--rand", "--rand.iterations", "60", "--rand.min-distance", "100", "--rand.max-distance", "220",
+               "--rand.min-angle", "60", "--rand.connectivity", "0.9", "--rand.grid"),
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class GeneratedSpec:
+    """A network drawn by netgenerate plus demand from SUMO's randomTrips.py.
+
+    ``kind`` grid | spider | random; ``lanes`` per direction (1-3); ``speed`` m/s (13.9-22);
+    ``junctions`` traffic_light | priority; ``sidewalks``: sidewalks and crossings guessed by
+    netconvert; ``period`` s between generated trips; ``seed`` for netgenerate (random) and
+    randomTrips.
+    """
+
+    name: str
+    kind: str = "grid"
+    lanes: int = 2
+    speed: float = 13.9
+    junctions: str = "traffic_light"
+    sidewalks: bool = True
+    seed: int = 1
+    period: float = 2.0
+    end_s: float = 600.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in GENERATED_KINDS:
+            raise ValueError(f"kind {self.kind!r}: one of {', '.join(GENERATED_KINDS)}")
+        if not MIN_LANES <= self.lanes <= MAX_LANES:
+            raise ValueError(f"lanes {self.lanes}: {MIN_LANES}..{MAX_LANES}")
+        if not MIN_SPEED_MPS <= self.speed <= MAX_SPEED_MPS:
+            raise ValueError(f"speed {self.speed} m/s: {MIN_SPEED_MPS}..{MAX_SPEED_MPS}")
+        if self.junctions not in JUNCTION_TYPES:
+            raise ValueError(f"junctions {self.junctions!r}: one of {', '.join(JUNCTION_TYPES)}")
+        if not re.fullmatch(r"[A-Za-z0-9_-]+", self.name):
+            raise ValueError(f"name {self.name!r}: letters, digits, '_' and '-' only")
+        if self.period <= 0 or self.end_s <= 0:
+            raise ValueError("period and end_s must be > 0")
+
+    def netgenerate_command(self, output: Path) -> list[str]:
+        cmd = [str(sumo_tool("netgenerate")), *_SHAPE_OPTIONS[self.kind], "--seed", str(self.seed),
+               "--default.lanenumber", str(self.lanes), "--default.speed", f"{self.speed}",
+               "--default.junctions.type", self.junctions, *_COMMON]
+        if self.sidewalks:
+            cmd += ["--sidewalks.guess", "--sidewalks.guess.max-speed", f"{MAX_SPEED_MPS + 1}", "--crossings.guess",
+                    "--crossings.guess.speed-threshold", f"{MAX_SPEED_MPS + 1}"]
+        return [*cmd, "-o", str(output)]
+
+    def random_trips_command(self, net: Path, trips: Path, routes: Path) -> list[str]:
+        return [sys.executable, str(sumo_home() / "tools" / "randomTrips.py"), "-n", str(net), "-o", str(trips),
+                "-r", str(routes), "--seed", str(self.seed), "--period", f"{self.period}", "--end", f"{self.end_s}",
+                "--fringe-factor", "5", "--min-distance", "200", "--vehicle-class", "passenger", "--validate",
+                "--prefix", "veh"]
+
+
+def _run(cmd: list[str], what: str) -> None:
+    proc = subprocess.run(cmd, env=sumo_env(), capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{what} failed (rc={proc.returncode}):\n{' '.join(cmd)}\n{proc.stdout}\n{proc.stderr}")
+
+
+def generate(spec: GeneratedSpec, out_dir: Path) -> Path:
+    """Build ``<out_dir>/<name>/<name>.net.xml`` and ``.rou.xml`` and the scenario
+    ``<out_dir>/<name>.toml`` (ego entries through the busiest junctions, 2 seeds); returns the
+    scenario path. Raises RuntimeError with SUMO's output when a tool fails."""
+    out_dir = Path(out_dir)
+    folder = out_dir / spec.name
+    folder.mkdir(parents=True, exist_ok=True)
+    net = folder / f"{spec.name}.net.xml"
+    trips = folder / f"{spec.name}.trips.xml"
+    routes = folder / f"{spec.name}.rou.xml"
+    _run(spec.netgenerate_command(net), "netgenerate")
+    _run(spec.random_trips_command(net, trips, routes), "randomTrips.py")
+    trips.unlink(missing_ok=True)
+    folder.joinpath(f"{spec.name}.rou.alt.xml").unlink(missing_ok=True)
+    junctions = _ego_junctions(net, EGO_DEMAND_ROUTES)
+    desc = (f"netgenerate {spec.kind}, {spec.lanes} lane(s) per direction at {spec.speed} m/s, {spec.junctions} "
+            f"junctions, sidewalks {'and crossings ' if spec.sidewalks else ''}{'yes' if spec.sidewalks else 'no'}; "
+            f"demand randomTrips.py seed {spec.seed} period {spec.period} s (sncosim networks generate)")
+    lines = [f'name = "{spec.name}"', f'description = "{desc}"', f'tags = ["generated", "{spec.kind}"]',
+             f'network = "{spec.name}/{net.name}"', "additional_files = []",
+             f'route_files = ["{spec.name}/{routes.name}"]',
+             "seeds = [1, 2]", "warmup_s = 60.0", "duration_s = 25.0", "step_s = 0.1", "begin_s = 0.0", ""]
+    for j in junctions:
+        lines += ["[[ego]]", f'via_junction = "{j}"', ""]
+    scenario = out_dir / f"{spec.name}.toml"
+    scenario.write_text("\n".join(lines), encoding="utf-8")
+    return scenario
+
+
+def _ego_junctions(net: Path, n: int) -> list[str]:
+    """The ``n`` junctions with the most incoming car edges (ties by id): where the ego goes through."""
+    import sumolib  # noqa: PLC0415 - lazy
+
+    nodes = []
+    for node in sumolib.net.readNet(str(net)).getNodes():
+        incoming = [e for e in node.getIncoming() if e.allows("passenger")]
+        if len(incoming) >= 3 and node.getType() != "dead_end":
+            nodes.append((-len(incoming), node.getID()))
+    return [nid for _, nid in sorted(nodes)[:n]]
+
+
+def cmd_generate(args) -> int:
+    """``sncosim networks generate``: one generated network + scenario; prints the scenario path."""
+    try:
+        spec = GeneratedSpec(name=args.name, kind=args.kind, lanes=args.lanes, speed=args.speed,
+                             junctions=args.junctions, sidewalks=not args.no_sidewalks, seed=args.seed,
+                             period=args.period)
+    except ValueError as e:
+        from sncosim.config import ConfigError  # noqa: PLC0415 - a user error: one line, exit code 2
+
+        raise ConfigError(f"networks generate: {e}") from None
+    print(generate(spec, Path(args.out)))
+    return 0
+
+
+def register_generate(nsub) -> None:
+    """Add ``generate`` to the ``sncosim networks`` subcommands."""
+    g = nsub.add_parser("generate", help="a netgenerate network with randomTrips demand and its scenario file")
+    g.add_argument("name", help="network / scenario name (letters, digits, _ -)")
+    g.add_argument("--kind", choices=GENERATED_KINDS, default="grid")
+    g.add_argument("--lanes", type=int, default=2, help=f"lanes per direction, {MIN_LANES}-{MAX_LANES}")
+    g.add_argument("--speed", type=float, default=13.9, help=f"m/s, {MIN_SPEED_MPS}-{MAX_SPEED_MPS}")
+    g.add_argument("--junctions", choices=JUNCTION_TYPES, default="traffic_light")
+    g.add_argument("--no-sidewalks", action="store_true", help="no sidewalks and crossings")
+    g.add_argument("--seed", type=int, default=1)
+    g.add_argument("--period", type=float, default=2.0, help="s between generated trips")
+    g.add_argument("--out", required=True, help="folder for <name>/ and <name>.toml")
+    g.set_defaults(func=cmd_generate)

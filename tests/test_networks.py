@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -302,3 +303,36 @@ def test_scenario_runs_in_sumo(scn_path, tmp_path):
     running = int(re.search(r"Running: (\d+)", out).group(1))
     assert inserted >= 50 and running >= 15, out[-2000:]
     assert not re.search(r"Teleports: [1-9]", out), out[-2000:]
+
+
+# ------------------------------------------------------------------ generated networks
+
+
+def test_generate_rejects_out_of_range_specs():
+    for bad in ({"kind": "hex"}, {"lanes": 4}, {"speed": 30.0}, {"junctions": "rbl"}, {"name": "a/b"}):
+        with pytest.raises(ValueError):
+            nets.GeneratedSpec(**{"name": "x", **bad})
+
+
+def test_generate_builds_network_demand_and_a_scenario_the_expert_drives_cleanly(tmp_path):
+    from sncosim.metrics.registry import score_events
+    from sncosim.runner.episode import run_expert
+    from sncosim.scenario import load_scenes
+
+    spec = nets.GeneratedSpec(name="g", kind="grid", lanes=1, speed=16.0, junctions="priority", seed=5, period=3.0)
+    scenario = nets.generate(spec, tmp_path)
+    net = sumolib.net.readNet(str(tmp_path / "g" / "g.net.xml"), withInternal=True, withPedestrianConnections=True)
+    edges = net.getEdges(withInternal=True)
+    car_edges = [e for e in edges if e.getFunction() == "" and e.allows("passenger")]
+    assert car_edges and all(e.getSpeed() == pytest.approx(16.0) for e in car_edges)
+    # 1 car lane + a sidewalk per edge; crossings guessed
+    assert all(sum(ln.allows("passenger") for ln in e.getLanes()) == 1 for e in car_edges)
+    assert all(any(ln.allows("pedestrian") and not ln.allows("passenger") for ln in e.getLanes()) for e in car_edges)
+    assert any(e.getFunction() == "crossing" for e in edges)
+    assert (tmp_path / "g" / "g.rou.xml").read_text().count("<vehicle ") > 50
+    scenes = load_scenes(scenario)
+    assert len(scenes) == 2 * nets.EGO_DEMAND_ROUTES
+    sc = replace(scenes[0], duration_s=12.0)
+    res = score_events(run_expert(sc).log)
+    for e in ("collision", "collision_agent", "collision_static", "collision_kerb", "off_route"):
+        assert not res[e].fired, res[e].detail
