@@ -126,15 +126,16 @@ def drivable_area(lanes: dict[str, Lane], junction_polygons: list[np.ndarray]):
 
 def turning_envelopes(
     lanes: dict[str, Lane], connections: dict[str, tuple[Connection, ...]], successors: dict[str, tuple[str, ...]],
-    vehicle: VehicleParams = ENVELOPE_VEHICLE, step: float = ENVELOPE_STEP_M, within=None,
+    vehicle: VehicleParams = ENVELOPE_VEHICLE, step: float = ENVELOPE_STEP_M, within=None, margin: float = 0.0,
 ) -> list:
     """Per car lane of a normal edge and per car connection through a junction (approach lane's
     last ``length`` m, junction lanes, exit lane's first ``length`` m): the area a car of
     ``vehicle``'s size sweeps when it follows the lanes exactly, placed as SUMO places its
     vehicles (front bumper on the lane centre line, heading from the back position ``length``
     behind it along the lanes to the front, so the box cuts the inside of a curve). Shapely
-    polygons, one per path; with ``within`` (a prepared geometry) only the boxes not inside it
-    are kept (most are: a car is narrower than its lane)."""
+    polygons, one per path, each widened by ``margin`` (m); with ``within`` (a prepared
+    geometry) only the widened boxes not inside it are kept (most are: a car is narrower than its
+    lane)."""
     out = []
     length = vehicle.length
     paths = [lane.centerline for lane in lanes.values()
@@ -168,6 +169,8 @@ def turning_envelopes(
         cx = front[:, 0] - np.cos(heading) * length / 2.0
         cy = front[:, 1] - np.sin(heading) * length / 2.0
         boxes = shapely.polygons(box_corners(cx, cy, heading, length, vehicle.width))
+        if margin > 0.0:
+            boxes = shapely.buffer(boxes, margin, quad_segs=4, join_style="mitre")
         if within is not None:
             boxes = boxes[~shapely.contains(within, boxes)]
         if len(boxes):
@@ -204,10 +207,10 @@ def road_surface(
     paper's 5 cm there by construction; everywhere else the kerb is the lane edge or the junction
     outline as the network has it. Prepared for fast tests.
     """
-    env = turning_envelopes(lanes, connections, successors, within=area)
+    env = turning_envelopes(lanes, connections, successors, within=area, margin=ENVELOPE_MARGIN_M)
     if not env:
         return area
-    surface = shapely.union_all([area, shapely.buffer(shapely.union_all(env), ENVELOPE_MARGIN_M, quad_segs=4)])
+    surface = shapely.union_all([area, *env])
     shapely.prepare(surface)
     return surface
 
