@@ -17,6 +17,10 @@ The paper's wording (IV-B), from which each threshold comes:
    behind its dataset position."
 5. *Off road events*: "deviates from the dataset route center line by > 10m."
 
+``collision`` is split by what the ego touched (``collision_agent``, ``collision_static``,
+``collision_kerb``; ``collision`` is their union, the paper's row) plus ``collision_at_fault``
+(nuPlan's rule). Definitions precise enough to recompute: docs/results.md "Event definitions".
+
 Each event is binary per episode ("scene"); ``first_time`` is the simulation time (s) of the first
 step at which it holds and ``value`` is the worst measured quantity over the episode (see each
 function). Rates per 1,000 miles are in :mod:`sncosim.metrics.rates`.
