@@ -309,15 +309,17 @@ def generate(spec: GeneratedSpec, out_dir: Path) -> Path:
 
 
 def _ego_junctions(net: Path, n: int) -> list[str]:
-    """The ``n`` junctions with the most incoming car edges (ties by id): where the ego goes through."""
-    import sumolib  # noqa: PLC0415 - lazy
+    """The ``n`` junctions with the most incoming car edges (at least 3; ties by id): where the
+    ego goes through."""
+    from sncosim.sumo.network import load_roadmap  # noqa: PLC0415 - lazy; the one sumolib reader
 
-    nodes = []
-    for node in sumolib.net.readNet(str(net)).getNodes():
-        incoming = [e for e in node.getIncoming() if e.allows("passenger")]
-        if len(incoming) >= 3 and node.getType() != "dead_end":
-            nodes.append((-len(incoming), node.getID()))
-    return [nid for _, nid in sorted(nodes)[:n]]
+    rm = load_roadmap(str(net))
+    count: dict[str, int] = {}
+    for edge, node in rm.edge_to_node.items():
+        if any(rm.lanes[lid].allows_car for lid in rm.edge_lanes.get(edge, ())):
+            count[node] = count.get(node, 0) + 1
+    ranked = sorted((-c, nid) for nid, c in count.items() if c >= 3)
+    return [nid for _, nid in ranked[:n]]
 
 
 def cmd_generate(args) -> int:
