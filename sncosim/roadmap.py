@@ -168,9 +168,8 @@ def turning_envelopes(
         heading = np.arctan2(front[:, 1] - back[:, 1], front[:, 0] - back[:, 0])
         cx = front[:, 0] - np.cos(heading) * length / 2.0
         cy = front[:, 1] - np.sin(heading) * length / 2.0
-        boxes = shapely.polygons(box_corners(cx, cy, heading, length, vehicle.width))
-        if margin > 0.0:
-            boxes = shapely.buffer(boxes, margin, quad_segs=4, join_style="mitre")
+        # the box widened by ``margin`` on every side (= its mitred buffer)
+        boxes = shapely.polygons(box_corners(cx, cy, heading, length + 2.0 * margin, vehicle.width + 2.0 * margin))
         if within is not None:
             boxes = boxes[~shapely.contains(within, boxes)]
         if len(boxes):
