@@ -3,7 +3,10 @@
 The planner's trajectory is a wish; the executed motion comes from this vehicle model, so it is
 physically plausible (no teleport to the planned pose). Reference point: the rear axle.
 - Longitudinal: acceleration command = planned acceleration + speed-error feedback; the
-  actuator follows with a first-order lag (nuPlan: 0.2 s), within the accel/decel limits.
+  actuator follows with a first-order lag (nuPlan: 0.2 s), within the accel/decel limits and
+  the physical jerk bound ``VehicleParams.max_jerk`` (every integration sub-step changes the
+  executed acceleration by at most max_jerk * h). Braking towards rest is released so that the
+  deceleration reaches 0 as the speed does, within the same jerk bound (no stopping jolt).
 - Lateral: pure pursuit on the planned path (preview distance grows with speed); steering
   angle = atan(kappa * wheelbase), with
   a first-order lag (nuPlan: 0.05 s) and the steering limit.
@@ -35,7 +38,10 @@ class VehicleState:
     v: float  # m/s
     a: float  # m/s^2 (actual, after the actuator lag)
     steer: float  # rad (road-wheel angle)
-    jerk: float = 0.0  # m/s^3 over the last step
+    # m/s^3: mean jerk of the executed acceleration over the last step, (a - a_prev) / dt, i.e.
+    # exactly the finite difference of consecutive ``a``; |jerk| <= VehicleParams.max_jerk
+    # because every sub-step is jerk-limited (0 for a state not produced by step_vehicle).
+    jerk: float = 0.0
 
     def ego_state(self, vehicle: VehicleParams) -> EgoState:
         kappa = math.tan(self.steer) / vehicle.wheelbase
@@ -95,12 +101,34 @@ def track(state: VehicleState, plan: Trajectory, vehicle: VehicleParams) -> Comm
     return Command(accel=float(accel), steer=float(steer))
 
 
+def release_decel(v: float, max_jerk: float, h: float) -> float:
+    """Largest deceleration (m/s^2, >= 0) at speed ``v`` (m/s) from which the brakes can still be
+    released to 0 exactly at rest, changing the acceleration by at most ``max_jerk`` (m/s^3) in
+    each explicit-Euler sub-step of ``h`` s.
+
+    Discrete form of |a| <= sqrt(2 j v): releasing from m * j * h takes m sub-steps and loses
+    j * h^2 * m (m + 1) / 2 of speed, so m = (sqrt(1 + 8 v / (j h^2)) - 1) / 2.
+    """
+    if max_jerk <= 0.0 or h <= 0.0:
+        return math.inf
+    m = (math.sqrt(1.0 + 8.0 * max(v, 0.0) / (max_jerk * h * h)) - 1.0) / 2.0
+    return m * max_jerk * h
+
+
 def step_vehicle(state: VehicleState, cmd: Command, dt: float, vehicle: VehicleParams) -> VehicleState:
-    """Advance the kinematic bicycle (rear axle) by ``dt`` seconds under ``cmd`` (pure)."""
+    """Advance the kinematic bicycle (rear axle) by ``dt`` seconds under ``cmd`` (pure).
+
+    The executed acceleration follows the command through the actuator lag, within
+    [-max_decel, max_accel], changes by at most max_jerk per second, and its deceleration never
+    exceeds what can be released to 0 by the time the vehicle stops (release_decel). A state that
+    starts outside that envelope (a hand-over from SUMO braking at low speed) keeps the jerk
+    bound: the residual deceleration at rest is released at max_jerk while the speed stays 0.
+    """
     a_cmd = min(max(cmd.accel, -vehicle.max_decel), vehicle.max_accel)
     d_cmd = min(max(cmd.steer, -vehicle.max_steer), vehicle.max_steer)
     x, y, th, v, a, st = state.x, state.y, state.theta, state.v, state.a, state.steer
     h = dt / SUBSTEPS
+    da_max = vehicle.max_jerk * h  # m/s^2 per sub-step
     for _ in range(SUBSTEPS):
         x += v * math.cos(th) * h
         y += v * math.sin(th) * h
@@ -108,9 +136,9 @@ def step_vehicle(state: VehicleState, cmd: Command, dt: float, vehicle: VehicleP
         v += a * h
         if v < 0.0:
             v = 0.0
-        a += (a_cmd - a) * min(h / vehicle.accel_lag, 1.0)
-        if v <= 0.0 and a < 0.0:
-            a = 0.0  # at rest the brakes hold; no reversing
+        target = a + (a_cmd - a) * min(h / vehicle.accel_lag, 1.0)
+        target = max(target, -release_decel(v, vehicle.max_jerk, h))  # release the brakes before rest
+        a = min(max(target, a - da_max), a + da_max)  # the jerk bound comes last: it always holds
         st += (d_cmd - st) * min(h / vehicle.steer_lag, 1.0)
     v = min(v, vehicle.max_speed)
     return VehicleState(

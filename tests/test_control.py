@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sncosim.control import Command, VehicleState, step_vehicle, track
 from sncosim.kinematics import KinematicLimits, rollout
@@ -77,3 +80,50 @@ def test_kinematic_rollout_closed_forms():
     traj = rollout(EgoState(0, 0, 0, 0, 1.0, -3.0), np.full(30, -100.0), np.full(30, 5.0), 0.1, lim)
     assert np.all(np.abs(traj.states[:, 5]) <= lim.max_curvature + 1e-12)
     assert np.all(traj.states[:, 3] >= 0.0) and np.all(traj.states[:-1, 6] >= -lim.max_jerk - 1e-9)
+
+
+def run_commands(st: VehicleState, accels, steer: float = 0.0, dt: float = 0.1) -> list[VehicleState]:
+    out = [st]
+    for acc in accels:
+        out.append(step_vehicle(out[-1], Command(accel=float(acc), steer=steer), dt, VEH))
+    return out
+
+
+def test_step_command_respects_the_jerk_bound():
+    """+2 -> -8 m/s^2 at once: the executed acceleration ramps at max_jerk (10 m/s^3), reaching
+    -8 only after (2 + 8) / 10 = 1 s; the jerk column is exactly the finite difference of a."""
+    states = run_commands(VehicleState(0, 0, 0, 0, 15.0, 2.0, 0), [-8.0] * 15)
+    a = np.array([s.a for s in states])
+    jerk = np.array([s.jerk for s in states[1:]])
+    assert np.all(np.abs(jerk) <= VEH.max_jerk + 1e-9)
+    assert np.allclose(jerk, np.diff(a) / 0.1)
+    assert a[9] > -8.0 + 0.5  # 0.9 s in: still ramping
+    assert a[-1] == pytest.approx(-8.0, abs=0.05)  # the lag's tail: reached within 1.5 s
+    assert jerk.min() == pytest.approx(-VEH.max_jerk)  # the bound, not the lag, sets the pace
+
+
+def test_braking_to_rest_releases_the_brakes_without_a_jolt():
+    """Full braking to a stop: the deceleration is 0 when the speed reaches 0, jerk within the
+    bound all the way, the car never reverses and stays at rest with a = 0."""
+    states = run_commands(VehicleState(0, 0, 0, 0, 10.0, 0.0, 0), [-8.0] * 40)
+    v = np.array([s.v for s in states])
+    a = np.array([s.a for s in states])
+    jerk = np.array([s.jerk for s in states[1:]])
+    assert np.all(np.abs(jerk) <= VEH.max_jerk + 1e-9)
+    assert np.all(v >= 0.0) and v[-1] == 0.0 and a[-1] == 0.0
+    stop = int(np.argmax(v == 0.0))
+    assert a[stop] > -VEH.max_jerk * 0.1  # the last step before rest released the brakes
+    assert a.min() < -7.5  # and it did brake hard before that
+
+
+@given(
+    v0=st.floats(0.0, 20.0), a0=st.floats(-8.0, 3.0),
+    accels=st.lists(st.floats(-60.0, 60.0), min_size=1, max_size=40),
+)
+@settings(max_examples=200, deadline=None)
+def test_executed_jerk_never_exceeds_the_bound(v0, a0, accels):
+    """Whatever the commands (and a start outside the release envelope), |jerk| <= max_jerk."""
+    states = run_commands(VehicleState(0, 0, 0, 0, v0, a0, 0), accels)
+    jerk = np.array([s.jerk for s in states[1:]])
+    assert np.all(np.abs(jerk) <= VEH.max_jerk + 1e-9)
+    assert all(s.v >= 0.0 for s in states)

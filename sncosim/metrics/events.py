@@ -158,10 +158,11 @@ def close_call(log: EpisodeLog) -> EventResult:
 def discomfort_braking(log: EpisodeLog) -> EventResult:
     """Ego jerk below DISCOMFORT_JERK (-5 m/s^3, paper).
 
-    Uses the logged JERK column of ``log.ego`` as is: it is the jerk the controller / vehicle
-    model actually commanded and integrated, not a finite difference of logged accelerations, so a
-    one-step spike in it is real (finite differences of a at 0.1 s would amplify noise 10x and
-    are not used). NaN entries are ignored. ``value``: the minimum jerk (m/s^3).
+    Uses the logged JERK column of ``log.ego`` as is: for a planner-driven ego it is the mean jerk
+    of the vehicle model's executed acceleration over each step, (a_k - a_{k-1}) / dt, which the
+    model keeps within VehicleParams.max_jerk (sncosim.control.step_vehicle); for the SUMO-driven
+    expert it is the same finite difference of SUMO's acceleration. NaN entries are ignored.
+    ``value``: the minimum jerk (m/s^3).
     """
     jerk = np.asarray(log.ego, dtype=float)[:, JERK]
     valid = ~np.isnan(jerk)
