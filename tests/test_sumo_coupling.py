@@ -112,14 +112,89 @@ def test_deliberate_collision_is_flagged_by_us_and_sumo():
     assert abs(sumo_t - ours.first_time) < 0.35
 
 
-def test_lane_straddling_overlap_sumo_cannot_see():
-    # drive fast astride lanes 0 and 1 of the 3-lane arterial, overtaking traffic in lane 1
+def test_lane_straddling_ego_is_seen_by_sumo():
+    """Sublane model + route-bound moveToXY: SUMO keeps the ego's lateral offset, so a collision of
+    an ego astride lanes 0 and 1 is SUMO's too (same car, same step; with SUMO's lane model and an
+    exact-position move it saw none: every lane-1 car drove through the ego)."""
     sc = scene("arterial", 0, duration_s=20.0)
     ep = run_episode(sc, RoutePlanner(lambda t, v: 20.0, offset=1.6, name="straddler"))
     ours = collision(ep.log)
     assert ours.fired and ours.other not in ("", "road_boundary")
-    sumo_ids = {other for _, other in ep.log.sumo_collisions}
-    assert ours.other not in sumo_ids or min(t for t, o in ep.log.sumo_collisions if o == ours.other) > ours.first_time
+    sumo_first = {o: t for t, o in reversed(ep.log.sumo_collisions)}
+    assert ours.other in sumo_first and abs(sumo_first[ours.other] - ours.first_time) < 0.15
+
+
+def test_stopped_straddling_ego_is_perceived_from_both_lanes():
+    """An ego standing astride lanes 0/1: SUMO reports its true lateral offset, traffic in both
+    lanes treats it as the leader and stops or steers around it; no car drives into it (with
+    SUMO's lane model and an exact-position move, 3 lane-1 cars drove through it here)."""
+    import libsumo
+
+    sc = scene("arterial", 0, duration_s=20.0)
+    stop_at = sc.ego_depart_s + 5.0
+    offsets, lanes_led = [], set()
+
+    class Spy(RoutePlanner):
+        def plan(self, obs):
+            if obs.time > stop_at + 3.0 and obs.ego.v < 0.05:
+                lane = libsumo.vehicle.getLaneID("ego")  # lane 0 or 1: offset from lane 0's centre
+                edge, _, idx = lane.rpartition("_")
+                shift = 0.0 if idx == "0" else (libsumo.lane.getWidth(f"{edge}_0") + libsumo.lane.getWidth(lane)) / 2
+                offsets.append(libsumo.vehicle.getLateralLanePosition("ego") + shift)
+                follower, _ = libsumo.vehicle.getFollower("ego", 60.0)  # SUMO's view from behind
+                if follower:
+                    lanes_led.add(libsumo.vehicle.getLaneIndex(follower))
+                for vid in libsumo.vehicle.getIDList():  # and each car's own leader
+                    leader = libsumo.vehicle.getLeader(vid, 60.0) if vid != "ego" else None
+                    if leader and leader[0] == "ego":
+                        lanes_led.add(libsumo.vehicle.getLaneIndex(vid))
+            return super().plan(obs)
+
+    ep = run_episode(sc, Spy(lambda t, v: 8.0 if t < stop_at else 0.0, offset=1.6, name="stopper"))
+    assert len(offsets) > 50 and np.allclose(offsets, 1.6, atol=0.1)
+    assert lanes_led == {0, 1}
+    assert not collision(ep.log).fired and not ep.log.sumo_collisions
+
+
+def test_background_lane_changes_are_continuous():
+    """SUMO's sublane model: background cars change lanes (lane index changes seen) and no car
+    moves more than 1 m sideways in one 0.1 s step (SUMO's lane model jumps 3.2 m)."""
+    import libsumo
+
+    sc = scene("arterial", 2)  # with SUMO's lane model: 3 jumps of 3.2 m near the idm ego
+    last_lane: dict[str, str] = {}
+    changes = []
+
+    class Spy(type(make_planner("idm"))):
+        def plan(self, obs):
+            for vid in libsumo.vehicle.getIDList():
+                lane = libsumo.vehicle.getLaneID(vid)
+                prev = last_lane.get(vid)
+                if prev and prev != lane and prev.rsplit("_", 1)[0] == lane.rsplit("_", 1)[0]:
+                    changes.append(vid)
+                last_lane[vid] = lane
+            return super().plan(obs)
+
+    ep = run_episode(sc, Spy())
+    assert len(changes) >= 3, "no background lane change to look at"
+    ag = ep.log.agents
+    order = np.lexsort((ag.step, ag.id))
+    ids, step = ag.id[order], ag.step[order]
+    x, y, th = ag.x[order], ag.y[order], ag.theta[order]
+    same = (ids[1:] == ids[:-1]) & (step[1:] == step[:-1] + 1) & (ag.kind[order][1:] != "pedestrian")
+    lat = np.abs(-np.sin(th[:-1]) * np.diff(x) + np.cos(th[:-1]) * np.diff(y))[same]
+    assert same.sum() > 1000 and lat.max() < 1.0
+
+
+def test_closed_loop_jerk_stays_within_the_vehicle_bound():
+    """A plan that slams from cruising to -8 m/s^2 at once: the executed (logged) jerk is the
+    finite difference of the logged acceleration and never exceeds VehicleParams.max_jerk."""
+    sc = scene("arterial", 0, duration_s=10.0)
+    ep = run_episode(sc, RoutePlanner(lambda t, v: 12.0 if t < sc.ego_depart_s + 4.0 else 0.0, name="slammer"))
+    ego = ep.log.ego
+    assert ego[:, 4].min() < -6.0  # it did brake hard
+    assert np.allclose(ego[1:, 6], np.diff(ego[:, 4]) / ep.log.dt)
+    assert np.abs(ego[:, 6]).max() <= ep.log.vehicle.max_jerk + 1e-9
 
 
 def _ssm_series(path: Path) -> tuple[dict[float, float], dict[float, tuple[float, float]]]:

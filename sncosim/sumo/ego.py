@@ -12,7 +12,14 @@ EGO_ROUTE = "sncosim_ego_route"
 # SUMO clamps the speed it infers for a moved vehicle to lane limit x speedFactor: give the moved
 # ego a large factor so a commanded 20 m/s is read back as 20 m/s (docs/sumo.md).
 MOVED_SPEED_FACTOR = 2.0
-MOVE_KEEP_ROUTE = 2  # exact position incl. lateral offset (may be off-road)
+# moveToXY keepRoute bits: 1 = map onto the ego's route. Under the sublane model
+# (session.LATERAL_RESOLUTION_M) SUMO then keeps the ego's exact lane position and lateral offset,
+# registers it on every lane its box covers, and its neighbours brake for or steer around it.
+# keepRoute=2 (exact x, y on any edge) also kept the offset, but a car in the neighbour lane did
+# not perceive the part of the ego over its lane and drove through it (docs/sumo.md). Limit of 1:
+# past the outer lane of a route edge SUMO clamps the offset (the ego 0.9 m beyond the kerb is
+# 0.35 m nearer the road in SUMO; bench/realism.py reports that distance for every run).
+MOVE_KEEP_ROUTE = 1
 
 
 class EgoInsertionError(RuntimeError):

@@ -23,6 +23,12 @@ SAFE_OPTIONS = (
 )
 
 
+# SUMO's sublane model (SL2015) with lanes cut into 0.8 m sublanes: background vehicles change
+# lanes laterally over time (maxSpeedLat, 1 m/s by default: 0.1 m per 0.1 s step) instead of
+# jumping 3.2 m, and they perceive a vehicle by the sublanes it covers, so a lane-straddling ego
+# is seen from both lanes (measured in bench/realism.py, docs/sumo.md). 0 = SUMO's lane model.
+LATERAL_RESOLUTION_M = 0.8
+
 EGO_VTYPE_FILE = Path(__file__).resolve().parent.parent / "data" / "ego_vtype.add.xml"
 
 
@@ -49,6 +55,7 @@ class SumoConfig:
 
     ``label`` names the run in error messages (a scene id). When ``ssm_vehicle`` is set, SUMO's
     SSM device is attached to that vehicle id and writes to ``ssm_file`` (none: discarded).
+    ``lateral_resolution_m`` (m) switches on SUMO's sublane model; 0 keeps its lane model.
     """
 
     network: Path
@@ -60,6 +67,7 @@ class SumoConfig:
     label: str = ""
     ssm_vehicle: str = ""
     ssm_file: str = ""
+    lateral_resolution_m: float = LATERAL_RESOLUTION_M
 
     def command(self) -> list[str]:
         """The SUMO command line: the safe options, the ego's vehicle type, optional SSM."""
@@ -71,6 +79,8 @@ class SumoConfig:
             "--seed", str(self.seed),
             *SAFE_OPTIONS,
         ]
+        if self.lateral_resolution_m > 0.0:
+            cmd += ["--lateral-resolution", f"{self.lateral_resolution_m}"]
         if self.route_files:
             cmd += ["-r", ",".join(str(p) for p in self.route_files)]
         cmd += ["-a", ",".join([str(EGO_VTYPE_FILE), *(str(p) for p in self.additional_files)])]
