@@ -36,10 +36,11 @@ def _ssm_crossings(path: Path) -> list[tuple[float, str, float]]:
 
 
 def test_crossing_ttc_agrees_with_sumo_ssm(tmp_path):
-    # the ego comes down the minor road PN_P at a constant 11 m/s, ignores the yield sign at
-    # J_priority and turns left across the major road's traffic
-    sc = replace(load_scenes(ROOT / "scenarios" / "unsignalized.toml")[8], duration_s=20.0)
-    assert sc.ego_route[0] == "PN_P"
+    # the ego drives the spine from E at a constant 11 m/s through the all-way stop J_allway without
+    # stopping, across the side streets' traffic (with the sublane model, scene 12 is the one of the
+    # scenario where SSM logs enough crossing encounters with foes in our 60 m log radius)
+    sc = replace(load_scenes(ROOT / "scenarios" / "unsignalized.toml")[12], duration_s=20.0)
+    assert sc.ego_route[0] == "E_A"
     ssm = tmp_path / "ssm.xml"
     ep = run_episode(sc, RoutePlanner(lambda t, v: 11.0, name="no-yield"), ssm_file=str(ssm))
     log = ep.log
