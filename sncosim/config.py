@@ -10,7 +10,9 @@ model into its frozen dataclasses; this module imports nothing else of sncosim.
 
 from __future__ import annotations
 
+import functools
 import typing
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, TypeVar
@@ -20,9 +22,20 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from pydantic_core import PydanticCustomError
 
 MIN_STEP_S, MAX_STEP_S = 0.01, 1.0  # s, the simulation step (SUMO counts time in ms)
-MAX_TIME_S = 7 * 24 * 3600.0  # s, a bound on begin, warm-up, duration and timeout (a week of simulated time)
+MAX_TIME_S = 7 * 24 * 3600.0  # s, a bound on begin_s and timeout_s (a week)
+# s, warm-up and closed-loop bounds: an hour of simulated time is 36,000 SUMO steps at 0.1 s
+# (a few minutes of wall clock on the shipped networks); the shipped scenarios use at most 300 s.
+# These keep a typo (warmup_s = 1e12) from running for days; runner.episode enforces the same.
+MAX_WARMUP_S = 3600.0
+MAX_DURATION_S = 3600.0
 MAX_SEED = 2**31 - 1  # SUMO's --seed is a signed 32-bit int (measured: sumo refuses --seed 2147483648)
+MAX_NAME_CHARS = 100  # a name becomes part of file names (most file systems allow 255 bytes)
+MAX_TEXT_CHARS = 200  # planner names, tags, routes ids: one printable line
+MAX_LIST_ITEMS = 10_000  # seeds, scenes, ego entries, files: far above any real matrix
 DEFAULT_MODEL_PLANNERS = ("ml",)  # base planners that take a checkpoint in a matrix
+# root elements SUMO accepts (measured on the shipped files: networks <net>, route files <routes>,
+# additional files <additional>, <add> or <routes>)
+XML_ROOTS = {"network": ("net",), "route file": ("routes",), "additional file": ("additional", "add", "routes")}
 
 
 class ConfigError(ValueError):
@@ -39,12 +52,34 @@ def fail(source: object, key: str, problem: str) -> ConfigError:
     return ConfigError(one_line(f"{source}: {key}: {problem}"))
 
 
+def file_problem(path: Path) -> str:
+    """Why ``path`` is not a readable regular file ('' when it is): missing, a folder, a
+    symlink loop, a name too long, unreadable. Never raises."""
+    try:
+        resolved = Path(path).resolve(strict=True)
+    except RuntimeError:  # Python < 3.13: a symlink loop
+        return "symlink loop"
+    except FileNotFoundError:
+        return "file not found"
+    except OSError as e:
+        return f"cannot use the path: {e.strerror or type(e).__name__}"
+    try:
+        if not resolved.is_file():
+            return "not a regular file"
+        with open(resolved, "rb"):
+            pass
+    except OSError as e:
+        return f"cannot read: {e.strerror or type(e).__name__}"
+    return ""
+
+
 def read_toml(path: Path) -> dict:
     """A TOML file as a dict: ConfigError naming the file when it is missing, unreadable, not
     UTF-8, malformed or nested too deeply."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(one_line(f"{path}: file not found"))
+    problem = file_problem(path)
+    if problem:
+        raise ConfigError(one_line(f"{path}: {problem}"))
     try:
         data = path.read_bytes()
     except OSError as e:
@@ -67,20 +102,80 @@ def _problem(message: str) -> PydanticCustomError:
 
 
 def _name(value: str) -> str:
-    if not value or not value.isprintable() or any(c in value for c in "/\\") or ".." in value:
-        raise _problem("must be a non-empty printable name without '/', '\\' or '..'")
+    if (not value or not value.isprintable() or any(c in value for c in "/\\") or ".." in value or value.startswith(".")
+            or value != value.strip() or len(value) > MAX_NAME_CHARS):
+        raise _problem(f"must be a printable name of 1 to {MAX_NAME_CHARS} characters, not starting with '.', "
+                       "without '/', '\\', '..' or surrounding blanks")
     return value
 
 
-def _existing_file(value: str, info: ValidationInfo) -> str:
-    if not (_base(info) / value).is_file():
-        raise _problem(f"file not found: {value}")
+def _text(value: str) -> str:
+    if not value or not value.isprintable() or len(value) > MAX_TEXT_CHARS:
+        raise _problem(f"must be one printable line of 1 to {MAX_TEXT_CHARS} characters")
     return value
+
+
+def _path_problem(value: str, info: ValidationInfo) -> str:
+    if not value or "\0" in value:
+        return "must be a non-empty path"
+    problem = file_problem(_base(info) / value)
+    return f"{problem}: {value}" if problem else ""
+
+
+def _xml_file(kind: str):
+    """A validator: the file exists and is well-formed XML with one of XML_ROOTS[kind] as its root."""
+    def check(value: str, info: ValidationInfo) -> str:
+        problem = _path_problem(value, info)
+        if not problem:
+            problem = xml_problem(_base(info) / value, kind)
+        if problem:
+            raise _problem(problem)
+        return value
+
+    return AfterValidator(check)
+
+
+def xml_problem(path: Path, kind: str) -> str:
+    """Why ``path`` is not a SUMO ``kind`` file ('' when it parses with the right root element)."""
+    resolved = Path(path).resolve()
+    st = resolved.stat()
+    return _xml_problem(str(resolved), st.st_mtime_ns, st.st_size, kind)
+
+
+@functools.lru_cache(maxsize=64)
+def _xml_problem(path: str, mtime_ns: int, size: int, kind: str) -> str:
+    """(cached per file version) the XML check of xml_problem."""
+    roots = XML_ROOTS[kind]
+    name = Path(path).name
+    try:
+        root = None
+        for _, el in ET.iterparse(path, events=("start",)):
+            if root is None:
+                root = el.tag
+                if root not in roots:
+                    return f"{name} is not a SUMO {kind} (root element <{root}>, expected <{'> or <'.join(roots)}>)"
+            el.clear()
+        if root is None:
+            return f"{name} is not a SUMO {kind} (empty)"
+    except ET.ParseError as e:
+        return f"{name} is not a SUMO {kind} (not well-formed XML: {e})"
+    except (OSError, ValueError, UnicodeError) as e:
+        return f"{name} is not a SUMO {kind} ({type(e).__name__}: {e})"
+    return ""
 
 
 def _checkpoint(value: str, info: ValidationInfo) -> str:
-    if value and not (_base(info) / value).is_file():
-        raise _problem(f"checkpoint not found: {value}")
+    if value:
+        problem = _path_problem(value, info)
+        if problem:
+            raise _problem(f"checkpoint {problem}".replace("checkpoint file not found", "checkpoint not found"))
+    return value
+
+
+def _plain_file(value: str, info: ValidationInfo) -> str:
+    problem = _path_problem(value, info)
+    if problem:
+        raise _problem(problem)
     return value
 
 
@@ -99,14 +194,21 @@ def _unique(what: str):
 
 
 Name = Annotated[str, AfterValidator(_name)]
-Text = Annotated[str, Field(min_length=1)]
-File = Annotated[str, AfterValidator(_existing_file)]
+Text = Annotated[str, AfterValidator(_text)]
+Description = Annotated[str, Field(max_length=10_000)]
+NetworkFile = Annotated[str, _xml_file("network")]
+RouteFile = Annotated[str, _xml_file("route file")]
+AdditionalFile = Annotated[str, _xml_file("additional file")]
+File = Annotated[str, AfterValidator(_plain_file)]
 Checkpoint = Annotated[str, AfterValidator(_checkpoint)]
 Seed = Annotated[int, Field(ge=0, le=MAX_SEED)]
 Seconds = Annotated[float, Field(ge=0.0, le=MAX_TIME_S)]  # s, may be 0
+WarmupSeconds = Annotated[float, Field(ge=0.0, le=MAX_WARMUP_S)]  # s, may be 0
+DurationSeconds = Annotated[float, Field(gt=0.0, le=MAX_DURATION_S)]  # s
 PositiveSeconds = Annotated[float, Field(gt=0.0, le=MAX_TIME_S)]  # s
 StepSeconds = Annotated[float, Field(ge=MIN_STEP_S, le=MAX_STEP_S)]  # s
-Seeds = Annotated[list[Seed], Field(min_length=1), _unique("a seed")]
+SceneIndex = Annotated[int, Field(ge=0, le=MAX_LIST_ITEMS)]
+Seeds = Annotated[list[Seed], Field(min_length=1, max_length=MAX_LIST_ITEMS), _unique("a seed")]
 
 
 class StrictModel(BaseModel):
@@ -121,7 +223,7 @@ class StrictModel(BaseModel):
 class EgoEntry(StrictModel):
     """One ``[[ego]]`` table: an explicit edge route, or a route drawn through a junction."""
 
-    route: Annotated[list[Text], Field(min_length=1)] | None = None
+    route: Annotated[list[Text], Field(min_length=1, max_length=MAX_LIST_ITEMS)] | None = None
     via_junction: Text | None = None
 
     @model_validator(mode="after")
@@ -135,17 +237,25 @@ class ScenarioFile(StrictModel):
     """A scenario file (paths relative to the file's folder; times in s)."""
 
     name: Name
-    description: str = ""
-    network: File
-    additional_files: list[File] = []
-    route_files: list[File] = []
+    description: Description = ""
+    network: NetworkFile
+    additional_files: Annotated[list[AdditionalFile], Field(max_length=MAX_LIST_ITEMS)] = []
+    route_files: Annotated[list[RouteFile], Field(max_length=MAX_LIST_ITEMS)] = []
     seeds: Seeds = [1]
-    warmup_s: Seconds = 60.0
-    duration_s: PositiveSeconds = 25.0
+    warmup_s: WarmupSeconds = 60.0
+    duration_s: DurationSeconds = 25.0
     step_s: StepSeconds = 0.1
     begin_s: Seconds = 0.0
-    ego: Annotated[list[EgoEntry], Field(min_length=1)]
-    tags: list[Text] = []
+    ego: Annotated[list[EgoEntry], Field(min_length=1, max_length=MAX_LIST_ITEMS)]
+    tags: Annotated[list[Text], Field(max_length=MAX_LIST_ITEMS)] = []
+
+    @model_validator(mode="after")
+    def _at_least_one_step(self) -> ScenarioFile:
+        if self.duration_s < self.step_s:
+            raise PydanticCustomError("sncosim_config", "must be >= step_s ({step}), got {duration}",
+                                      {"key": "duration_s", "step": f"{self.step_s:g}",
+                                       "duration": f"{self.duration_s:g}"})
+        return self
 
 
 # ------------------------------------------------------------------ matrix files
@@ -155,15 +265,17 @@ class MatrixFile(StrictModel):
     """A matrix file (paths relative to the file's folder; times in s)."""
 
     name: Name
-    description: str = ""
-    scenarios: Annotated[list[File], Field(min_length=1)]
-    planners: Annotated[list[Text], Field(min_length=1), _unique("a planner")]
-    models: Annotated[list[Checkpoint], _unique("a checkpoint")] = [""]  # "" = the planner's default
-    model_planners: list[Text] = list(DEFAULT_MODEL_PLANNERS)
+    description: Description = ""
+    scenarios: Annotated[list[File], Field(min_length=1, max_length=MAX_LIST_ITEMS)]
+    planners: Annotated[list[Text], Field(min_length=1, max_length=MAX_LIST_ITEMS), _unique("a planner")]
+    # "" = the planner's default checkpoint
+    models: Annotated[list[Checkpoint], Field(max_length=MAX_LIST_ITEMS), _unique("a checkpoint")] = [""]
+    model_planners: Annotated[list[Text], Field(max_length=MAX_LIST_ITEMS)] = list(DEFAULT_MODEL_PLANNERS)
     seeds: Seeds | None = None
-    scenes: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=1)] | None = None
-    duration_s: PositiveSeconds | None = None
-    warmup_s: Seconds | None = None
+    scenes: Annotated[list[SceneIndex], Field(min_length=1, max_length=MAX_LIST_ITEMS),
+                      _unique("a scene")] | None = None
+    duration_s: DurationSeconds | None = None
+    warmup_s: WarmupSeconds | None = None
     timeout_s: PositiveSeconds | None = None
 
 
@@ -182,7 +294,7 @@ def validate(model: type[M], raw: Mapping, source: object, base: Path) -> M:
     except ValidationError as e:
         errors = sorted(e.errors(), key=lambda err: err["type"] != "extra_forbidden")
         err = errors[0]
-        loc = tuple(err["loc"])
+        loc = tuple(err["loc"]) or ((err.get("ctx") or {}).get("key", ""),)
         raise fail(source, _key(loc) or "(file)", _describe(err, model, loc)) from None
 
 
@@ -255,3 +367,36 @@ def _model_in(annotation) -> type[StrictModel] | None:
         if found is not None:
             return found
     return None
+
+
+# ------------------------------------------------------------------ command-line numbers (argparse types)
+
+MAX_CLI_INT = 2**31 - 1  # a bound on every integer option (seeds, counts)
+
+
+def cli_number(cast, low: float, low_ok: bool, high: float):
+    """An argparse ``type``: ``cast`` of the text, finite and in [low, high] (or (low, high])."""
+    import argparse
+    import math
+
+    def parse(text: str):
+        try:
+            value = cast(text)
+        except (TypeError, ValueError):
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+        if value < low or (value == low and not low_ok) or value > high:
+            raise argparse.ArgumentTypeError(f"must be {'>=' if low_ok else '>'} {low:g} and <= {high:g}, got {text}")
+        return value
+
+    parse.__name__ = cast.__name__  # argparse names the type in its message
+    return parse
+
+
+positive_int = cli_number(int, 1, True, MAX_CLI_INT)
+non_negative_int = cli_number(int, 0, True, MAX_CLI_INT)
+seed_int = cli_number(int, 0, True, MAX_SEED)
+positive_seconds = cli_number(float, 0.0, False, MAX_TIME_S)  # s
+non_negative_seconds = cli_number(float, 0.0, True, MAX_TIME_S)  # s
+positive_float = cli_number(float, 0.0, False, 1e9)

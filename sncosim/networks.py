@@ -20,7 +20,12 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["NETWORKS", "NetworkRecipe", "build_all", "build_network", "networks_dir", "sumo_home", "sumo_tool"]
+__all__ = ["NETWORKS", "NetworkRecipe", "UnknownNetworkError", "build_all", "build_network", "networks_dir",
+           "sumo_home", "sumo_tool"]
+
+
+class UnknownNetworkError(ValueError):
+    """A network name that is not a recipe (one line; the CLI exits with code 2)."""
 
 
 def networks_dir() -> Path:
@@ -200,5 +205,6 @@ def build_all(out_dir: Path | None = None, names: list[str] | None = None) -> li
     selected = list(NETWORKS) if names is None else list(names)
     unknown = [n for n in selected if n not in NETWORKS]
     if unknown:
-        raise KeyError(f"unknown network(s) {unknown}; known: {sorted(NETWORKS)}")
+        raise UnknownNetworkError(f"unknown network(s) {', '.join(map(repr, unknown))}; "
+                                  f"known: {', '.join(sorted(NETWORKS))}")
     return [build_network(NETWORKS[n], Path(out_dir) if out_dir is not None else None) for n in selected]

@@ -103,9 +103,12 @@ def expand_scenes(spec: ScenarioSpec) -> list[Scene]:
     Raises ConfigError when an ego route cannot be driven (names the file and the entry).
     """
     from sncosim.roadmap import RouteError
-    from sncosim.sumo.network import load_roadmap
+    from sncosim.sumo.network import NetworkError, load_roadmap
 
-    roadmap = load_roadmap(str(spec.network))
+    try:
+        roadmap = load_roadmap(str(spec.network))
+    except NetworkError as e:
+        raise fail(spec.path, "network", str(e)) from None
     scenes = []
     index = 0
     for i, ego in enumerate(spec.egos):

@@ -180,7 +180,9 @@ def test_resume_after_kill_gives_the_same_results(tmp_path):
 
 
 def test_failing_and_timed_out_cells_are_recorded_and_the_rest_finish(tmp_path):
-    (tmp_path / "bad.rou.xml").write_text('<routes><vehicle id="x" depart=\n')
+    # well-formed (the loader checks that), but SUMO refuses it: the route names an edge the network lacks
+    (tmp_path / "bad.rou.xml").write_text('<routes><vehicle id="x" depart="0"><route edges="nowhere"/>'
+                                          '</vehicle></routes>\n')
     scenario_file(tmp_path, "fast", egos=1, duration_s=1.0)
     scenario_file(tmp_path, "slow", egos=1, duration_s=25.0, warmup_s=3000.0)  # ~10 s of SUMO warm-up
     scenario_file(tmp_path, "broken", egos=1, routes=str(tmp_path / "bad.rou.xml"))

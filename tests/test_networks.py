@@ -104,7 +104,7 @@ def test_recipes_and_shipped_files():
         assert net_file.stat().st_size < 1_000_000
         rou = net_file.with_name(f"{name}.rou.xml")
         assert rou.exists() and rou.stat().st_size < 100_000
-    with pytest.raises(KeyError):
+    with pytest.raises(nets.UnknownNetworkError):
         nets.build_all(names=["no-such-network"])
 
 

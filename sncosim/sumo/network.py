@@ -19,6 +19,10 @@ CAR_CLASS = "passenger"  # the SUMO vehicle class whose lanes are car lanes
 NON_ROAD_JUNCTION_TYPES = ("dead_end",)  # junction shapes left out of the drivable area
 
 
+class NetworkError(ValueError):
+    """A network file that sumolib cannot read (one line naming the file)."""
+
+
 def _shape(obj) -> np.ndarray:
     return np.asarray([p[:2] for p in obj.getShape()], dtype=float)
 
@@ -31,7 +35,15 @@ def load_roadmap(net_path: str) -> RoadMap:
     path = Path(net_path)
     if not path.is_file():
         raise FileNotFoundError(f"{net_path}: network file not found")
-    net = sumolib.net.readNet(str(path), withInternal=True, withPedestrianConnections=True)
+    try:
+        return _read_roadmap(path, sumolib.net.readNet(str(path), withInternal=True, withPedestrianConnections=True))
+    except Exception as e:  # noqa: BLE001 - SAX, value, key and GEOS errors of a file that is no SUMO network
+        first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+        raise NetworkError(f"{net_path}: not a readable SUMO network ({type(e).__name__}: {first[:200]})") from None
+
+
+def _read_roadmap(path: Path, net) -> RoadMap:
+    """The RoadMap of a network sumolib has read."""
     lanes: dict[str, Lane] = {}
     conns: dict[str, list[Connection]] = {}
     edge_lanes: dict[str, tuple[str, ...]] = {}
