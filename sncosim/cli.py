@@ -1,4 +1,10 @@
-"""`sncosim` command line: thin over the modules. User errors → one line on stderr, exit code 2."""
+"""`sncosim` command line: thin over the modules.
+
+One error boundary (``main``): anything the user can fix — a bad file or name, and any OS, Arrow,
+XML, GEOS or torch error from user data — is one line on stderr, ``sncosim: error: ...`` naming
+the file, and exit code 2 (argparse's own errors too). A traceback means a bug in sncosim;
+``--debug`` shows one for user errors as well.
+"""
 
 from __future__ import annotations
 
@@ -7,39 +13,71 @@ import sys
 import time
 from pathlib import Path
 
+from sncosim.config import non_negative_int, positive_seconds
+
 EXIT_USER_ERROR = 2
+EXIT_INTERRUPTED = 130
+DEFAULT_RUN_TIMEOUT_S = 1800.0  # s of wall clock per scene of `sncosim run` (a 25 s scene takes 5-40 s)
 
 
 class UserError(Exception):
     """Anything the user can fix (bad file, unknown name); printed as one line, exit code 2."""
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line (``sncosim run: error: ...``) and exit code 2."""
+
+    def error(self, message: str):
+        from sncosim.config import one_line
+
+        self.exit(EXIT_USER_ERROR, one_line(f"{self.prog}: error: {message} (see {self.prog} --help)") + "\n")
+
+
 def _user_error_types() -> tuple[type[BaseException], ...]:
+    """Exceptions that mean bad user input or an unusable environment, never a bug."""
+    import xml.sax
+    from xml.etree.ElementTree import ParseError
+
     from sncosim.config import ConfigError
+    from sncosim.networks import UnknownNetworkError
     from sncosim.planners.registry import UnknownPlannerError
     from sncosim.roadmap import RouteError
+    from sncosim.sumo.network import NetworkError
 
-    types: list[type[BaseException]] = [UserError, ConfigError, UnknownPlannerError, RouteError, FileNotFoundError]
-    try:
-        from sncosim.ml.checkpoint import CheckpointError
-
-        types.append(CheckpointError)
-    except ImportError:
-        pass
+    types: list[type[BaseException]] = [UserError, ConfigError, UnknownPlannerError, RouteError, NetworkError,
+                                        UnknownNetworkError, OSError, xml.sax.SAXException, ParseError,
+                                        UnicodeError, RecursionError]
+    for module, name in (("sncosim.ml.checkpoint", "CheckpointError"), ("pyarrow", "ArrowException"),
+                         ("shapely.errors", "GEOSException")):
+        try:
+            types.append(getattr(__import__(module, fromlist=[name]), name))
+        except (ImportError, AttributeError):
+            pass
     return tuple(types)
+
+
+def error_line(e: BaseException) -> str:
+    """The one line printed for a user error: an OSError names its file, others their message."""
+    from sncosim.config import one_line
+
+    if isinstance(e, OSError) and getattr(e, "filename", None) is not None and e.strerror:
+        text = f"{e.filename}: {e.strerror}" + (f" -> {e.filename2}" if getattr(e, "filename2", None) else "")
+    elif isinstance(e, RecursionError):
+        text = "input nested too deeply"
+    else:
+        lines = str(e).strip().splitlines()
+        text = lines[0] if lines else type(e).__name__
+        if not isinstance(e, (UserError, ValueError, LookupError)) or type(e).__module__.startswith(("pyarrow", "xml")):
+            text = f"{type(e).__name__}: {text}"
+    return one_line(text)[:2000]
 
 
 # ------------------------------------------------------------------ run
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from sncosim.files import atomic_write_parquet
-    from sncosim.metrics.distance import METERS_PER_MILE
-    from sncosim.metrics.registry import EVENT_NAMES
     from sncosim.planners.registry import make_planner
-    from sncosim.runner.executors import make_executor
-    from sncosim.runner.store import CELL_COLUMNS, results_frame
-    from sncosim.runner.task import Task
+    from sncosim.runner.store import ResultStore, prepare_folder
     from sncosim.scenario import load_scenes
 
     make_planner(args.planner, args.model)  # fail fast on an unknown planner or a bad model
@@ -47,11 +85,24 @@ def cmd_run(args: argparse.Namespace) -> int:
     for path in args.scenario:
         scenes += load_scenes(path)
     if args.scene is not None:
+        missing = sorted(set(args.scene) - {s.index for s in scenes})
+        if missing:
+            raise UserError(f"--scene {missing[0]}: no such scene (the scenarios have indices "
+                            f"{', '.join(str(s.index) for s in scenes[:20])})")
         scenes = [s for s in scenes if s.index in args.scene]
-        if not scenes:
-            raise UserError(f"--scene {args.scene}: no such scene (scenario has indices 0..)")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_folder(args.out)  # nothing is written before the inputs are valid
+    with ResultStore(out).lock():
+        return _run_scenes(args, scenes, out)
+
+
+def _run_scenes(args: argparse.Namespace, scenes: list, out: Path) -> int:
+    from sncosim.files import atomic_write_parquet
+    from sncosim.metrics.distance import METERS_PER_MILE
+    from sncosim.metrics.registry import EVENT_NAMES
+    from sncosim.runner.executors import make_executor
+    from sncosim.runner.store import CELL_COLUMNS, results_frame
+    from sncosim.runner.task import Task
+
     model = args.model or ""
     tasks = [Task(cell_id="", scene=scene, planner=args.planner, model=model, model_path=model,
                   out_dir=str(out.resolve())) for scene in scenes]
@@ -68,7 +119,7 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
         atomic_write_parquet(results_frame(rows), out / "results.parquet")  # what finished so far, at every scene
 
-    make_executor("sequential").run(tasks, on_result)
+    make_executor("sequential", timeout_s=args.timeout or None).run(tasks, on_result)
     print_summary(results_frame(rows))
     print(f"results: {out / 'results.parquet'}")
     return 0 if all(r["status"] == "ok" for r in rows) else 1
@@ -119,15 +170,19 @@ def cmd_planners(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="sncosim", description="SafetyNet closed-loop co-simulation with SUMO")
+    p = OneLineParser(prog="sncosim", description="SafetyNet closed-loop co-simulation with SUMO")
+    p.add_argument("--debug", action="store_true", help="show a traceback for user errors too")
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run scenes closed-loop with one planner")
     r.add_argument("scenario", nargs="+", help="scenario TOML file(s)")
     r.add_argument("--planner", required=True, help="planner name (see `sncosim planners`)")
     r.add_argument("--model", default=None, help="checkpoint for the ml planner (default: the shipped one)")
-    r.add_argument("--scene", type=int, action="append", help="only this scene index (repeatable)")
+    r.add_argument("--scene", type=non_negative_int, action="append", help="only this scene index (repeatable)")
     r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--timeout", type=positive_seconds, default=DEFAULT_RUN_TIMEOUT_S, metavar="S",
+                   help=f"wall-clock limit per scene in seconds (default {DEFAULT_RUN_TIMEOUT_S:g}; a late scene "
+                        "becomes an error row)")
     r.set_defaults(func=cmd_run)
 
     n = sub.add_parser("networks", help="SUMO networks shipped with sncosim")
@@ -158,13 +213,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except _user_error_types() as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        print(f"sncosim: error: {msg}", file=sys.stderr)
-        return EXIT_USER_ERROR
     except KeyboardInterrupt:
         print("sncosim: interrupted; finished results are kept", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except Exception as e:
+        if not isinstance(e, _user_error_types()):
+            raise  # a bug in sncosim: the traceback is what to report
+        if getattr(args, "debug", False):
+            import traceback
+
+            traceback.print_exc()
+        print(f"sncosim: error: {error_line(e)}", file=sys.stderr)
+        return EXIT_USER_ERROR
 
 
 if __name__ == "__main__":

@@ -13,6 +13,15 @@ import json
 import sys
 from pathlib import Path
 
+from sncosim.config import (
+    non_negative_int,
+    non_negative_seconds,
+    positive_float,
+    positive_int,
+    positive_seconds,
+    seed_int,
+)
+
 DEFAULT_MODEL_PATH = Path(__file__).resolve().parent.parent.parent / "models" / "ml_planner.pt"
 
 
@@ -112,7 +121,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         print(markdown_table([{"demo_hours": meta.get("data_demo_hours", "?"), "train_samples": meta.get(
             "train_samples", ""), **res}]), file=sys.stderr)
     if args.study:
-        hours = [float(h) for h in args.study_hours.split(",")]
+        hours = list(args.study_hours)
         rows = dataset_size_study(ss, args.study, fcfg, ModelConfig(), tcfg, hours,
                                   log=lambda s: print(s, file=sys.stderr))
         out["study"] = rows
@@ -123,20 +132,27 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _hours_list(text: str) -> tuple[float, ...]:
+    """``--study-hours``: comma-separated positive finite hours."""
+    return tuple(positive_float(h.strip()) for h in text.split(","))
+
+
 def _common_data(p: argparse.ArgumentParser) -> None:
     p.add_argument("data", help="folder of demonstration shards (from 'sncosim record')")
-    p.add_argument("--stride", type=int, default=20, help="steps between samples of one demonstrator (default 20)")
-    p.add_argument("--workers", type=int, default=2, help="processes building features (default 2)")
-    p.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's choice)")
+    p.add_argument("--stride", type=positive_int, default=20,
+                   help="steps between samples of one demonstrator (default 20)")
+    p.add_argument("--workers", type=positive_int, default=2, help="processes building features (default 2)")
+    p.add_argument("--threads", type=non_negative_int, default=0, help="torch threads (default: torch's choice)")
 
 
 def _common_train(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--epochs", type=int, default=10)
-    p.add_argument("--batch-size", type=int, default=128)
-    p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-steps", type=int, default=0, help="stop after this many optimiser steps")
-    p.add_argument("--time-budget", type=float, default=0.0, help="stop after this many seconds of training")
+    p.add_argument("--epochs", type=positive_int, default=10)
+    p.add_argument("--batch-size", type=positive_int, default=128)
+    p.add_argument("--lr", type=positive_float, default=1e-3)
+    p.add_argument("--seed", type=seed_int, default=0)
+    p.add_argument("--max-steps", type=non_negative_int, default=0, help="stop after this many optimiser steps")
+    p.add_argument("--time-budget", type=non_negative_seconds, default=0.0,
+                   help="stop after this many seconds of training")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
 
 
@@ -145,9 +161,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("record", help="record SUMO-driven demonstrations to Parquet shards")
     p.add_argument("scenarios", nargs="+", help="scenario TOML files")
     p.add_argument("--out", required=True, help="output folder (must hold no shards yet)")
-    p.add_argument("--hours", type=float, required=True, help="demonstration hours to record")
-    p.add_argument("--scene-s", type=float, default=45.0, help="seconds recorded per scene after warm-up")
-    p.add_argument("--workers", type=int, default=2, help="parallel SUMO processes (default 2)")
+    p.add_argument("--hours", type=positive_float, required=True, help="demonstration hours to record")
+    p.add_argument("--scene-s", type=positive_seconds, default=45.0, help="seconds recorded per scene after warm-up")
+    p.add_argument("--workers", type=positive_int, default=2, help="parallel SUMO processes (default 2)")
     p.set_defaults(func=_guard(_cmd_record))
 
     p = subparsers.add_parser("train", help="train the ML planner on recorded demonstrations")
@@ -162,7 +178,8 @@ def register(subparsers) -> None:
     _common_data(p)
     p.add_argument("--checkpoint", default="", help="checkpoint to evaluate")
     p.add_argument("--study", default="", help="run the dataset-size study, writing its models here")
-    p.add_argument("--study-hours", default="2.5,5,10,20", help="comma-separated demonstration hours")
+    p.add_argument("--study-hours", type=_hours_list, default=_hours_list("2.5,5,10,20"),
+                   help="comma-separated demonstration hours")
     _common_train(p)
     p.set_defaults(func=_guard(_cmd_eval))
 
