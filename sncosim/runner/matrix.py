@@ -14,13 +14,13 @@ from pathlib import Path
 
 import pandas as pd
 
-from sncosim.config import ConfigError
+from sncosim.config import ConfigError, fail
 from sncosim.files import relative_to_cwd
 from sncosim.runner.executors import make_executor
 from sncosim.runner.executors.local import MAX_TASKS_PER_CHILD
 from sncosim.runner.progress import Progress
 from sncosim.runner.spec import Cell, MatrixSpec, expand_cells, overrides_scenarios, scenario_specs
-from sncosim.runner.store import ResultStore, model_cards
+from sncosim.runner.store import ResultStore, model_cards, prepare_folder
 from sncosim.runner.task import Task, in_main_thread, task_for
 
 
@@ -51,21 +51,55 @@ def run_matrix(spec: MatrixSpec, out: str | Path, executor: str = "local", worke
     """
     out = Path(out)
     cells = expand_cells(spec)
+    check_cells(spec, cells)
     if only:
         prefixes = tuple(only)
         cells = [c for c in cells if c.cell_id.startswith(prefixes)]
         if not cells:
             raise ConfigError(f"--cell {', '.join(prefixes)}: no such cell in {spec.path}")
-    store = ResultStore(out)
-    done = store.finished()
-    mine = [c for c in cells if c.cell_id in done]
-    if mine and not resume:
-        raise ConfigError(f"{out}: already holds {len(mine)} cells of this matrix; pass --resume to keep them "
-                          "or choose another --out")
     timeout_s = timeout_s if timeout_s is not None else spec.timeout_s
     ex = make_executor(executor, workers=workers, timeout_s=timeout_s, address=ray_address,
                        max_tasks_per_child=max_tasks_per_child)
-    out.mkdir(parents=True, exist_ok=True)
+    store = ResultStore(prepare_folder(out))  # nothing is written before the inputs are valid
+    with store.lock():  # a second run on the same folder is refused, the first goes on
+        return _run_locked(spec, cells, store, ex, executor, resume, timeout_s, ray_address, progress, report)
+
+
+def check_cells(spec: MatrixSpec, cells: list[Cell]) -> None:
+    """ConfigError naming the matrix file when its cells cannot run: no cell at all, a ``scenes``
+    index no scenario has, a ``model_planners`` entry that is no planner, a duration shorter than a step."""
+    from sncosim.planners.registry import FALLBACK_SUFFIX, planner_names
+
+    source = spec.path or spec.name
+    if spec.scenes is not None:
+        have = {c.scene.index for c in cells}
+        for i, index in enumerate(spec.scenes):
+            if index not in have:
+                raise fail(source, f"scenes[{i}]", f"no scenario of the matrix has a scene {index}")
+    bases = {p[: -len(FALLBACK_SUFFIX)] if p.endswith(FALLBACK_SUFFIX) else p for p in planner_names()}
+    for i, p in enumerate(spec.model_planners):
+        if p not in bases:
+            raise fail(source, f"model_planners[{i}]", f"unknown planner '{p}' (known: {', '.join(sorted(bases))})")
+    if any(spec.models) and not any(c.model for c in cells):
+        raise fail(source, "models", "no planner of the matrix takes a checkpoint (see model_planners)")
+    for c in cells:
+        if c.scene.duration_s < c.scene.step_s:
+            raise fail(source, "duration_s", f"must be >= step_s ({c.scene.step_s:g}) of {c.scene.scenario}, "
+                                             f"got {c.scene.duration_s:g}")
+    if not cells:
+        raise fail(source, "(file)", "the matrix has no cell")
+
+
+def _run_locked(spec: MatrixSpec, cells: list[Cell], store: ResultStore, ex, executor: str, resume: bool,
+                timeout_s: float | None, ray_address: str | None, progress: bool, report: bool) -> MatrixRun:
+    """run_matrix once the folder is locked."""
+    out = store.root
+    present = store.present()
+    mine = [c for c in cells if c.cell_id in present]
+    if mine and not resume:
+        raise ConfigError(f"{out}: already holds {len(mine)} cells of this matrix; pass --resume to keep them "
+                          "or choose another --out")
+    done = store.finished() if resume else set()  # crashed and timed-out cells are not done: they run again
     nets = {}
     for c in cells:
         nets.setdefault(c.scene.scenario, c.scene.network)

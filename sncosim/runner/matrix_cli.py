@@ -11,24 +11,17 @@ import sys
 import time
 from pathlib import Path
 
+from sncosim.config import cli_number, positive_seconds, seed_int
+
 DEMO_SCENARIOS = ("intersection.toml", "grid.toml", "arterial.toml")  # the shipped signalized scenarios
 DEMO_PLANNERS = ("ml", "ml+fallback", "idm", "expert")
 DEMO_OUT = Path("reports") / "demo"
 DEMO_SEEDS = (1, 2)  # 24 scenes x 4 planners: a few minutes on 2 cores; --seeds 1 2 3 4 for all 48 scenes
 
 
-def _positive_int(s: str) -> int:
-    v = int(s)
-    if v < 1:
-        raise argparse.ArgumentTypeError("must be >= 1")
-    return v
-
-
-def _positive_float(s: str) -> float:
-    v = float(s)
-    if v <= 0:
-        raise argparse.ArgumentTypeError("must be > 0")
-    return v
+MAX_WORKERS = 1024  # processes a matrix may start at once (each runs one SUMO)
+_positive_int = cli_number(int, 1, True, MAX_WORKERS)
+_positive_float = positive_seconds
 
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
@@ -69,13 +62,23 @@ def _print_done(run) -> None:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    from sncosim.config import ConfigError, one_line
     from sncosim.report.html import write_report
     from sncosim.report.text import table_one_text
     from sncosim.runner.store import ResultStore
 
-    df = ResultStore(args.dir).results()
-    path = write_report(Path(args.dir))
-    print(table_one_text(df))
+    store = ResultStore(args.dir)
+    df = store.results()  # a one-line ConfigError when the folder holds no readable results table
+    try:
+        with store.lock():
+            path = write_report(Path(args.dir))
+        text = table_one_text(df)
+    except (KeyError, ValueError, TypeError, AttributeError, IndexError) as e:
+        if isinstance(e, ConfigError):
+            raise
+        message = f"{args.dir}: broken results table or files ({type(e).__name__}: {e})"
+        raise ConfigError(one_line(message[:400])) from None
+    print(text)
     print(f"report: {path}")
     return 0
 
@@ -149,7 +152,7 @@ def register(subparsers) -> None:
     d.add_argument("--out", default=None,
                    help=f"results folder (default: {DEMO_OUT}, or {DEMO_OUT}-2, -3, ... when it already holds results)")
     d.add_argument("--cell", action="append", default=None, metavar="ID", help="only the cell(s) with this id prefix")
-    d.add_argument("--seeds", type=int, nargs="+", default=None,
+    d.add_argument("--seeds", type=seed_int, nargs="+", default=None,
                    help=f"seeds of the scenes (default: {' '.join(map(str, DEMO_SEEDS))}; the scenarios have 1 2 3 4)")
     _add_run_options(d)
     d.set_defaults(func=cmd_demo)

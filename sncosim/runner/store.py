@@ -14,18 +14,22 @@ another machine and re-reported (`sncosim report DIR`). Layout and schemas: docs
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import hashlib
 import json
 import math
+import os
 import platform
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from sncosim.config import ConfigError, one_line
 from sncosim.files import atomic_write_parquet, atomic_write_text
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.scenario import Scene
@@ -43,6 +47,37 @@ SORT_COLUMNS = ("scenario", "scene", "planner", "model", "seed")  # the order of
 MAX_ERROR_CHARS = 500  # an error row keeps this much of the message
 MANIFEST_FORMAT = "sncosim-results"
 MANIFEST_VERSION = 1
+# DIR/.sncosim.lock: held while a run writes the folder (flock: the OS releases it when the holder dies)
+LOCK_NAME = ".sncosim.lock"
+# error rows of a cell that did not finish on its own (the executors' messages): not final, --resume runs it again.
+# Any other error row (a bad checkpoint, an impossible route, SUMO refusing the scene) is the cell's result.
+RETRY_ERROR_PREFIXES = ("worker died", "timeout:", "ray task failed:")
+
+
+def is_retryable(status: object, error: object) -> bool:
+    """Whether a cell row with ``status`` / ``error`` is a crash or a timeout (run again on resume)."""
+    return status != "ok" and str(error).startswith(RETRY_ERROR_PREFIXES)
+
+
+class FolderBusyError(ConfigError):
+    """Another process holds the results folder's lock (one line; exit code 2)."""
+
+
+def prepare_folder(path: str | Path) -> Path:
+    """Create the output folder ``path`` (and its parents); ConfigError naming it when it cannot be
+    a writable folder (a file, below a file, no permission, name too long)."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        if not path.is_dir():
+            raise NotADirectoryError(20, "not a folder", str(path))
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise PermissionError(13, "Permission denied", str(path))
+    except FileExistsError:
+        raise ConfigError(one_line(f"{path}: cannot be the output folder: a file of that name exists")) from None
+    except OSError as e:
+        raise ConfigError(one_line(f"{path}: cannot be the output folder: {e.strerror or type(e).__name__}")) from None
+    return path
 
 
 def scene_row(scene: Scene, planner: str, model: str = "") -> dict:
@@ -146,11 +181,43 @@ class ResultStore:
     def cell_path(self, cell_id: str) -> Path:
         return self.cells_dir / f"{cell_id}.parquet"
 
-    def finished(self) -> set[str]:
-        """Ids of the cells with a results file (ok or error)."""
+    def present(self) -> set[str]:
+        """Ids of the cells with a results file (ok or error, final or not)."""
         if not self.cells_dir.is_dir():
             return set()
         return {p.stem for p in self.cells_dir.glob("*.parquet")}
+
+    def finished(self) -> set[str]:
+        """Ids of the cells whose result is final: ok, or an error of the cell itself. A crashed
+        or timed-out cell (RETRY_ERROR_PREFIXES) and an unreadable cell file are not final."""
+        done = set()
+        for cell_id in self.present():
+            try:
+                row = pd.read_parquet(self.cell_path(cell_id), columns=["status", "error"])
+            except Exception:  # noqa: BLE001 - a torn or foreign file: the cell runs again
+                continue
+            if len(row) == 1 and not is_retryable(row["status"].iloc[0], row["error"].iloc[0]):
+                done.add(cell_id)
+        return done
+
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[None]:
+        """Hold the folder's lock for a run (FolderBusyError at once when another process holds it)."""
+        from filelock import FileLock, Timeout
+
+        path = self.root / LOCK_NAME
+        lock = FileLock(str(path), timeout=0)
+        try:
+            lock.acquire()
+        except Timeout:
+            raise FolderBusyError(one_line(f"{self.root}: another sncosim run is writing this folder (lock {path} "
+                                           "held); wait for it to finish or choose another --out")) from None
+        except OSError as e:
+            raise ConfigError(one_line(f"{path}: cannot lock the results folder: {e.strerror or e}")) from None
+        try:
+            yield
+        finally:
+            lock.release()
 
     def write_cell(self, cell_id: str, row: dict) -> None:
         atomic_write_parquet(normalize(pd.DataFrame([row])), self.cell_path(cell_id))
@@ -174,10 +241,10 @@ class ResultStore:
         return df
 
     def results(self) -> pd.DataFrame:
-        path = self.root / "results.parquet"
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: no results.parquet (not a results folder?)")
-        return pd.read_parquet(path)
+        """results.parquet (ConfigError naming it when absent or unreadable)."""
+        from sncosim.report.scene_data import read_results
+
+        return read_results(self.root)
 
     # manifest ---------------------------------------------------------------------------
     @property
