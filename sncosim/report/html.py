@@ -29,7 +29,7 @@ from sncosim.report import plots
 from sncosim.report.formatting import fmt, pct
 from sncosim.report.plots import _num
 from sncosim.report.reproduce import reproduce_command
-from sncosim.report.scene_data import read_manifest, read_map, read_results, scene_data
+from sncosim.report.scene_data import inside, read_manifest, read_map, read_results, scene_data
 from sncosim.report.tables import (
     EVENT_TITLES,
     REFERENCE_PLANNER,
@@ -294,7 +294,7 @@ def write_report(root: str | Path) -> Path:
     manifest = read_manifest(root)
     if "cell" not in df:
         df["cell"] = [f"row{i}" for i in range(len(df))]
-    scenes_dir = root / "report" / "scenes"
+    scenes_dir = inside(root, "report/scenes")  # never a link out of the folder
     scenes_dir.mkdir(parents=True, exist_ok=True)
     maps: dict[str, dict | None] = {}
     pages: dict[str, str] = {}
@@ -307,8 +307,8 @@ def write_report(root: str | Path) -> Path:
         page = scene_page(root, r, manifest, maps[sc])
         if page is None:
             continue
-        name = f"{r['cell']}.html"
-        tmp = scenes_dir / (name + ".tmp")
+        name = f"{r['cell']}.html"  # read_results refused cell ids that are no plain file names
+        tmp = inside(root, f"report/scenes/{name}.tmp")
         tmp.write_text(page)
         tmp.replace(scenes_dir / name)
         pages[r["cell"]] = f"report/scenes/{name}"
@@ -329,7 +329,7 @@ def write_report(root: str | Path) -> Path:
            + "</title><style>" + _template("report.css") + "</style></head><body>" + "".join(body)
            + "</body></html>")
     out = root / "report.html"
-    tmp = root / "report.html.tmp"
+    tmp = inside(root, "report.html.tmp")
     tmp.write_text(doc)
     tmp.replace(out)
     return out

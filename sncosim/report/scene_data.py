@@ -1,6 +1,7 @@
 """What the report reads from a results folder (layout: docs/results.md): results.parquet,
 manifest.json, maps/<scenario>.json and each cell's trace and plans. Every path is resolved
-inside the folder given; a stored path that points outside it is refused (FileNotFoundError)."""
+inside the folder given; a stored path that points outside it, a cell id that is no plain file
+name and an unreadable file are refused with a one-line ConfigError naming the file."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from sncosim.config import ConfigError, one_line
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.report.tables import EVENT_TITLES
 
@@ -17,32 +19,83 @@ MAP_MARGIN_M = 60.0  # m of road kept around a scene's ego path on its page
 KIND_CODES = {"car": 0, "truck": 1, "bus": 2, "cyclist": 3, "pedestrian": 4}
 
 
+REQUIRED_COLUMNS = ("scenario", "scene_id", "planner", "status", "error", "seed")  # what the report cannot do without
+MAX_CELL_CHARS = 100  # a cell id names a page file (report/scenes/<cell>.html)
+
+
 def inside(root: Path, rel: str) -> Path:
-    """``root / rel``, refusing a path that leaves the folder (absolute, '..', or a link out)."""
-    path = (root / rel).resolve()
-    if not path.is_relative_to(root.resolve()):
-        raise FileNotFoundError(f"{root}: {rel!r} lies outside the results folder")
+    """``root / rel``, refusing (FileNotFoundError, one line) a path that leaves the folder
+    (absolute, '..', or a link out) or cannot be resolved."""
+    try:
+        path = (root / str(rel)).resolve()
+        base = root.resolve()
+    except (OSError, RuntimeError, ValueError) as e:  # a symlink loop, a name too long, a NUL byte
+        raise FileNotFoundError(one_line(f"{root}: {str(rel)!r}: unusable path ({e})")) from None
+    if not path.is_relative_to(base):
+        raise FileNotFoundError(one_line(f"{root}: {str(rel)!r} lies outside the results folder"))
     return path
 
 
+def _read_parquet(root: Path, path: Path, what: str) -> pd.DataFrame:
+    try:
+        return pd.read_parquet(path)
+    except Exception as e:  # noqa: BLE001 - Arrow, OS and thrift errors of a corrupt or foreign file
+        first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+        raise ConfigError(one_line(f"{path}: unreadable {what} ({type(e).__name__}: {first[:200]})")) from None
+
+
+def _read_json(path: Path, what: str):
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeError, ValueError, RecursionError) as e:
+        raise ConfigError(one_line(f"{path}: unreadable {what} ({type(e).__name__}: {e})"[:400])) from None
+
+
+def valid_cell_id(cell: object) -> bool:
+    """Whether ``cell`` can name a page file inside the folder (letters, digits, -_+. only)."""
+    return (isinstance(cell, str) and 0 < len(cell) <= MAX_CELL_CHARS and not cell.startswith(".")
+            and all(c.isascii() and (c.isalnum() or c in "-_+.") for c in cell))
+
+
 def read_results(root: Path) -> pd.DataFrame:
-    """results.parquet of the folder (FileNotFoundError when it is not a results folder)."""
-    results = root / "results.parquet"
+    """results.parquet of the folder, checked: ConfigError naming the file when it is absent,
+    unreadable, lacks a REQUIRED_COLUMNS column or holds a cell id that is no plain file name."""
+    root = Path(root)
+    if not root.is_dir():
+        raise ConfigError(one_line(f"{root}: not a results folder (no such folder)"))
+    results = inside(root, "results.parquet")
     if not results.is_file():
-        raise FileNotFoundError(f"{results}: no results.parquet (not a results folder?)")
-    return pd.read_parquet(results)
+        raise ConfigError(one_line(f"{root / 'results.parquet'}: no results.parquet (not a results folder?)"))
+    df = _read_parquet(root, results, "results table")
+    missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
+    if missing:
+        raise ConfigError(one_line(f"{results}: not an sncosim results table (lacks {', '.join(missing)})"))
+    if "cell" in df.columns:
+        bad = [c for c in df["cell"].tolist() if not valid_cell_id(c)]
+        if bad:
+            raise ConfigError(one_line(f"{results}: cell {str(bad[0])[:80]!r} is not a plain cell id"))
+    return df
 
 
 def read_manifest(root: Path) -> dict:
-    """manifest.json of the folder ({} when absent)."""
-    path = root / "manifest.json"
-    return json.loads(path.read_text()) if path.is_file() else {}
+    """manifest.json of the folder ({} when absent; ConfigError when unreadable or not an object)."""
+    path = inside(root, "manifest.json")
+    if not path.is_file():
+        return {}
+    data = _read_json(path, "manifest")
+    if not isinstance(data, dict):
+        raise ConfigError(one_line(f"{path}: unreadable manifest (not a JSON object)"))
+    return data
 
 
 def read_map(root: Path, scenario: str) -> dict | None:
     """The road geometry the runner stored for ``scenario`` (None when absent)."""
-    path = root / "maps" / f"{''.join(c if c.isalnum() or c in '-_+.' else '_' for c in scenario)}.json"
-    return json.loads(path.read_text()) if path.is_file() else None
+    name = "".join(c if c.isalnum() or c in "-_+." else "_" for c in str(scenario))
+    path = inside(root, f"maps/{name}.json")
+    if not path.is_file():
+        return None
+    data = _read_json(path, "map")
+    return data if isinstance(data, dict) else None
 
 
 def _clip_map(mp: dict | None, xs: np.ndarray, ys: np.ndarray) -> dict:
@@ -73,11 +126,24 @@ def _r2(a) -> np.ndarray:
 
 
 def scene_data(root: Path, row, mp: dict | None) -> dict | None:
-    """The JSON a scene page draws (y and headings negated for SVG), or None without a trace."""
+    """The JSON a scene page draws (y and headings negated for SVG), or None without a trace.
+
+    ConfigError naming the trace when it, its plans or the map do not have the layout written by
+    sncosim.runner.cell (a corrupt or foreign file in a shared folder)."""
     trace = inside(root, str(row["trace"])) if row.get("trace") else None
     if trace is None or not trace.is_file():
         return None
-    t = pd.read_parquet(trace)
+    try:
+        return _scene_data(root, row, mp, trace)
+    except ConfigError:
+        raise
+    except (KeyError, ValueError, TypeError, AttributeError, IndexError) as e:
+        raise ConfigError(one_line(f"{trace}: not an sncosim trace, or its plans or map are broken "
+                                   f"({type(e).__name__}: {e})"[:400])) from None
+
+
+def _scene_data(root: Path, row, mp: dict | None, trace: Path) -> dict:
+    t = _read_parquet(root, trace, "trace")
     ego = t[t["kind"] == "ego"].sort_values("step")
     agents = t[t["kind"] != "ego"]
     steps = ego["step"].to_numpy()
@@ -104,7 +170,7 @@ def scene_data(root: Path, row, mp: dict | None) -> dict | None:
     plans: dict[int, dict] = {}
     ppath = inside(root, str(row["plans"])) if row.get("plans") else None
     if ppath is not None and ppath.is_file():
-        p = pd.read_parquet(ppath).sort_values(["step", "which", "k"])
+        p = _read_parquet(root, ppath, "plans").sort_values(["step", "which", "k"])
         for (s, which), g in p.groupby(["step", "which"], sort=True):
             plans.setdefault(int(s), {})[str(which)] = np.column_stack([_r2(g["x"]), -_r2(g["y"])]).tolist()
     events = []
