@@ -39,8 +39,22 @@ def failed_checks(
     ``limits`` defaults to the config's feasibility preset (COMFORT); ``stopped_at`` are the
     from-lanes of stop links where the ego already made its full stop."""
     out = feasibility_failures(states, dt, observation.ego, limits or config.feasibility)
-    out.update(legality_failures(states, dt, observation, legality_map, config.legality, stopped_at))
-    out.update(collision_failures(states, observation.vehicle, forecast, config.collision)[0])
+    finite = ~out["non_finite"]
+    if finite.all():
+        out.update(legality_failures(states, dt, observation, legality_map, config.legality, stopped_at))
+        out.update(collision_failures(states, observation.vehicle, forecast, config.collision)[0])
+        return out
+    # a non-finite trajectory has no geometry: legality and collision run on the finite ones only
+    n, rest = len(finite), {}
+    if finite.any():
+        sub = np.asarray(states)[finite]
+        rest.update(legality_failures(sub, dt, observation, legality_map, config.legality, stopped_at))
+        rest.update(collision_failures(sub, observation.vehicle, forecast, config.collision)[0])
+    for cause in LEGALITY_CAUSES + COLLISION_CAUSES:
+        mask = np.zeros(n, bool)
+        if cause in rest:
+            mask[finite] = rest[cause]
+        out[cause] = mask
     return out
 
 

@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from sncosim.fallback.candidates import EMERGENCY_STOP, generate_candidates
 from sncosim.fallback.checks import ALL_CAUSES, failed_checks
 from sncosim.fallback.collision import LazyCollisionCheck
@@ -50,8 +52,8 @@ def decide(
     screen = screen_candidates(candidates, dt, observation, config, legality_map, stopped_at)
     collisions = LazyCollisionCheck(candidates.states, observation.vehicle, forecast, config.collision)
 
-    # 5 select (eq. 6)
-    chosen = context.selector.select(proposal.states, screen, collisions)
+    # 5 select (eq. 6); a non-finite proposal is measured by its finite states (or the ego's path)
+    chosen = context.selector.select(finite_reference(proposal, observation), screen, collisions)
     if chosen is not None:
         return Decision("fallback", failed, _executed(proposal, candidates.states[chosen]), proposal,
                         str(candidates.family[chosen]))
@@ -59,6 +61,23 @@ def decide(
     # 6 emergency
     chosen = context.emergency.choose(candidates, screen, collisions)
     return Decision("emergency", failed, _executed(proposal, candidates.states[chosen]), proposal, EMERGENCY_STOP)
+
+
+def finite_reference(proposal: Trajectory, observation: Observation) -> np.ndarray:
+    """The proposal's states (T, 7) for the eq. 6 distance, with every state that holds a NaN or
+    inf replaced by the ego's constant-speed straight-line motion at that time (m, rad, m/s)."""
+    states = np.asarray(proposal.states, dtype=float)
+    bad = ~np.isfinite(states).all(axis=1)
+    if not bad.any():
+        return states
+    ego = observation.ego
+    t = np.arange(len(states)) * proposal.dt
+    ref = np.zeros_like(states)
+    ref[:, 0] = ego.x + ego.v * t * np.cos(ego.theta)
+    ref[:, 1] = ego.y + ego.v * t * np.sin(ego.theta)
+    ref[:, 2] = ego.theta
+    ref[:, 3] = ego.v
+    return np.where(bad[:, None], ref, np.nan_to_num(states))
 
 
 def _executed(proposal: Trajectory, states) -> Trajectory:

@@ -118,6 +118,12 @@ def load_into(path: str | os.PathLike, model: SafetyNetModel, feature_cfg: Featu
 
 
 def _load_state(model: SafetyNetModel, blob: dict, path: Path) -> None:
+    """Load the weights: a tensor with NaN or inf (a diverged training) is refused."""
+    for name, value in blob["model"].items():
+        if not isinstance(value, torch.Tensor):
+            raise CheckpointError(f"{path}: weight {name!r} is not a tensor")
+        if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+            raise CheckpointError(f"{path}: weight {name!r} holds NaN or inf (a diverged training?)")
     try:
         model.load_state_dict(blob["model"], strict=True)
     except RuntimeError as exc:

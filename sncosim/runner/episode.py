@@ -16,6 +16,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from sncosim.config import MAX_WARMUP_S
 from sncosim.control import VehicleState, step_vehicle, track
 from sncosim.planners.base import Planner, PlannerInit, PlannerOutput
 from sncosim.planners.expert import EXPERT_NAME
@@ -27,13 +28,17 @@ from sncosim.sumo.observe import FrameWindow, RawFrame, build_observation, obser
 from sncosim.sumo.session import SumoConfig, SumoSession
 from sncosim.types import AgentTable, Decision, EpisodeLog, Observation, Route, VehicleParams
 
-INSERTION_TIMEOUT_S = 60.0  # s the ego may wait for a free insertion spot
+INSERTION_TIMEOUT_S = 60.0  # s the ego may wait for a free insertion spot (simulated time)
 ROUTE_END_MARGIN_M = 3.0  # m before the route's end where the episode counts as completed
 LOG_RADIUS_M = 60.0  # agents logged within this distance of the ego
 # SUMO drives the freshly inserted ego this long before the planner takes over: insertion can
 # place it right behind a leader (2.3 m at 14 m/s seen on the arterial); 3 s lets SUMO's driver
 # open the gap, and the last second becomes the history the planner sees.
 LEAD_IN_S = 3.0
+
+
+class NonFinitePlanError(RuntimeError):
+    """A planner without the fallback returned NaN or inf: the scene ends as an error row."""
 
 
 @dataclass(frozen=True)
@@ -76,8 +81,16 @@ def sumo_config(scene: Scene, ssm_file: str = "") -> SumoConfig:
 def start_episode(sim: SumoSession, scene: Scene, roadmap: RoadMap, route: Route) -> FrameWindow:
     """Warm-up, ego insertion and lead-in; returns the frames read during the lead-in (the
     ego's history). Raises EgoInsertionError when the ego cannot be put on or kept on the road."""
-    while sim.time < scene.ego_depart_s - 1e-6:  # warm-up: background traffic fills the network
+    if not (math.isfinite(scene.warmup_s) and 0.0 <= scene.warmup_s <= MAX_WARMUP_S):  # scenes built in code
+        raise ValueError(f"scene {scene.scene_id}: warmup_s must be in [0, {MAX_WARMUP_S:g}] s, got {scene.warmup_s}")
+    max_steps = math.ceil(MAX_WARMUP_S / scene.step_s) + 1  # a simulated-time limit, whatever the clock does
+    for _ in range(max_steps):  # warm-up: background traffic fills the network
+        if sim.time >= scene.ego_depart_s - 1e-6:
+            break
         sim.step()
+    else:
+        raise ego_mod.EgoInsertionError(f"scene {scene.scene_id}: the warm-up did not end within {MAX_WARMUP_S:g} s "
+                                        "of simulated time")
     ego_mod.add_ego(scene.ego_route, depart_lane=roadmap.lanes[route.lane_ids[0]].index)
     waited = 0.0
     while not ego_mod.ego_present():
@@ -210,6 +223,9 @@ def _step(
         return None
     # 2. plan (the fallback, if any, runs inside the planner wrapper)
     out = planner.plan(obs)
+    if not np.isfinite(out.trajectory.states).all():  # never hand NaN or inf to the controller and SUMO
+        raise NonFinitePlanError(f"planner {planner.name} returned a non-finite trajectory at step {k} "
+                                 f"(t = {obs.time:.1f} s); a '+fallback' planner replaces such a proposal")
     recorder.plan(out)
     clock.plan += clock.lap()
     # 3. track the plan with the vehicle model
