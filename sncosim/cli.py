@@ -67,7 +67,8 @@ def error_line(e: BaseException) -> str:
     else:
         lines = str(e).strip().splitlines()
         text = lines[0] if lines else type(e).__name__
-        if not isinstance(e, (UserError, ValueError, LookupError)) or type(e).__module__.startswith(("pyarrow", "xml")):
+        if not isinstance(e, (UserError, ValueError, LookupError, OSError)) or type(e).__module__.startswith(
+                ("pyarrow", "xml")):
             text = f"{type(e).__name__}: {text}"
     return one_line(text)[:2000]
 

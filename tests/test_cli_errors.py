@@ -111,3 +111,101 @@ def test_bad_matrix_gives_one_line(tmp_path):
     assert res.returncode == 2, res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and f"{path}: scenarios[0]: file not found" in lines[0], res.stderr
+
+
+# ------------------------------------------------------------------ the defects of issue 10, one line each
+
+
+def _main_one_line(capsys, argv: list[str]) -> str:
+    from sncosim.cli import main
+
+    try:
+        code = main(argv)
+    except SystemExit as e:
+        code = e.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, (code, err)
+    return err[0]
+
+
+@pytest.mark.parametrize("extra, expected", [
+    ("--timeout nan", "must be a finite number"),
+    ("--timeout -1", "must be > 0"),
+    ("--scene -1", "must be >= 0"),
+    ("--scene 7", "--scene 7: no such scene"),
+    ("--planner nope", "unknown planner 'nope'"),
+])
+def test_run_options_give_one_line(tmp_path, capsys, extra, expected):
+    path = scenario(tmp_path, GOOD)
+    argv = ["run", str(path), "--planner", "idm", "--out", str(tmp_path / "out"), *extra.split()]
+    assert expected in _main_one_line(capsys, argv)
+    assert not (tmp_path / "out").exists()  # nothing written for a refused input
+
+
+@pytest.mark.parametrize("out, expected", [("afile", "a file of that name exists"), ("afile/below", "Not a directory"),
+                                           ("", "must not be empty")])
+def test_unusable_out_gives_one_line(tmp_path, capsys, out, expected):
+    (tmp_path / "afile").write_text("x")
+    path = scenario(tmp_path, GOOD)
+    target = str(tmp_path / out) if out else ""
+    assert expected in _main_one_line(capsys, ["run", str(path), "--planner", "idm", "--out", target])
+
+
+@pytest.mark.parametrize("body, expected", [
+    (b"", "is not a SUMO network (not well-formed XML"),
+    (b"just text", "is not a SUMO network (not well-formed XML"),
+    (NET.read_bytes()[:2000], "is not a SUMO network (not well-formed XML"),
+    (b"<routes/>", "is not a SUMO network (root element <routes>"),
+])
+def test_a_file_that_is_no_network_gives_one_line(tmp_path, capsys, body, expected):
+    (tmp_path / "bad.net.xml").write_bytes(body)
+    path = scenario(tmp_path, GOOD.replace(str(NET), "bad.net.xml"))
+    line = _main_one_line(capsys, ["run", str(path), "--planner", "idm", "--out", str(tmp_path / "out")])
+    assert f"{path}: network: bad.net.xml {expected}" in line.replace("network: ", "network: ", 1), line
+
+
+def test_symlink_loop_and_long_path_give_one_line(tmp_path, capsys):
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    for ref, expected in (("a", "network: symlink loop: a"),
+                          ("x" * 300, "network: cannot use the path: File name too long")):
+        path = scenario(tmp_path, GOOD.replace(str(NET), ref))
+        assert expected in _main_one_line(capsys, ["run", str(path), "--planner", "idm", "--out", str(tmp_path / "o")])
+
+
+def test_broken_route_file_names_the_file(tmp_path, capsys):
+    (tmp_path / "bad.rou.xml").write_text('<routes><vehicle id="x" depart=\n')
+    path = scenario(tmp_path, GOOD.replace(str(ROUTES), "bad.rou.xml"))
+    line = _main_one_line(capsys, ["run", str(path), "--planner", "idm", "--out", str(tmp_path / "o")])
+    assert "route_files[0]: bad.rou.xml is not a SUMO route file" in line
+
+
+def test_networks_build_unknown_name(capsys):
+    assert "unknown network(s) 'nope'" in _main_one_line(capsys, ["networks", "build", "nope"])
+
+
+def test_record_hours_must_be_positive(tmp_path, capsys):
+    path = scenario(tmp_path, GOOD)
+    line = _main_one_line(capsys, ["record", str(path), "--out", str(tmp_path / "d"), "--hours", "-1"])
+    assert "--hours" in line and "must be > 0" in line
+
+
+def test_report_on_a_corrupt_results_file(tmp_path, capsys):
+    (tmp_path / "results.parquet").write_bytes(b"PAR1 not really")
+    assert "unreadable results table (ArrowInvalid" in _main_one_line(capsys, ["report", str(tmp_path)])
+
+
+def test_report_never_writes_or_reads_outside_the_folder(tmp_path, capsys):
+    import pandas as pd
+
+    from sncosim.runner.store import with_defaults
+
+    res = tmp_path / "shared" / "res"
+    res.mkdir(parents=True)
+    row = with_defaults({"scenario": "t", "scene": 0, "scene_id": "t/000", "planner": "idm", "seed": 1,
+                         "status": "ok", "cell": "../../../x", "trace": "t.parquet"})
+    pd.DataFrame([row]).to_parquet(res / "results.parquet")
+    assert "is not a plain cell id" in _main_one_line(capsys, ["report", str(res)])
+    pd.DataFrame([{**row, "cell": "abc", "trace": "../../outside.parquet"}]).to_parquet(res / "results.parquet")
+    assert "lies outside the results folder" in _main_one_line(capsys, ["report", str(res)])
+    assert sorted(p.name for p in tmp_path.rglob("*") if not p.is_relative_to(res)) == ["shared"]

@@ -114,6 +114,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     spec = demo_spec(args.seeds or list(DEMO_SEEDS))
     if args.out is None:  # the default folder: never refuse and never overwrite an earlier demo
         args.out = str(_free_demo_folder(Path(DEMO_OUT), args.resume))
+    from sncosim.runner.store import prepare_folder
+
+    prepare_folder(args.out)  # an unusable --out is one line, before anything is printed
     t0 = time.perf_counter()
     print(f"demo: {', '.join(spec.planners)} on {len(spec.scenarios)} signalized scenarios -> {args.out}",
           file=sys.stderr)

@@ -65,7 +65,9 @@ class FolderBusyError(ConfigError):
 
 def prepare_folder(path: str | Path) -> Path:
     """Create the output folder ``path`` (and its parents); ConfigError naming it when it cannot be
-    a writable folder (a file, below a file, no permission, name too long)."""
+    a writable folder (a file, below a file, no permission, name too long, empty)."""
+    if not str(path).strip():
+        raise ConfigError("--out: the output folder must not be empty")
     path = Path(path)
     try:
         path.mkdir(parents=True, exist_ok=True)
