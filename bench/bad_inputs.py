@@ -387,6 +387,9 @@ def good_cases() -> list[Case]:
 # ------------------------------------------------------------------ running
 
 
+CACHE_DIRS = (".git", ".pytest_cache", ".ruff_cache", ".hypothesis", "__pycache__", ".venv")  # not sncosim's writes
+
+
 def snapshot(root: Path, skip: Path | None) -> dict[str, tuple[int, int]]:
     out = {}
     for dirpath, dirnames, filenames in os.walk(root, followlinks=False):
@@ -394,6 +397,7 @@ def snapshot(root: Path, skip: Path | None) -> dict[str, tuple[int, int]]:
         if skip is not None and (d == skip or skip in d.parents):
             dirnames[:] = []
             continue
+        dirnames[:] = [n for n in dirnames if n not in CACHE_DIRS]
         for name in filenames + [n for n in dirnames if (d / n).is_symlink()]:
             p = d / name
             try:
@@ -422,8 +426,8 @@ def run_case(case: Case, folder: Path, limit_s: float) -> dict:
     out = folder / case.out
     argv = [a.replace("{OUT}", str(out)) for a in case.argv]
     err_path = folder.parent / (folder.name + ".stderr")
-    watched = [folder, Path.cwd(), Path("/tmp")]
-    before = {str(w): snapshot(w, out) for w in watched[:2]}
+    watched = [folder.parent, Path.cwd()]  # the whole sandbox (other cases' folders too) and the working tree
+    before = {str(w): snapshot(w, out) for w in watched}
     tmp_before = set(os.listdir("/tmp"))
     t0 = time.monotonic()
     pid = os.fork()
@@ -466,7 +470,7 @@ def run_case(case: Case, folder: Path, limit_s: float) -> dict:
         time.sleep(0.02)
     code = os.waitstatus_to_exitcode(status) if not hang else None
     stderr = err_path.read_text(errors="replace") if err_path.exists() else ""
-    after = {str(w): snapshot(w, out) for w in watched[:2]}
+    after = {str(w): snapshot(w, out) for w in watched}
     changed = [p for w in before for p, v in after[w].items() if before[w].get(p) != v and not p.endswith(".stderr")]
     changed += [f"/tmp/{n}" for n in set(os.listdir("/tmp")) - tmp_before
                 if n.startswith(("sncosim-pwned", "pwned"))]
@@ -488,13 +492,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--limit-s", type=float, default=60.0, help="a case still running after this is a hang")
     ap.add_argument("--show", action="store_true", help="print every case that is not a one-line error")
-    ap.add_argument("--kind", default="", help="only cases of this kind")
+    ap.add_argument("--kind", default="", help="only cases of these kinds (comma-separated: scenario,matrix,cli,"
+                                               "checkpoint,results,good)")
     args = ap.parse_args()
 
     import sncosim.cli  # noqa: F401 - imported once, before the forks
     import sncosim.runner.cell  # noqa: F401
 
-    cases = [c for c in all_cases() if not args.kind or c.kind == args.kind]
+    kinds = set(args.kind.split(",")) if args.kind else None
+    cases = [c for c in all_cases() if kinds is None or c.kind in kinds]
     sandbox = Path(tempfile.mkdtemp(prefix="sncosim-bad-inputs-"))
     common = fixture_files()
     results = []

@@ -68,6 +68,7 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
             blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any unpickling failure is a corrupt file
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        reason = f"{type(exc).__name__}: {reason}" if reason != type(exc).__name__ else reason
         if "Weights only load failed" in reason:
             reason = "it holds Python objects other than weights; refused without running them (weights_only)"
         raise CheckpointError(f"{path}: not a readable checkpoint ({reason[:120]})") from None

@@ -95,7 +95,9 @@ def read_map(root: Path, scenario: str) -> dict | None:
     if not path.is_file():
         return None
     data = _read_json(path, "map")
-    return data if isinstance(data, dict) else None
+    if not isinstance(data, dict):
+        raise ConfigError(one_line(f"{path}: unreadable map (not a JSON object)"))
+    return data
 
 
 def _clip_map(mp: dict | None, xs: np.ndarray, ys: np.ndarray) -> dict:
