@@ -38,15 +38,25 @@ def failed_checks(
 
     ``limits`` defaults to the config's feasibility preset (COMFORT); ``stopped_at`` are the
     from-lanes of stop links where the ego already made its full stop. A family switched off in
-    ``config.off`` reports no failures."""
+    ``config.off`` reports no failures, except ``non_finite``: a NaN/inf trajectory is never executable.
+    A non-finite trajectory has no geometry, so legality and collision run on the finite ones only."""
+    states = np.asarray(states)
     count = len(states)
     out = {cause: np.zeros(count, bool) for cause in ALL_CAUSES}
     if config.uses("feasibility"):
         out.update(feasibility_failures(states, dt, observation.ego, limits or config.feasibility))
+    finite = np.isfinite(states).all(axis=(1, 2))
+    out["non_finite"] = ~finite
+    if not finite.any():
+        return out
+    sub = states if finite.all() else states[finite]
+    rest: dict[str, np.ndarray] = {}
     if config.uses("legality"):
-        out.update(legality_failures(states, dt, observation, legality_map, config.legality, stopped_at))
+        rest.update(legality_failures(sub, dt, observation, legality_map, config.legality, stopped_at))
     if config.uses("collision"):
-        out.update(collision_failures(states, observation.vehicle, forecast, config.collision)[0])
+        rest.update(collision_failures(sub, observation.vehicle, forecast, config.collision)[0])
+    for cause, mask in rest.items():
+        out[cause][finite] = mask
     return out
 
 

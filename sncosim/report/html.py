@@ -34,7 +34,7 @@ from sncosim.report import plots
 from sncosim.report.formatting import fmt, pct, pct_interval, pval
 from sncosim.report.plots import _num
 from sncosim.report.reproduce import reproduce_command
-from sncosim.report.scene_data import read_manifest, read_map, read_results, scene_data
+from sncosim.report.scene_data import inside, read_manifest, read_map, read_results, scene_data
 from sncosim.report.tables import (
     EVENT_TITLES,
     REFERENCE_PLANNER,
@@ -372,7 +372,7 @@ def write_scene_pages(root: Path, df: pd.DataFrame, manifest: dict, cells: Itera
     only their traces and the maps of their scenarios); return {cell: page path relative to root}."""
     want = set(cells)
     rows = df[df["cell"].isin(want) & (df["status"] == "ok")]
-    scenes_dir = root / SCENES_DIR
+    inside(root, SCENES_DIR)  # refuses a scenes folder that links out of the results folder
     maps: dict[str, dict | None] = {}
     written: dict[str, str] = {}
     for r in rows.to_dict("records"):
@@ -383,14 +383,15 @@ def write_scene_pages(root: Path, df: pd.DataFrame, manifest: dict, cells: Itera
         if page is None:
             continue
         rel = f"{SCENES_DIR}/{r['cell']}.html"
-        atomic_write_text(scenes_dir / f"{r['cell']}.html", page)
+        # read_results refused cell ids that are no plain file names
+        atomic_write_text(inside(root, rel), page)
         written[r["cell"]] = rel
     return written
 
 
 def existing_pages(root: Path, df: pd.DataFrame) -> dict[str, str]:
     """{cell: page path} of the cells of ``df`` whose page is on disk (one directory listing)."""
-    folder = root / SCENES_DIR
+    folder = inside(root, SCENES_DIR)
     if not folder.is_dir():
         return {}
     names = {e.name for e in os.scandir(folder) if e.name.endswith(".html")}
@@ -438,4 +439,4 @@ def write_report(root: str | Path, scenes: Iterable[str] | None = None, sample_s
     doc = ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>sncosim report: " + esc(name)
            + "</title><style>" + _template("report.css") + "</style></head><body>" + "".join(body)
            + "</body></html>")
-    return atomic_write_text(root / "report.html", doc)
+    return atomic_write_text(inside(root, "report.html"), doc)
