@@ -193,6 +193,9 @@ def _head(line: np.ndarray, length: float) -> np.ndarray:
     return np.concatenate([line[keep], end])
 
 
+CRACK_CLOSING_M = 0.01  # m: slits between adjacent lane polygons narrower than 2 cm are road
+
+
 def road_surface(
     area, lanes: dict[str, Lane], connections: dict[str, tuple[Connection, ...]], successors: dict[str, tuple[str, ...]]
 ):
@@ -207,9 +210,12 @@ def road_surface(
     outline as the network has it. Prepared for fast tests.
     """
     env = turning_envelopes(lanes, connections, successors, within=area, margin=ENVELOPE_MARGIN_M)
-    if not env:
-        return area
-    surface = shapely.union_all([area, *env])
+    surface = shapely.union_all([area, *env]) if env else area
+    # adjacent lanes meet edge to edge; their union can keep zero-width slits along the shared
+    # edge (seen on grid's left0A0: a car on the lane line read as touching the kerb). A closing
+    # by CRACK_CLOSING_M seals slits narrower than twice that and keeps mitred corners.
+    surface = shapely.buffer(shapely.buffer(surface, CRACK_CLOSING_M, join_style="mitre"), -CRACK_CLOSING_M,
+                             join_style="mitre")
     shapely.prepare(surface)
     return surface
 

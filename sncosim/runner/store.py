@@ -31,17 +31,17 @@ import pandas as pd
 
 from sncosim.config import ConfigError, one_line
 from sncosim.files import atomic_write_parquet, atomic_write_text
-from sncosim.metrics.registry import EVENT_NAMES
+from sncosim.metrics.registry import BUILTIN_NAMES
 from sncosim.scenario import Scene
 
 # ------------------------------------------------------------------ schema
 
 RESULT_COLUMNS = (
     "scenario", "scene", "scene_id", "planner", "model", "seed", "status", "error", "miles", "duration_s",
-    *EVENT_NAMES, "fallback_fraction", "route_completion", "end_reason", "sumo_collision", "wall_s", "trace", "plans",
+    *BUILTIN_NAMES, "fallback_fraction", "route_completion", "end_reason", "sumo_collision", "wall_s", "trace", "plans",
 )
 CELL_COLUMNS = ("cell", "run_scene", "cell_wall_s", "worker_pid", "peak_rss_mb")  # added to a row by a matrix run
-BOOL_COLUMNS = (*EVENT_NAMES, "sumo_collision")
+BOOL_COLUMNS = (*BUILTIN_NAMES, "sumo_collision")
 TEXT_COLUMNS = ("scenario", "scene_id", "planner", "model", "status", "error", "end_reason", "trace", "plans", "cell")
 SORT_COLUMNS = ("scenario", "scene", "planner", "model", "seed")  # the order of results.parquet
 MAX_ERROR_CHARS = 500  # an error row keeps this much of the message
