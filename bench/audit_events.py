@@ -8,7 +8,7 @@ own numpy/shapely code. Nothing from ``sncosim`` is imported (scenario files are
 tomllib); a ``via_junction`` ego route, which only the scenario code can draw, is the one exception
 (``sncosim.scenario.expand_scenes``, route drawing only, no metric).
 
-    PYTHONPATH=. python -m bench.audit_events DIR [--root DIR_OF_THE_RUN] [--show 3] [--json OUT]
+    PYTHONPATH=. python -m bench.audit_events DIR [--root DIR_OF_THE_RUN] [--show 3] [--json OUT] [--float-union]
 
 Prints per event: rows compared / agreeing / disagreeing and the first disagreements with both
 values, then the share of rows on which every event agrees. Exit code 0 when that share is
@@ -191,7 +191,7 @@ def _box_corners(c: np.ndarray, u: np.ndarray, length, width) -> np.ndarray:
 
 
 @lru_cache(maxsize=8)
-def road_surface(path: str):
+def road_surface(path: str, snap_m: float | None = SNAP_M):
     """docs/results.md collision_kerb: car lanes (flat caps) + junctions + the ego-sized swept area
     along every car lane and junction connection, that swept area widened by 6 cm."""
     net = load_net(path)
@@ -204,7 +204,7 @@ def road_surface(path: str):
     # snapped to a 1 mm grid: the exact union has no seam between adjacent lanes, but a float union
     # of lane rectangles whose shared edge differs by 1e-14 m (146.79999999999998 vs 146.8) leaves a
     # zero-width hole there, a "kerb" in the middle of the road (the audit's first finding)
-    bare = shapely.union_all(parts, grid_size=SNAP_M)
+    bare = shapely.union_all(parts, grid_size=snap_m)
     boxes = []
     for ln in net.lanes.values():
         if ln.car and not ln.internal:
@@ -219,7 +219,7 @@ def road_surface(path: str):
             p = _cat([tail] + [net.lanes[v].shape for v in chain] + [head])
             boxes += _swept_boxes(p, float(_arc(tail)[-1]))
     swept = shapely.union_all(shapely.polygons(np.array(boxes))).buffer(ENVELOPE_MARGIN_M)
-    surface = shapely.union_all([bare, swept], grid_size=SNAP_M)
+    surface = shapely.union_all([bare, swept], grid_size=snap_m)
     eroded = surface.buffer(-COLLISION_M)
     shapely.prepare(surface)
     shapely.prepare(eroded)
@@ -356,9 +356,15 @@ class Recomputed:
     details: dict[str, str]
 
 
-def recompute(trace: pd.DataFrame, ref: pd.DataFrame | None, net_path: str, edges: tuple[str, ...]) -> Recomputed:
+def recompute(
+    trace: pd.DataFrame,
+    ref: pd.DataFrame | None,
+    net_path: str,
+    edges: tuple[str, ...],
+    snap_m: float | None = SNAP_M,
+) -> Recomputed:
     net = load_net(net_path)
-    surface, eroded = road_surface(net_path)
+    surface, eroded = road_surface(net_path, snap_m)
     ego = trace[trace.id == "ego"].sort_values("step").reset_index(drop=True)
     ag = trace[trace.id != "ego"].reset_index(drop=True)
     val, det = {}, {}
@@ -551,7 +557,7 @@ def _via_junction_routes(scenario_file: Path, seeds_override) -> list[tuple[str,
     return [s.ego_route for s in expand_scenes(sc)]
 
 
-def audit(folder: Path, root: Path, show: int = 3) -> dict:
+def audit(folder: Path, root: Path, show: int = 3, snap_m: float | None = SNAP_M) -> dict:
     folder = folder.resolve()
     man = json.loads((folder / "manifest.json").read_text())
     seeds = man["matrix"].get("as_written", {}).get("seeds")
@@ -570,7 +576,7 @@ def audit(folder: Path, root: Path, show: int = 3) -> dict:
         trace = pd.read_parquet(folder / r.trace)
         ref_path = folder / "reference" / r.scenario / f"{int(r.scene):03d}.parquet"
         ref = pd.read_parquet(ref_path) if ref_path.exists() else None
-        rec = recompute(trace, ref, str(net), routes[int(r.scene)])
+        rec = recompute(trace, ref, str(net), routes[int(r.scene)], snap_m)
         row = {"scene_id": r.scene_id, "planner": r.planner, "model": r.model, "centre": rec.details["_centre_check"]}
         for e in EVENTS:
             row[f"{e}__ours"] = rec.values[e]
@@ -615,8 +621,13 @@ def main(argv=None) -> int:
     ap.add_argument("--root", type=Path, default=Path.cwd(), help="working directory of the run (scenario paths)")
     ap.add_argument("--show", type=int, default=3, help="disagreements shown per event")
     ap.add_argument("--json", type=Path, help="write the per-row comparison here (JSON lines)")
+    ap.add_argument(
+        "--float-union",
+        action="store_true",
+        help="build the road surface as a plain float union (reproduces its zero-width seams between lanes)",
+    )
     a = ap.parse_args(argv)
-    res = audit(a.folder, a.root, a.show)
+    res = audit(a.folder, a.root, a.show, None if a.float_union else SNAP_M)
     if a.json:
         res["rows"].to_json(a.json, orient="records", lines=True)
     return 0 if res["summary"]["share"] >= 0.99 else 1
