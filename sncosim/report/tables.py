@@ -253,7 +253,8 @@ def page_cells(df: pd.DataFrame, sample_scenes: int) -> list[str]:
     if ok.empty:
         return []
     events = [e for e in EVENT_NAMES if e in ok]
-    has_event = ok[events].astype(float).fillna(0.0).astype(bool).any(axis=1) if events else pd.Series(False, index=ok.index)
+    fired = ok[events].astype(float).fillna(0.0).astype(bool) if events else None
+    has_event = fired.any(axis=1) if fired is not None else pd.Series(False, index=ok.index)
     quiet = sorted(set(ok.loc[~has_event, "scene_id"].astype(str)) - set(ok.loc[has_event, "scene_id"].astype(str)),
                    key=_scene_rank)[:max(0, sample_scenes)]
     chosen = has_event | ok["scene_id"].astype(str).isin(quiet)
