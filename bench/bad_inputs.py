@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import io
-import json
 import os
 import pickle
 import shutil
@@ -32,6 +31,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))  # this checkout's tests' TOML writer
+
+from tests.toml_text import scenario_text as toml_scenario  # noqa: E402
+
 NET = REPO / "networks" / "intersection" / "intersection.net.xml"
 ROU = REPO / "networks" / "intersection" / "intersection.rou.xml"
 
@@ -47,26 +50,8 @@ class Case:
     links: dict[str, str] = field(default_factory=dict)  # name -> target (symlinks)
 
 
-def toml_value(v) -> str:
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return {float("inf"): "inf", float("-inf"): "-inf"}.get(v, "nan" if v != v else repr(v))
-    if isinstance(v, list):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{json.dumps(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
-    return str(v)
-
-
 def scenario_text(top: dict, ego: list[dict] | None = None) -> str:
-    lines = [f"{json.dumps(k)} = {toml_value(v)}" for k, v in top.items()]
-    for e in ego if ego is not None else [{"route": ["W_in", "E_out"]}]:
-        lines.append("[[ego]]")
-        lines += [f"{json.dumps(k)} = {toml_value(v)}" for k, v in e.items()]
-    return "\n".join(lines) + "\n"
+    return toml_scenario(top, ego if ego is not None else [{"route": ["W_in", "E_out"]}])
 
 
 GOOD_SCENARIO = {"name": "t", "network": str(NET), "route_files": [str(ROU)], "seeds": [1], "warmup_s": 2.0,

@@ -6,7 +6,6 @@ accepted files that run a 1 s scene."""
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
@@ -19,6 +18,7 @@ from sncosim.config import ConfigError, read_toml
 from sncosim.runner.matrix import check_cells
 from sncosim.runner.spec import expand_cells, load_matrix
 from sncosim.scenario import load_scenes
+from tests.toml_text import scenario_text
 
 ROOT = Path(__file__).resolve().parent.parent
 NET = ROOT / "networks" / "intersection" / "intersection.net.xml"
@@ -28,27 +28,6 @@ GOOD = {"name": "t", "network": str(NET), "route_files": [str(ROU)], "seeds": [1
 EGO = {"route": ["W_in", "E_out"]}
 FAST = settings(max_examples=40, deadline=2000, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                       HealthCheck.too_slow])
-
-
-def toml_value(v) -> str:
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{json.dumps(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
-    return str(v)
-
-
-def toml_text(top: dict, egos: list[dict]) -> str:
-    lines = [f"{json.dumps(k)} = {toml_value(v)}" for k, v in top.items()]
-    for e in egos:
-        lines += ["[[ego]]"] + [f"{json.dumps(k)} = {toml_value(v)}" for k, v in e.items()]
-    return "\n".join(lines) + "\n"
 
 
 TEXT = st.text(st.characters(blacklist_categories=("Cs",)), max_size=12)
@@ -76,7 +55,7 @@ def _one_line_or_ok(path: Path, load) -> object:
 def test_generated_scenario_files_are_accepted_or_one_line(tmp_path_factory, changes, egos):
     folder = tmp_path_factory.mktemp("s")
     path = folder / "s.toml"
-    path.write_text(toml_text({**GOOD, **changes}, egos))
+    path.write_text(scenario_text({**GOOD, **changes}, egos))
     scenes = _one_line_or_ok(path, load_scenes)
     if scenes is not None:  # accepted: every number is finite and in range
         for s in scenes:
@@ -89,9 +68,9 @@ def test_generated_scenario_files_are_accepted_or_one_line(tmp_path_factory, cha
 @given(changes=st.dictionaries(st.sampled_from(MATRIX_KEYS), VALUE, min_size=1, max_size=3))
 def test_generated_matrix_files_are_accepted_or_one_line(tmp_path_factory, changes):
     folder = tmp_path_factory.mktemp("m")
-    (folder / "s.toml").write_text(toml_text(GOOD, [EGO]))
+    (folder / "s.toml").write_text(scenario_text(GOOD, [EGO]))
     path = folder / "m.toml"
-    path.write_text(toml_text({"name": "m", "scenarios": ["s.toml"], "planners": ["idm"], **changes}, []))
+    path.write_text(scenario_text({"name": "m", "scenarios": ["s.toml"], "planners": ["idm"], **changes}, []))
 
     def load(p: Path):
         spec = load_matrix(p)
@@ -133,7 +112,7 @@ def test_accepted_generated_scenarios_run(tmp_path, changes):
     from sncosim.runner.cell import run_cell
 
     path = tmp_path / "s.toml"
-    path.write_text(toml_text({**GOOD, **changes}, [EGO]))
+    path.write_text(scenario_text({**GOOD, **changes}, [EGO]))
     scene = load_scenes(path)[0]
     row = run_cell(scene, "idm", tmp_path / "out")
     assert row["status"] == "ok", row["error"]
