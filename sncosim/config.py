@@ -220,11 +220,53 @@ class StrictModel(BaseModel):
 # ------------------------------------------------------------------ scenario files
 
 
+# The adversary kinds a scenario may name (issue #13). The runtime behaviours live in
+# sncosim/sumo/adversaries.py; a test checks that both lists agree.
+ADVERSARY_KINDS = (
+    "red_light_runner",  # a cross-street vehicle enters on red as the ego's signal turns green
+    "yellow_dilemma_leader",  # the ego's leader brakes hard at yellow (or goes late)
+    "left_turn_no_yield",  # an oncoming left-turner takes the ego's right of way
+    "gap_taker",  # an impatient minor-road / right-turn-on-red driver takes a short gap
+    "jaywalker",  # a pedestrian crosses against the signal or late
+    "sudden_brake_leader",  # the ego's leader brakes beyond SUMO's normal deceleration
+    "cut_in",  # a neighbour-lane vehicle cuts into a short gap before the stop line
+    "turning_truck",  # a bus or truck turns across the ego's path
+    "blocked_lane",  # a stopped vehicle blocks the ego's lane just past the junction
+    "inattentive_follower",  # followers with SUMO's driverstate device behind the ego
+)
+
+
+def _adversary_kind(value: str) -> str:
+    if value not in ADVERSARY_KINDS:
+        raise _problem(f"unknown adversary kind {value!r} (known: {', '.join(ADVERSARY_KINDS)})")
+    return value
+
+
+Intensity = Annotated[float, Field(ge=0.0, le=1.0)]  # 0 = harmless, 1 = the worst setting of the kind
+
+
+class AdversaryEntry(StrictModel):
+    """One adversary of an ``[[ego]]`` entry: a named misbehaviour of background traffic near the
+    ego's next signalized junction, with an intensity knob."""
+
+    kind: Annotated[Text, AfterValidator(_adversary_kind)]
+    intensity: Intensity = 0.5
+    # s: the ego's time to arrival at the conflict point that triggers a time-synchronised kind
+    # (None = the kind's default)
+    trigger_tta_s: Annotated[float, Field(ge=0.0, le=60.0)] | None = None
+    junction: Text | None = None  # the junction it acts at (None = the ego's next signalized one)
+    params: Annotated[dict[Text, float], Field(max_length=32)] = {}  # kind-specific overrides
+
+
 class EgoEntry(StrictModel):
-    """One ``[[ego]]`` table: an explicit edge route, or a route drawn through a junction."""
+    """One ``[[ego]]`` table: an explicit edge route, or a route drawn through a junction; optionally
+    its own warm-up (to time the ego's arrival against the signal program), a label and adversaries."""
 
     route: Annotated[list[Text], Field(min_length=1, max_length=MAX_LIST_ITEMS)] | None = None
     via_junction: Text | None = None
+    warmup_s: WarmupSeconds | None = None  # s, overrides the scenario's warmup_s for this entry
+    label: Text = ""  # free text shown in reports, e.g. "J1 left, late green"
+    adversaries: Annotated[list[AdversaryEntry], Field(max_length=16)] = []
 
     @model_validator(mode="after")
     def _exactly_one(self) -> EgoEntry:

@@ -13,16 +13,36 @@ from pathlib import Path
 
 from sncosim.config import ConfigError, ScenarioFile, fail, load_toml
 
-__all__ = ["ConfigError", "EgoSpec", "Scene", "ScenarioSpec", "draw_route_via_junction", "expand_scenes",
+__all__ = ["AdversarySpec", "ConfigError", "EgoSpec", "Scene", "ScenarioSpec", "draw_route_via_junction", "expand_scenes",
            "load_scenario", "load_scenes"]
 
 
 @dataclass(frozen=True)
+class AdversarySpec:
+    """One adversary of a scene (kinds: ``config.ADVERSARY_KINDS``; runtime: ``sumo/adversaries.py``)."""
+
+    kind: str
+    intensity: float = 0.5  # 0 = harmless .. 1 = the kind's worst setting
+    trigger_tta_s: float | None = None  # s of ego time-to-arrival that triggers it (None = kind default)
+    junction: str = ""  # "" = the ego's next signalized junction
+    params: tuple[tuple[str, float], ...] = ()  # kind-specific overrides, sorted by name
+
+    @property
+    def label(self) -> str:
+        """``kind@intensity``, e.g. ``red_light_runner@0.8``."""
+        return f"{self.kind}@{self.intensity:g}"
+
+
+@dataclass(frozen=True)
 class EgoSpec:
-    """How the ego is chosen: an explicit edge route, or a route drawn through a junction."""
+    """How the ego is chosen: an explicit edge route, or a route drawn through a junction; optionally
+    its own warm-up (s, None = the scenario's), a label and the adversaries of its scenes."""
 
     route: tuple[str, ...] = ()
     via_junction: str = ""
+    warmup_s: float | None = None
+    label: str = ""
+    adversaries: tuple[AdversarySpec, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -60,6 +80,8 @@ class Scene:
     step_s: float
     ego_route: tuple[str, ...]
     scenario_path: Path
+    label: str = ""  # the ego entry's label
+    adversaries: tuple[AdversarySpec, ...] = ()  # background misbehaviours of this scene
 
     @property
     def scene_id(self) -> str:
@@ -92,8 +114,22 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
         duration_s=f.duration_s,
         step_s=f.step_s,
         begin_s=f.begin_s,
-        egos=tuple(EgoSpec(route=tuple(e.route or ()), via_junction=e.via_junction or "") for e in f.ego),
+        egos=tuple(_ego_spec(e) for e in f.ego),
         tags=tuple(f.tags),
+    )
+
+
+def _ego_spec(entry) -> EgoSpec:
+    """A validated ``[[ego]]`` table as an EgoSpec."""
+    return EgoSpec(
+        route=tuple(entry.route or ()),
+        via_junction=entry.via_junction or "",
+        warmup_s=entry.warmup_s,
+        label=entry.label,
+        adversaries=tuple(
+            AdversarySpec(kind=a.kind, intensity=a.intensity, trigger_tta_s=a.trigger_tta_s,
+                          junction=a.junction or "", params=tuple(sorted(a.params.items())))
+            for a in entry.adversaries),
     )
 
 
@@ -133,11 +169,13 @@ def expand_scenes(spec: ScenarioSpec) -> list[Scene]:
                     additional_files=spec.additional_files,
                     route_files=spec.route_files,
                     begin_s=spec.begin_s,
-                    warmup_s=spec.warmup_s,
+                    warmup_s=spec.warmup_s if ego.warmup_s is None else ego.warmup_s,
                     duration_s=spec.duration_s,
                     step_s=spec.step_s,
                     ego_route=tuple(route),
                     scenario_path=spec.path,
+                    label=ego.label,
+                    adversaries=ego.adversaries,
                 )
             )
             index += 1

@@ -118,6 +118,9 @@ class Cell:
             "step": s.step_s, "network": s.network.name, "routes": [p.name for p in s.route_files],
             "additional": [p.name for p in s.additional_files],
         }
+        if s.adversaries:  # only then, so cells without adversaries keep their ids
+            ident["adversaries"] = [[a.kind, a.intensity, a.trigger_tta_s, a.junction, list(a.params)]
+                                    for a in s.adversaries]
         return hashlib.sha1(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:16]
 
 
