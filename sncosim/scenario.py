@@ -13,8 +13,8 @@ from pathlib import Path
 
 from sncosim.config import ConfigError, ScenarioFile, fail, load_toml
 
-__all__ = ["AdversarySpec", "ConfigError", "EgoSpec", "Scene", "ScenarioSpec", "draw_route_via_junction", "expand_scenes",
-           "load_scenario", "load_scenes"]
+__all__ = ["AdversarySpec", "ConfigError", "EgoSpec", "Scene", "ScenarioSpec", "draw_route_via_junction",
+           "expand_scenes", "load_scenario", "load_scenes"]
 
 
 @dataclass(frozen=True)
