@@ -184,10 +184,10 @@ def test_failing_and_timed_out_cells_are_recorded_and_the_rest_finish(tmp_path):
     (tmp_path / "bad.rou.xml").write_text('<routes><vehicle id="x" depart="0"><route edges="nowhere"/>'
                                           '</vehicle></routes>\n')
     scenario_file(tmp_path, "fast", egos=1, duration_s=1.0)
-    scenario_file(tmp_path, "slow", egos=1, duration_s=25.0, warmup_s=3000.0)  # ~10 s of SUMO warm-up
+    scenario_file(tmp_path, "slow", egos=1, duration_s=25.0, warmup_s=3600.0)  # ~12 s of SUMO warm-up
     scenario_file(tmp_path, "broken", egos=1, routes=str(tmp_path / "bad.rou.xml"))
     mpath = matrix_file(tmp_path, 'name = "m"\nscenarios = ["fast.toml", "slow.toml", "broken.toml"]\n'
-                                  'planners = ["idm"]\ntimeout_s = 1.5\n')
+                                  'planners = ["idm"]\ntimeout_s = 5.0\n')
     run = run_matrix(load_matrix(mpath), tmp_path / "out", workers=2, progress=False, report=False)
     df = run.results.set_index("scenario")
     assert run.failed == 2 and len(df) == 3

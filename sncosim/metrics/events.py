@@ -128,8 +128,8 @@ def _contact_event(log: EpisodeLog, d: np.ndarray, who: np.ndarray, what: str) -
     if k is None:
         return EventResult(False, None, value, f"no {what} collision (min clearance {value:.3f} m)")
     other = str(who[k])
-    return EventResult(True, _time(log, k), value, f"{what} {other} at t={log.times[k]:.2f} s, clearance {d[k]:.3f} m",
-                       other)
+    return EventResult(True, _time(log, k), value,
+                       f"{what} {other} at t={log.times[k]:.2f} s, clearance {d[k]:.3f} m (worst {value:.3f} m)", other)
 
 
 def collision_agent(log: EpisodeLog) -> EventResult:
