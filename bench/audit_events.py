@@ -557,6 +557,25 @@ def _via_junction_routes(scenario_file: Path, seeds_override) -> list[tuple[str,
     return [s.ego_route for s in expand_scenes(sc)]
 
 
+def read_trace(path: Path) -> pd.DataFrame:
+    """A trace file as docs/results.md "Storage" describes it: positions are float32 offsets from
+    the ``origin`` in the file's ``sncosim`` key-value metadata (absent: absolute, float64)."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path)
+    meta = json.loads((table.schema.metadata or {}).get(b"sncosim", b"{}"))
+    df = table.to_pandas()
+    x0, y0 = meta.get("origin", (0.0, 0.0))
+    for col in df.columns:
+        if df[col].dtype == np.float32:
+            df[col] = df[col].astype(np.float64)
+    for cols, o in ((("x", "rear_x", "stop_x0", "stop_x1"), x0), (("y", "rear_y", "stop_y0", "stop_y1"), y0)):
+        for col in cols:
+            if col in df:
+                df[col] += o
+    return df
+
+
 def audit(folder: Path, root: Path, show: int = 3, snap_m: float | None = SNAP_M) -> dict:
     folder = folder.resolve()
     man = json.loads((folder / "manifest.json").read_text())
@@ -573,7 +592,7 @@ def audit(folder: Path, root: Path, show: int = 3, snap_m: float | None = SNAP_M
     rows = []
     for r in df.itertuples(index=False):
         net, routes = scen[r.scenario]
-        trace = pd.read_parquet(folder / r.trace)
+        trace = read_trace(folder / r.trace)
         ref_path = folder / "reference" / r.scenario / f"{int(r.scene):03d}.parquet"
         ref = pd.read_parquet(ref_path) if ref_path.exists() else None
         rec = recompute(trace, ref, str(net), routes[int(r.scene)], snap_m)

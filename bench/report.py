@@ -1,9 +1,10 @@
 """`sncosim report` time against the number of cells, on synthesised results folders.
 
-    python bench/report.py [--cells 300 3000] [--steps 40] [--agents 3] [--event-share 0.15] [--out DIR]
+    python bench/report.py [--cells 300 1000 3000] [--steps 300] [--agents 25] [--event-share 0.15] [--out DIR]
 
 Each folder has N cells (4 planners x N/4 scenes over 3 scenarios) with the full results schema,
-a tiny trace (``--steps`` ego steps with ``--agents`` agents each) and plans per cell, and a small
+a realistic trace (``--steps`` ego steps, 30 s, with ``--agents`` agents each), written as the
+runner writes it (sncosim.tracefile), and plans per cell, and a small
 road map per scenario, laid out as a matrix run lays them out (docs/results.md). A cell has each
 of the five events with a fixed probability (``--event-share`` of the cells have at least one;
 deterministic, numpy seed 0). Then `sncosim report DIR` runs in this process (Table I to a null
@@ -32,6 +33,7 @@ import pandas as pd
 from sncosim.files import atomic_write_parquet
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.runner.store import ResultStore, normalize
+from sncosim.tracefile import write_plans, write_trace
 
 PLANNERS = ("ml", "ml+fallback", "idm", "expert")
 SCENARIOS = ("intersection", "grid", "arterial")
@@ -104,8 +106,8 @@ def synthesise(root: Path, cells: int, steps: int, agents: int, event_share: flo
         for v in range(VARIANTS):
             tr = synth_trace(rng, steps, agents, fb)
             tpath, ppath = root / "variants" / f"t{int(fb)}{v}.parquet", root / "variants" / f"p{int(fb)}{v}.parquet"
-            atomic_write_parquet(tr, tpath)
-            atomic_write_parquet(synth_plans(tr[tr["kind"] == "ego"]["x"].to_numpy(), steps), ppath)
+            write_trace(tr, tpath)
+            write_plans(synth_plans(tr[tr["kind"] == "ego"]["x"].to_numpy(), steps), ppath)
             variants[fb, v] = (tpath, ppath, float((tr["decision"] == "fallback").mean()))
     rows = []
     for i in range(scenes):
@@ -141,23 +143,24 @@ def synthesise(root: Path, cells: int, steps: int, agents: int, event_share: flo
     return df
 
 
-def time_report(root: Path) -> float:
+def time_report(root: Path) -> tuple[float, float]:
+    """Wall and CPU seconds (time.process_time: the machine may be shared) of `sncosim report root`."""
     from sncosim.cli import main
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with contextlib.redirect_stdout(io.StringIO()):
         rc = main(["report", str(root)])
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     if rc != 0:
         raise SystemExit(f"sncosim report {root} exited {rc}")
-    return wall
+    return wall, cpu
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cells", type=int, nargs="+", default=[300, 3000])
-    ap.add_argument("--steps", type=int, default=40, help="ego steps per trace")
-    ap.add_argument("--agents", type=int, default=3, help="agents per step")
+    ap.add_argument("--cells", type=int, nargs="+", default=[300, 1000, 3000])
+    ap.add_argument("--steps", type=int, default=300, help="ego steps per trace")
+    ap.add_argument("--agents", type=int, default=25, help="agents per step")
     ap.add_argument("--event-share", type=float, default=0.15, help="share of cells with at least one event")
     ap.add_argument("--out", default=None, help="folder for the synthesised results (default: a temporary one)")
     ap.add_argument("--keep", action="store_true", help="keep the synthesised folders")
@@ -173,21 +176,22 @@ def main() -> int:
         t0 = time.perf_counter()
         df = synthesise(root, n, args.steps, args.agents, args.event_share)
         synth_s = time.perf_counter() - t0
-        wall = time_report(root)
+        wall, cpu = time_report(root)
         pages = len(list((root / "report" / "scenes").glob("*.html")))
         with_event = int(df[list(EVENT_NAMES)].fillna(False).astype(bool).any(axis=1).sum())
         size = (root / "report.html").stat().st_size / 1e6
-        res.append((n, wall, pages, with_event, size))
+        res.append((n, wall, cpu, pages, with_event, size))
         print(f"synthesised {n} cells in {synth_s:.1f} s ({with_event} with an event) -> {root}", flush=True)
         if not args.keep:
             shutil.rmtree(root)
-    print(f"\n{'cells':>7}{'report s':>10}{'s / 1k cells':>14}{'pages':>8}{'with event':>12}{'report.html MB':>16}")
-    for n, wall, pages, with_event, size in res:
-        print(f"{n:>7}{wall:>10.2f}{1000 * wall / n:>14.2f}{pages:>8}{with_event:>12}{size:>16.2f}")
+    print(f"\n{'cells':>7}{'report s':>10}{'CPU s':>8}{'CPU s / 1k cells':>18}{'pages':>8}{'with event':>12}"
+          f"{'report.html MB':>16}")
+    for n, wall, cpu, pages, with_event, size in res:
+        print(f"{n:>7}{wall:>10.2f}{cpu:>8.2f}{1000 * cpu / n:>18.2f}{pages:>8}{with_event:>12}{size:>16.2f}")
     if len(res) > 1:
         small, large = min(res), max(res)
-        print(f"per-cell time ratio ({large[0]} vs {small[0]} cells): "
-              f"{(large[1] / large[0]) / (small[1] / small[0]):.2f} (1.0 = linear)")
+        print(f"per-cell CPU time ratio ({large[0]} vs {small[0]} cells): "
+              f"{(large[2] / large[0]) / (small[2] / small[0]):.2f} (1.0 = linear)")
     if not args.keep and not args.out:
         shutil.rmtree(base, ignore_errors=True)
     return 0

@@ -97,7 +97,9 @@ def instrumented(timers: Timers):
     wrap(cell, "trace_frame", "write: build trace")
     wrap(cell, "plans_frame", "write: build plans")
     wrap(cell, "atomic_write_parquet", "write: parquet")
-    wrap(cell, "write_compressed", "write: parquet")
+    wrap(cell, "write_compressed", "write: parquet")  # the code before the compact format (format 1)
+    wrap(cell, "write_trace", "write: parquet")
+    wrap(cell, "write_plans", "write: parquet")
     del fb_pkg
 
     # the expert reference: its own bucket, and its episode is not the cell's

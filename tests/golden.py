@@ -46,10 +46,12 @@ def golden_cell(scenario: str, planner: str, out_dir: Path) -> dict:
     scene = load_scenes(ROOT / "scenarios" / f"{scenario}.toml")[0]
     row = run_cell(scene, planner, out_dir)
     rec = {k: _plain(v) for k, v in sorted(row.items()) if k not in WALL_COLUMNS}
-    for col in ("trace", "plans"):
+    from sncosim.tracefile import read_plans, read_trace
+
+    for col, read in (("trace", read_trace), ("plans", read_plans)):
         rel = row.get(col)
         if isinstance(rel, str) and rel:
-            rec[f"{col}_sha256"] = frame_digest(pd.read_parquet(out_dir / rel))
+            rec[f"{col}_sha256"] = frame_digest(read(out_dir / rel))
     return rec
 
 

@@ -34,7 +34,7 @@ from sncosim.report import plots
 from sncosim.report.formatting import fmt, pct, pct_interval, pval
 from sncosim.report.plots import _num
 from sncosim.report.reproduce import reproduce_command
-from sncosim.report.scene_data import inside, read_manifest, read_map, read_results, scene_data
+from sncosim.report.scene_data import MapIndex, index_map, inside, read_manifest, read_map, read_results, scene_data
 from sncosim.report.tables import (
     EVENT_TITLES,
     REFERENCE_PLANNER,
@@ -288,7 +288,7 @@ def scenes_section(df: pd.DataFrame, manifest: dict, pages: dict[str, str]) -> s
 # ------------------------------------------------------------------ scene pages
 
 
-def scene_page(root: Path, row, manifest: dict, mp: dict | None) -> str | None:
+def scene_page(root: Path, row, manifest: dict, mp: dict | MapIndex | None) -> str | None:
     data = scene_data(root, row, mp)
     if data is None:
         return None
@@ -373,12 +373,12 @@ def write_scene_pages(root: Path, df: pd.DataFrame, manifest: dict, cells: Itera
     want = set(cells)
     rows = df[df["cell"].isin(want) & (df["status"] == "ok")]
     inside(root, SCENES_DIR)  # refuses a scenes folder that links out of the results folder
-    maps: dict[str, dict | None] = {}
+    maps: dict[str, MapIndex | None] = {}
     written: dict[str, str] = {}
     for r in rows.to_dict("records"):
         sc = r["scenario"]
         if sc not in maps:
-            maps[sc] = read_map(root, sc)
+            maps[sc] = index_map(read_map(root, sc))  # prepared once per scenario
         page = scene_page(root, r, manifest, maps[sc])
         if page is None:
             continue

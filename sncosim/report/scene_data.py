@@ -6,6 +6,7 @@ name and an unreadable file are refused with a one-line ConfigError naming the f
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ import pandas as pd
 from sncosim.config import ConfigError, one_line
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.report.tables import EVENT_TITLES
+from sncosim.tracefile import read_plans, read_trace
 
 MAP_MARGIN_M = 60.0  # m of road kept around a scene's ego path on its page
 KIND_CODES = {"car": 0, "truck": 1, "bus": 2, "cyclist": 3, "pedestrian": 4}
@@ -100,25 +102,53 @@ def read_map(root: Path, scenario: str) -> dict | None:
     return data
 
 
-def _clip_map(mp: dict | None, xs: np.ndarray, ys: np.ndarray) -> dict:
-    """Lanes, crosswalks and junctions within MAP_MARGIN_M of the ego path, y negated for SVG."""
-    if not mp or not len(xs):
-        return {"lanes": [], "crosswalks": [], "junctions": []}
-    x0, x1 = float(np.nanmin(xs)) - MAP_MARGIN_M, float(np.nanmax(xs)) + MAP_MARGIN_M
-    y0, y1 = float(np.nanmin(ys)) - MAP_MARGIN_M, float(np.nanmax(ys)) + MAP_MARGIN_M
+@dataclass(frozen=True)
+class MapIndex:
+    """A stored map (maps/<scenario>.json) prepared once per report: every polyline's points in
+    one array with the index of its polyline, so clipping a page's map is one vectorised test."""
 
-    def near(pts) -> bool:
-        a = np.asarray(pts, dtype=float)
-        return bool(((a[:, 0] >= x0) & (a[:, 0] <= x1) & (a[:, 1] >= y0) & (a[:, 1] <= y1)).any())
+    lanes: list[dict]
+    crosswalks: list[list]
+    junctions: list[list]
+    points: np.ndarray  # (P, 2) all points of the kept lanes, then crosswalks, then junctions
+    owner: np.ndarray  # (P,) index into lanes + crosswalks + junctions
+
+
+def index_map(mp: dict | None) -> MapIndex | None:
+    """``mp`` as a MapIndex (lanes with >= 2 points, crosswalks >= 3; y negated for SVG once)."""
+    if not mp:
+        return None
 
     def flip(pts):
         return [[p[0], -p[1]] for p in pts]
 
+    lanes = [ln for ln in mp.get("lanes", []) if len(ln["pts"]) >= 2]
+    cws = [c["pts"] for c in mp.get("crosswalks", []) if len(c["pts"]) >= 3]
+    juncs = [j["pts"] for j in mp.get("junctions", []) if len(j["pts"])]
+    polys = [ln["pts"] for ln in lanes] + cws + juncs
+    pts = np.asarray([p[:2] for poly in polys for p in poly], dtype=float).reshape(-1, 2)
+    owner = np.repeat(np.arange(len(polys)), [len(poly) for poly in polys])
+    return MapIndex(lanes=[{"w": ln["w"], "car": ln["car"], "pts": flip(ln["pts"])} for ln in lanes],
+                    crosswalks=[flip(c) for c in cws], junctions=[flip(j) for j in juncs], points=pts, owner=owner)
+
+
+def _clip_map(mp: dict | MapIndex | None, xs: np.ndarray, ys: np.ndarray) -> dict:
+    """Lanes, crosswalks and junctions with a point within MAP_MARGIN_M of the ego path's bounding
+    box, y negated for SVG."""
+    mi = mp if isinstance(mp, MapIndex) or mp is None else index_map(mp)
+    if mi is None or not len(xs):
+        return {"lanes": [], "crosswalks": [], "junctions": []}
+    x0, x1 = float(np.nanmin(xs)) - MAP_MARGIN_M, float(np.nanmax(xs)) + MAP_MARGIN_M
+    y0, y1 = float(np.nanmin(ys)) - MAP_MARGIN_M, float(np.nanmax(ys)) + MAP_MARGIN_M
+    p = mi.points
+    inside_box = (p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1)
+    n_l, n_c = len(mi.lanes), len(mi.crosswalks)
+    near = np.zeros(n_l + n_c + len(mi.junctions), bool)
+    near[mi.owner[inside_box]] = True
     return {
-        "lanes": [{"w": ln["w"], "car": ln["car"], "pts": flip(ln["pts"])} for ln in mp.get("lanes", [])
-                  if len(ln["pts"]) >= 2 and near(ln["pts"])],
-        "crosswalks": [flip(c["pts"]) for c in mp.get("crosswalks", []) if len(c["pts"]) >= 3 and near(c["pts"])],
-        "junctions": [flip(j["pts"]) for j in mp.get("junctions", []) if near(j["pts"])],
+        "lanes": [ln for ln, k in zip(mi.lanes, near[:n_l]) if k],
+        "crosswalks": [c for c, k in zip(mi.crosswalks, near[n_l:n_l + n_c]) if k],
+        "junctions": [j for j, k in zip(mi.junctions, near[n_l + n_c:]) if k],
         "bbox": [x0, -y1, x1 - x0, y1 - y0],
     }
 
@@ -127,7 +157,15 @@ def _r2(a) -> np.ndarray:
     return np.round(np.asarray(a, dtype=float), 2)
 
 
-def scene_data(root: Path, row, mp: dict | None) -> dict | None:
+def _runs(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (exclusive) of each run of equal consecutive values of ``keys``."""
+    if not len(keys):
+        return np.zeros(0, int), np.zeros(0, int)
+    change = np.flatnonzero(keys[1:] != keys[:-1]) + 1
+    return np.concatenate([[0], change]), np.concatenate([change, [len(keys)]])
+
+
+def scene_data(root: Path, row, mp: dict | MapIndex | None) -> dict | None:
     """The JSON a scene page draws (y and headings negated for SVG), or None without a trace.
 
     ConfigError naming the trace when it, its plans or the map do not have the layout written by
@@ -144,37 +182,58 @@ def scene_data(root: Path, row, mp: dict | None) -> dict | None:
                                    f"({type(e).__name__}: {e})"[:400])) from None
 
 
-def _scene_data(root: Path, row, mp: dict | None, trace: Path) -> dict:
-    t = _read_parquet(root, trace, "trace")
-    ego = t[t["kind"] == "ego"].sort_values("step")
-    agents = t[t["kind"] != "ego"]
-    steps = ego["step"].to_numpy()
+def _read(path: Path, what: str, reader) -> pd.DataFrame:
+    try:
+        return reader(path)
+    except Exception as e:  # noqa: BLE001 - Arrow, OS and thrift errors of a corrupt or foreign file
+        first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+        raise ConfigError(one_line(f"{path}: unreadable {what} ({type(e).__name__}: {first[:200]})")) from None
+
+
+def _scene_data(root: Path, row, mp: dict | MapIndex | None, trace: Path) -> dict:
+    t = _read(trace, "trace", read_trace)  # rows in (step, kind, id) order
+    kind = t["kind"].to_numpy(object)
+    is_ego = kind == "ego"
+    ego = t[is_ego]
+    agents = t[~is_ego]
+    steps = ego["step"].to_numpy(np.int64)
     ego_arr = np.column_stack([_r2(ego["x"]), -_r2(ego["y"]), np.round(-ego["heading"].to_numpy(float), 3),
                                _r2(ego["length"]), _r2(ego["width"]), _r2(ego["speed"])])
     decisions = ego["decision"].fillna("").astype(str).tolist() if "decision" in ego else [""] * len(ego)
     failed = ego["failed_checks"].fillna("").astype(str).tolist() if "failed_checks" in ego else [""] * len(ego)
     signals = [None] * len(ego)
     if "signal" in ego:
-        cols = ego[["signal", "stop_x0", "stop_y0", "stop_x1", "stop_y1"]].to_numpy(object)
-        signals = [[str(r[0]), *np.round([r[1], -r[2], r[3], -r[4]], 2).tolist()] if r[0] else None for r in cols]
-    ids = sorted(agents["id"].astype(str).unique())
-    id_index = {a: i for i, a in enumerate(ids)}
-    kinds = {}
-    per_step: dict[int, list] = {int(s): [] for s in steps}
+        sig = ego["signal"].fillna("").astype(str).tolist()
+        stop = np.round(ego[["stop_x0", "stop_y0", "stop_x1", "stop_y1"]].to_numpy(float) * [1, -1, 1, -1], 2).tolist()
+        signals = [[s, *p] if s else None for s, p in zip(sig, stop)]
+    a_ids = agents["id"].astype(str).to_numpy(object)
+    ids_arr, inverse = np.unique(a_ids, return_inverse=True) if len(a_ids) else (np.zeros(0, object), np.zeros(0, int))
+    ids = ids_arr.tolist()
+    agent_kind = [0] * len(ids)
+    a_steps = agents["step"].to_numpy(np.int64)
+    per_step: list[list] = [[] for _ in steps]
     if len(agents):
-        arr = np.column_stack([agents["step"].to_numpy(int), agents["id"].astype(str).map(id_index).to_numpy(int),
-                               _r2(agents["x"]), -_r2(agents["y"]), np.round(-agents["heading"].to_numpy(float), 3),
-                               _r2(agents["length"]), _r2(agents["width"])])
-        for i, k in zip(agents["id"].astype(str), agents["kind"].astype(str)):
-            kinds.setdefault(i, KIND_CODES.get(k, 0))
-        for rec in arr.tolist():
-            per_step.setdefault(int(rec[0]), []).append([int(rec[1]), *rec[2:]])
-    plans: dict[int, dict] = {}
+        first = np.unique(inverse, return_index=True)[1]
+        a_kinds = agents["kind"].astype(str).to_numpy(object)
+        agent_kind = [KIND_CODES.get(k, 0) for k in a_kinds[first].tolist()]
+        recs = np.column_stack([_r2(agents["x"]), -_r2(agents["y"]), np.round(-agents["heading"].to_numpy(float), 3),
+                                _r2(agents["length"]), _r2(agents["width"])]).tolist()
+        idx = inverse.tolist()
+        for r, i in zip(recs, idx):
+            r.insert(0, i)
+        lo = np.searchsorted(a_steps, steps, side="left").tolist()
+        hi = np.searchsorted(a_steps, steps, side="right").tolist()
+        per_step = [recs[a:b] for a, b in zip(lo, hi)]
+    plans: dict[str, dict] = {}
     ppath = inside(root, str(row["plans"])) if row.get("plans") else None
     if ppath is not None and ppath.is_file():
-        p = _read_parquet(root, ppath, "plans").sort_values(["step", "which", "k"])
-        for (s, which), g in p.groupby(["step", "which"], sort=True):
-            plans.setdefault(int(s), {})[str(which)] = np.column_stack([_r2(g["x"]), -_r2(g["y"])]).tolist()
+        p = _read(ppath, "plans", read_plans)  # (step, which, k) order
+        pstep = p["step"].to_numpy(np.int64)
+        which = p["which"].astype(str).to_numpy(object)
+        key = pstep * 2 + (which == "proposal")
+        xy = np.column_stack([_r2(p["x"]), -_r2(p["y"])]).tolist()
+        for a, b in zip(*(r.tolist() for r in _runs(key))):
+            plans.setdefault(str(int(pstep[a])), {})[str(which[a])] = xy[a:b]
     events = []
     for e in EVENT_NAMES:
         if bool(row.get(e)) is True:
@@ -188,10 +247,10 @@ def _scene_data(root: Path, row, mp: dict | None, trace: Path) -> dict:
         "decision": decisions,
         "failed": failed,
         "signal": signals,
-        "agents": [per_step.get(int(s), []) for s in steps],
-        "agent_kind": [kinds.get(a, 0) for a in ids],
+        "agents": per_step,
+        "agent_kind": agent_kind,
         "agent_ids": ids,
-        "plans": {str(k): v for k, v in plans.items()},
+        "plans": plans,
         "events": events,
         "map": _clip_map(mp, ego["x"].to_numpy(float), ego["y"].to_numpy(float)),
     }

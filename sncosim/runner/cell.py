@@ -17,26 +17,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sncosim.files import atomic_write, atomic_write_parquet
+from sncosim.files import atomic_write_parquet
 from sncosim.metrics.score import score_episode
 from sncosim.planners.expert import EXPERT_NAME
 from sncosim.planners.registry import make_planner
 from sncosim.runner.episode import Episode, run_episode, run_expert
 from sncosim.runner.store import MAX_ERROR_CHARS, plans_path, reference_path, scene_row, trace_path, with_defaults
 from sncosim.scenario import Scene
+from sncosim.tracefile import write_plans, write_trace
 from sncosim.types import STATE_COLUMNS, EpisodeLog
 
 PLAN_LOG_EVERY = 5  # steps between logged plans (0.5 s at 0.1 s): enough to draw them in a report
-# traces and plans: zstd (pyarrow's level 1 is the fastest; lossless, values read back identical).
-# Measured on bench/throughput.py's matrix: see write_compressed.
-TRACE_COMPRESSION = "zstd"
-
-
-def write_compressed(df: pd.DataFrame, path: Path) -> Path:
-    """``df`` as a zstd-compressed Parquet file, written atomically."""
-    return atomic_write(path, lambda tmp: df.to_parquet(tmp, index=False, compression=TRACE_COMPRESSION))
-
-
 def plans_frame(ep: Episode) -> pd.DataFrame:
     """Planned x/y of the executed trajectory and of the planner's own proposal, every
     PLAN_LOG_EVERY steps: columns step, which ('executed' | 'proposal'), k (state index), x, y."""
@@ -157,10 +148,11 @@ def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None =
             ref = reference_ego(scene, out_dir)
         row.update(score(ep, ref))
         rel = trace_path(scene, planner_name)
-        write_compressed(trace_frame(ep), out_dir / rel)
+        # compact format (float32 offsets from a per-file origin, zstd): sncosim/tracefile.py
+        write_trace(trace_frame(ep), out_dir / rel)
         row["trace"] = str(rel)
         if ep.proposals:
-            write_compressed(plans_frame(ep), out_dir / plans_path(scene, planner_name))
+            write_plans(plans_frame(ep), out_dir / plans_path(scene, planner_name))
             row["plans"] = str(plans_path(scene, planner_name))
     except Exception as e:  # a failing scene becomes a row; the matrix goes on
         msg = f"{type(e).__name__}: {e}".splitlines()[0]
