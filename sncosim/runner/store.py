@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from sncosim.config import ConfigError, one_line
-from sncosim.files import atomic_write_parquet, atomic_write_text
+from sncosim.files import atomic_write, atomic_write_parquet, atomic_write_text
 from sncosim.metrics.registry import BUILTIN_NAMES
 from sncosim.scenario import Scene
 
@@ -222,10 +222,17 @@ class ResultStore:
             lock.release()
 
     def write_cell(self, cell_id: str, row: dict) -> None:
-        atomic_write_parquet(normalize(pd.DataFrame([row])), self.cell_path(cell_id))
+        """One results row, atomically, without Parquet statistics and pandas/Arrow schema blobs
+        (8 kB instead of 30 kB a cell); read_cell restores the dtypes with ``normalize``."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(normalize(pd.DataFrame([row])), preserve_index=False).replace_schema_metadata(None)
+        atomic_write(self.cell_path(cell_id), lambda tmp: pq.write_table(
+            table, tmp, compression="zstd", write_statistics=False, store_schema=False))
 
     def read_cell(self, cell_id: str) -> pd.DataFrame:
-        return pd.read_parquet(self.cell_path(cell_id))
+        return normalize(pd.read_parquet(self.cell_path(cell_id)))
 
     def assemble(self, cell_ids_in_order: list[str] | None = None) -> pd.DataFrame:
         """results.parquet from the cell files: the given cells (matrix order) or all present,
