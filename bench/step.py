@@ -4,7 +4,9 @@ beside the bare SUMO step on the same scene in the same run.
     python bench/step.py [--scenario scenarios/intersection.toml] [--scene 0] [--repeats 3]
 
 Bare = the same scene with SUMO driving the ego and nothing read (plain simulationStep), timed
-over the same simulated window. Target (issue #2): observation + control add no more than the
+over the same simulated window. The observation is also split into reading the frame from libsumo
+(FrameReader.read) and building the Observation (build_observation), in CPU ms per step
+(time.process_time: the machine may be shared). Target (issue #2): observation + control add no more than the
 bare SUMO step itself, i.e. (bare + observe + control) / bare <= 2.
 """
 
@@ -51,17 +53,37 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
 
+    import sncosim.runner.episode as episode
     from sncosim.planners.registry import make_planner
     from sncosim.runner.episode import run_episode
     from sncosim.scenario import load_scenes
+    from sncosim.sumo import observe
+
+    cpu = {"read": 0.0, "build": 0.0}
+
+    def timed(fn, key):
+        def wrapper(*a, **kw):
+            t0 = time.process_time()
+            try:
+                return fn(*a, **kw)
+            finally:
+                cpu[key] += time.process_time() - t0
+        return wrapper
 
     scene = load_scenes(args.scenario)[args.scene]
     scene = replace(scene, duration_s=max(scene.duration_s, 25.0))
     rows = []
-    for _ in range(args.repeats):
-        bare, vehicles = bare_step_ms(scene)
-        ep = run_episode(scene, make_planner("idm"))
-        rows.append((bare, vehicles, ep.timing, len(ep.log.times)))
+    read0, build0 = observe.FrameReader.read, episode.build_observation
+    observe.FrameReader.read, episode.build_observation = timed(read0, "read"), timed(build0, "build")
+    try:
+        for _ in range(args.repeats):
+            bare, vehicles = bare_step_ms(scene)
+            cpu.update(read=0.0, build=0.0)
+            ep = run_episode(scene, make_planner("idm"))
+            n = len(ep.log.times)
+            rows.append((bare, vehicles, ep.timing, n, 1e3 * cpu["read"] / n, 1e3 * cpu["build"] / n))
+    finally:
+        observe.FrameReader.read, episode.build_observation = read0, build0
     med = lambda xs: statistics.median(xs)  # noqa: E731
     bare = med([r[0] for r in rows])
     t_sumo = med([r[2].sumo_ms for r in rows])
@@ -73,6 +95,8 @@ def main() -> None:
     print(f"  bare SUMO step          {bare:7.3f} ms")
     print(f"  closed loop: SUMO step  {t_sumo:7.3f} ms")
     print(f"               observe    {t_obs:7.3f} ms")
+    print(f"                 read frame (CPU)        {med([r[4] for r in rows]):7.3f} ms")
+    print(f"                 build_observation (CPU) {med([r[5] for r in rows]):7.3f} ms")
     print(f"               plan (idm) {t_plan:7.3f} ms")
     print(f"               control    {t_ctrl:7.3f} ms")
     ratio = (bare + t_obs + t_ctrl) / bare

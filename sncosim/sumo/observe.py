@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from operator import itemgetter
 
 import numpy as np
 
@@ -101,18 +102,6 @@ class RawFrame:
         except AttributeError:
             object.__setattr__(self, "_states4", np.column_stack([self.x, self.y, self.theta, self.v]))
             return self._states4
-
-    @property
-    def rows(self) -> list[tuple[float, float, float, float, float]]:
-        """(time, x, y, theta, v) per row as plain floats (cached; used for histories)."""
-        try:
-            return self._rows
-        except AttributeError:
-            t = self.time
-            rows = [(t, x, y, th, v) for x, y, th, v in zip(self.x.tolist(), self.y.tolist(), self.theta.tolist(),
-                                                            self.v.tolist())]
-            object.__setattr__(self, "_rows", rows)
-            return rows
 
 
 class FrameReader:
@@ -252,11 +241,12 @@ def rear_axle_state(frame: RawFrame, i: int, vehicle: VehicleParams) -> tuple[fl
 
 
 def _history(frames: list[RawFrame], vid: str) -> np.ndarray:
+    """(H, 5) time, x, y, theta, v (box centre) of ``vid`` over the frame window, oldest first."""
     rows = []
     for f in frames[-HISTORY_STEPS - 1 :]:
         i = f.row_of(vid)
         if i >= 0:
-            rows.append(f.rows[i])
+            rows.append((f.time, *f.states4[i].tolist()))
     return np.asarray(rows, dtype=float).reshape(-1, 5)
 
 
@@ -272,19 +262,29 @@ def _histories(frames: list[RawFrame], ids: list[str]) -> list[np.ndarray]:
         return []
     stack = np.full((len(window), n, 4), np.nan)
     complete = True
+    get_rows = itemgetter(*ids)  # one C call per frame while every id is in it
     for t, f in enumerate(window):
         index = f.index_map
-        rows = np.array([index.get(a, -1) for a in ids])
-        ok = rows >= 0
-        if ok.all():
-            stack[t] = f.states4[rows]
-        else:
+        try:
+            stack[t] = f.states4[np.array(get_rows(index), ndmin=1)]
+        except KeyError:
             complete = False
+            rows = np.array([index.get(a, -1) for a in ids])
+            ok = rows >= 0
             stack[t, ok] = f.states4[rows[ok]]
     if complete:
         return list(stack.transpose(1, 0, 2))
     valid = ~np.isnan(stack[:, :, 0])
     return [stack[valid[:, j], j] for j in range(n)]
+
+
+def _agent_track(**values) -> AgentTrack:
+    """AgentTrack(**values) without the frozen dataclass's per-field ``object.__setattr__`` (a
+    third of build_observation's time with 30 agents); every field must be given (the same object:
+    AgentTrack has no __post_init__ and no slots)."""
+    obj = object.__new__(AgentTrack)
+    obj.__dict__.update(values)
+    return obj
 
 
 def observed_ego_state(frames: list[RawFrame], vehicle_id: str, vehicle: VehicleParams) -> EgoState:
@@ -365,7 +365,7 @@ def build_observation(
     histories = _histories(frames, [cur.ids[k] for k in near])
     cols = [c[near].tolist() for c in (cur.x, cur.y, cur.theta, cur.v, cur.a, cur.length, cur.width, cur.waiting_s)]
     agents = [
-        AgentTrack(
+        _agent_track(
             id=cur.ids[k], kind=_KINDS[cur.kinds[k]], x=ax, y=ay, theta=ath, v=av, a=aa, length=al, width=aw,
             lane_id=cur.lanes[k], history=h, stopped_for_s=wait,
         )
