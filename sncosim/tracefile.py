@@ -75,8 +75,11 @@ def encode(df: pd.DataFrame, sort_by: tuple[str, ...], origin: tuple[float, floa
         elif s.dtype.kind in "iu":
             arr = pa.array(s.to_numpy().astype(np.int64))
         else:
-            arr = pa.array(s.astype(object).where(s.notna(), None).map(lambda x: x if x is None else str(x)),
-                           type=pa.string(), from_pandas=True)
+            try:  # str / object columns of strings and missing values (NaN, None -> null)
+                arr = pa.array(s, from_pandas=True).cast(pa.string())
+            except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError):  # mixed objects: as text
+                arr = pa.array(s.astype(object).where(s.notna(), None).map(lambda x: x if x is None else str(x)),
+                               type=pa.string(), from_pandas=True)
         arrays.append(arr)
         names.append(col)
     meta = {META_KEY: json.dumps({"format": FORMAT, "origin": [x0, y0]}).encode()}
