@@ -143,21 +143,27 @@ def _decode(table: pa.Table) -> pd.DataFrame:
     return df
 
 
-def read_trace(path: str | os.PathLike, columns: list[str] | None = None) -> pd.DataFrame:
+def read_trace(path: str | os.PathLike, columns: list[str] | None = None,
+               order: str = "step, kind, id") -> pd.DataFrame:
     """A trace file as the frame trace_frame built: float64, absolute positions, ``time`` on
-    every row, rows ordered by (step, kind, id). ``columns``: only those (and what the order
-    and the time fill need)."""
+    every row, rows ordered by (step, kind, id); ``order="step"``: by step only (stable, cheaper:
+    within a step, the file's (kind, id) order). ``columns``: only those (and what the order and
+    the time fill need)."""
     need = None if columns is None else list(dict.fromkeys([*columns, "step", "kind", "id", *(
         ["time"] if "time" in columns else [])]))
-    df = _decode(pq.read_table(path, columns=need))
+    df = _decode(pq.ParquetFile(path).read(columns=need))
     if "time" in df and "kind" in df and df["time"].isna().any():
         ego = df["kind"] == "ego"
         by_step = pd.Series(df.loc[ego, "time"].to_numpy(), index=df.loc[ego, "step"].to_numpy())
         df["time"] = df["time"].fillna(df["step"].map(by_step))
-    df = df.sort_values(["step", "kind", "id"], kind="stable").reset_index(drop=True)
+    if order == "step":
+        df = df.iloc[np.argsort(df["step"].to_numpy(), kind="stable")].reset_index(drop=True)
+    else:
+        df = df.sort_values(["step", "kind", "id"], kind="stable").reset_index(drop=True)
     return df if columns is None else df[[c for c in need if c in df]]
 
 
 def read_plans(path: str | os.PathLike) -> pd.DataFrame:
     """A plans file as plans_frame built it (float64, absolute), in (step, which, k) order."""
-    return _decode(pq.read_table(path)).sort_values(["step", "which", "k"], kind="stable").reset_index(drop=True)
+    df = _decode(pq.ParquetFile(path).read())
+    return df.sort_values(["step", "which", "k"], kind="stable").reset_index(drop=True)

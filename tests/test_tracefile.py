@@ -93,7 +93,11 @@ def real_cells(tmp_path_factory):
 
 def test_real_traces_and_plans_read_back_within_float32(real_cells):
     for _, tr, pl, stem in real_cells:
-        err = _assert_close(_sorted(tr), T.read_trace(f"{stem}.trace.parquet"))
+        back = T.read_trace(f"{stem}.trace.parquet")
+        err = _assert_close(_sorted(tr), back)
+        by_step = T.read_trace(f"{stem}.trace.parquet", order="step")  # the report's cheaper order
+        assert (np.diff(by_step["step"].to_numpy()) >= 0).all()
+        pd.testing.assert_frame_equal(_sorted(by_step), back)
         for col in T.X_COLUMNS + T.Y_COLUMNS:
             assert err.get(col, 0.0) < POSITION_TOLERANCE_M, (col, err)
         assert err["time"] == 0.0

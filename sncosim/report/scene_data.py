@@ -191,7 +191,7 @@ def _read(path: Path, what: str, reader) -> pd.DataFrame:
 
 
 def _scene_data(root: Path, row, mp: dict | MapIndex | None, trace: Path) -> dict:
-    t = _read(trace, "trace", read_trace)  # rows in (step, kind, id) order
+    t = _read(trace, "trace", lambda p: read_trace(p, order="step"))  # by step; (kind, id) within a step
     kind = t["kind"].to_numpy(object)
     is_ego = kind == "ego"
     ego = t[is_ego]
