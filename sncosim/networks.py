@@ -272,10 +272,20 @@ class GeneratedSpec:
         return [*cmd, "-o", str(output)]
 
     def random_trips_command(self, net: Path, trips: Path, routes: Path) -> list[str]:
-        return [sys.executable, str(sumo_home() / "tools" / "randomTrips.py"), "-n", str(net), "-o", str(trips),
-                "-r", str(routes), "--seed", str(self.seed), "--period", f"{self.period}", "--end", f"{self.end_s}",
-                "--fringe-factor", "5", "--min-distance", "200", "--vehicle-class", "passenger", "--validate",
-                "--prefix", "veh"]
+        return random_trips_command(net, trips, routes, seed=self.seed, period=self.period, end_s=self.end_s)
+
+
+def random_trips_command(net: Path, trips: Path, routes: Path, *, seed: int, period: float, end_s: float) -> list[str]:
+    """SUMO's randomTrips.py: passenger trips (mostly from the fringe, >= 200 m), routed and validated."""
+    return [sys.executable, str(sumo_home() / "tools" / "randomTrips.py"), "-n", str(net), "-o", str(trips),
+            "-r", str(routes), "--seed", str(seed), "--period", f"{period}", "--end", f"{end_s}",
+            "--fringe-factor", "5", "--min-distance", "200", "--vehicle-class", "passenger", "--validate",
+            "--prefix", "veh"]
+
+
+def run_tool(cmd: list[str], what: str) -> None:
+    """Run a SUMO tool; RuntimeError with its output when it fails."""
+    _run(cmd, what)
 
 
 def _run(cmd: list[str], what: str) -> None:
@@ -342,6 +352,14 @@ def cmd_generate(args) -> int:
 
 
 def register_generate(nsub) -> None:
+    """Add ``generate`` and ``import-osm`` to the ``sncosim networks`` subcommands."""
+    _register_generate(nsub)
+    from sncosim.osm import register_import_osm  # noqa: PLC0415
+
+    register_import_osm(nsub)
+
+
+def _register_generate(nsub) -> None:
     """Add ``generate`` to the ``sncosim networks`` subcommands."""
     g = nsub.add_parser("generate", help="a netgenerate network with randomTrips demand and its scenario file")
     g.add_argument("name", help="network / scenario name (letters, digits, _ -)")

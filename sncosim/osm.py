@@ -1,0 +1,173 @@
+"""``sncosim networks import-osm``: an OpenStreetMap extract -> a SUMO network, demand and a scenario.
+
+Two netconvert passes (a single pass that combines import, class filtering and isolated-edge
+removal has aborted with "Index out of range in bracket operator of PositionVector" on Monaco;
+/work/shared/networks/README.md):
+1. import with signal and junction guessing (``IMPORT_OPTIONS``): guessed signals and joined
+   signal clusters, joined junctions, ramps, roundabouts, simplified geometry, guessed sidewalks,
+   crossings and walking areas, static signal programs; only edges cars may use are kept;
+2. clean-up of the imported network (``CLEANUP_OPTIONS``): only its largest connected component,
+   no isolated edges.
+Demand: SUMO's randomTrips.py, as ``sncosim networks generate`` (``networks.random_trips_command``).
+The scenario file routes egos through the busiest signalized junctions.
+
+Bad input (a missing file, no XML, no ``<osm>`` root, nothing drivable, netconvert refusing it)
+is a ConfigError naming the file (one line, exit code 2).
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+from sncosim.config import ConfigError
+
+__all__ = ["CLEANUP_OPTIONS", "IMPORT_OPTIONS", "OsmImport", "import_osm", "register_import_osm"]
+
+IMPORT_OPTIONS = (
+    "--tls.guess", "--tls.guess-signals", "--tls.join", "--junctions.join", "--ramps.guess", "--roundabouts.guess",
+    "--geometry.remove", "--sidewalks.guess", "--crossings.guess", "--walkingareas",
+    "--keep-edges.by-vclass", "passenger",
+    "--tls.default-type", "static",  # programs sncosim.stress can time offline
+    "--no-turnarounds", "--default.junctions.radius", "8",  # as the shipped recipes (sncosim.networks._COMMON)
+    "--output.street-names",
+)  # fmt: skip
+CLEANUP_OPTIONS = ("--keep-edges.components", "1", "--remove-edges.isolated")
+EGO_ENTRIES = 4  # via_junction entries written into the scenario
+DEFAULT_PERIOD_S = 3.0  # s between generated trips
+DEFAULT_END_S = 1200.0  # s of generated demand (covers a warm-up plus a signal cycle plus a scene)
+_HEADER_RE = re.compile(r"<!-- generated on .*?-->", re.DOTALL)
+
+
+@dataclass(frozen=True)
+class OsmImport:
+    """What an import wrote: the network, its demand and a scenario file."""
+
+    net: Path
+    routes: Path
+    scenario: Path
+    signals: int  # signal-controlled junctions of the network
+
+
+def _check_osm(osm: Path) -> None:
+    if not osm.is_file():
+        raise ConfigError(f"{osm}: no such OpenStreetMap file")
+    try:
+        for _, el in ET.iterparse(str(osm), events=("start",)):
+            if el.tag != "osm":
+                raise ConfigError(f"{osm}: not an OpenStreetMap XML file (root element <{el.tag}>, expected <osm>)")
+            break
+        else:
+            raise ConfigError(f"{osm}: empty file")
+    except ET.ParseError as e:
+        raise ConfigError(f"{osm}: not an OpenStreetMap XML file ({e})") from None
+
+
+def _netconvert(cmd: list[str], osm: Path, what: str) -> None:
+    from sncosim.networks import sumo_env  # noqa: PLC0415
+
+    proc = subprocess.run(cmd, env=sumo_env(), capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        errors = [ln for ln in (proc.stderr + proc.stdout).splitlines() if ln.startswith("Error")]
+        first = errors[0] if errors else (proc.stderr.strip().splitlines() or [f"rc={proc.returncode}"])[-1]
+        raise ConfigError(f"{osm}: netconvert could not {what}: {first[:300]}")
+
+
+def import_osm(osm: str | Path, out_dir: str | Path, *, name: str | None = None, seed: int = 1,
+               period: float = DEFAULT_PERIOD_S, end_s: float = DEFAULT_END_S) -> OsmImport:
+    """Import ``osm`` into ``<out_dir>/<name>.net.xml`` + ``<name>.rou.xml`` + ``<name>.toml``
+    (``name`` defaults to the file's stem). Deterministic: netconvert's dated header comment is
+    replaced by a fixed one."""
+    from sncosim.networks import random_trips_command, run_tool, sumo_tool  # noqa: PLC0415
+
+    osm = Path(osm)
+    _check_osm(osm)
+    name = name or osm.name.split(".")[0]
+    if not re.fullmatch(r"[A-Za-z0-9_-]+", name):
+        raise ConfigError(f"import-osm: name {name!r}: letters, digits, '_' and '-' only")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    net = out / f"{name}.net.xml"
+    first = out / f"{name}.pass1.net.xml"
+    try:
+        _netconvert([str(sumo_tool("netconvert")), "--osm-files", str(osm), *IMPORT_OPTIONS, "-o", str(first)],
+                    osm, "import it")
+        _netconvert([str(sumo_tool("netconvert")), "-s", str(first), *CLEANUP_OPTIONS, "-o", str(net)], osm,
+                    "clean up the imported network")
+    finally:
+        first.unlink(missing_ok=True)
+    opts = " ".join(o.lstrip("-") for o in (*IMPORT_OPTIONS, "then", *CLEANUP_OPTIONS))
+    text = _HEADER_RE.sub(f"<!-- generated by sncosim networks import-osm from {osm.name}: netconvert {opts} -->",
+                          net.read_text(encoding="utf-8"), count=1)
+    net.write_text(text, encoding="utf-8", newline="\n")
+    junctions, signals = _signal_junctions(net, osm)
+    routes = out / f"{name}.rou.xml"
+    trips = out / f"{name}.trips.xml"
+    try:
+        run_tool(random_trips_command(net, trips, routes, seed=seed, period=period, end_s=end_s), "randomTrips.py")
+    except RuntimeError as e:
+        raise ConfigError(f"{osm}: randomTrips.py found no car trips on the imported network "
+                          f"({str(e).splitlines()[-1][:200]})") from None
+    finally:
+        trips.unlink(missing_ok=True)
+        out.joinpath(f"{name}.rou.alt.xml").unlink(missing_ok=True)
+    fixed = (f"<!-- generated by sncosim networks import-osm: randomTrips.py seed {seed} period {period:g} s "
+             f"end {end_s:g} s on {net.name} -->")
+    text = _HEADER_RE.sub("", routes.read_text(encoding="utf-8"))  # dated comments with absolute paths
+    routes.write_text(text.replace("?>", "?>\n" + fixed, 1), encoding="utf-8", newline="\n")
+    scenario = out / f"{name}.toml"
+    lines = [f'name = "{name}"',
+             f'description = "Imported from OpenStreetMap ({osm.name}) by sncosim networks import-osm; demand '
+             f'randomTrips.py seed {seed} period {period:g} s."',
+             'tags = ["signalized", "osm"]', f'network = "{net.name}"', "additional_files = []",
+             f'route_files = ["{routes.name}"]', "seeds = [1, 2]", "warmup_s = 120.0", "duration_s = 25.0",
+             "step_s = 0.1", "begin_s = 0.0", ""]
+    for j in junctions[:EGO_ENTRIES]:
+        lines += ["[[ego]]", f'via_junction = "{j}"', ""]
+    scenario.write_text("\n".join(lines), encoding="utf-8")
+    return OsmImport(net=net, routes=routes, scenario=scenario, signals=signals)
+
+
+def _signal_junctions(net: Path, osm: Path) -> tuple[list[str], int]:
+    """(junctions to route egos through: signalized ones by incoming car edges, else the busiest;
+    number of signalized junctions). ConfigError when nothing is drivable."""
+    from sncosim.stress.junctions import signalized_junctions  # noqa: PLC0415
+    from sncosim.sumo.network import load_roadmap  # noqa: PLC0415
+
+    rm = load_roadmap(str(net))
+    count: dict[str, int] = {}
+    for edge, node in rm.edge_to_node.items():
+        if any(rm.lanes[lid].allows_car for lid in rm.edge_lanes.get(edge, ())):
+            count[node] = count.get(node, 0) + 1
+    if not count:
+        raise ConfigError(f"{osm}: no road that cars may use")
+    signals = signalized_junctions(rm)
+    pool = [j for j in signals if count.get(j, 0) >= 2] or [j for j, c in count.items() if c >= 2]
+    return sorted(pool, key=lambda j: (-count.get(j, 0), j)), len(signals)
+
+
+def cmd_import_osm(args) -> int:
+    """``sncosim networks import-osm``: prints the written files."""
+    r = import_osm(args.osm, args.out, name=args.name, seed=args.seed, period=args.period, end_s=args.end)
+    print(r.net)
+    print(r.routes)
+    print(r.scenario)
+    print(f"{r.signals} signalized junctions", flush=True)
+    return 0
+
+
+def register_import_osm(nsub) -> None:
+    """Add ``import-osm`` to the ``sncosim networks`` subcommands."""
+    from sncosim.config import positive_seconds  # noqa: PLC0415
+
+    g = nsub.add_parser("import-osm", help="an OpenStreetMap extract -> SUMO network, randomTrips demand, scenario")
+    g.add_argument("osm", help="OpenStreetMap XML file (.osm)")
+    g.add_argument("--out", required=True, help="folder for <name>.net.xml, <name>.rou.xml and <name>.toml")
+    g.add_argument("--name", default=None, help="file names (default: the OSM file's stem)")
+    g.add_argument("--seed", type=int, default=1, help="randomTrips seed")
+    g.add_argument("--period", type=positive_seconds, default=DEFAULT_PERIOD_S, help="s between generated trips")
+    g.add_argument("--end", type=positive_seconds, default=DEFAULT_END_S, help="s of generated demand")
+    g.set_defaults(func=cmd_import_osm)
