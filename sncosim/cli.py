@@ -205,11 +205,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _registrars():
-    """Subcommands that live beside their modules (ml: record/train/eval-open-loop; matrix/report/demo)."""
+    """Subcommands that live beside their modules (ml: record/train/eval-open-loop; matrix/report/demo;
+    stress: generate/search)."""
     from sncosim.ml.cli import register as ml_register
     from sncosim.runner.matrix_cli import register as matrix_register
+    from sncosim.stress.cli import register as stress_register
 
-    return [ml_register, matrix_register]
+    return [ml_register, matrix_register, stress_register]
 
 
 def main(argv: list[str] | None = None) -> int:

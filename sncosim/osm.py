@@ -55,13 +55,15 @@ class OsmImport:
 def _check_osm(osm: Path) -> None:
     if not osm.is_file():
         raise ConfigError(f"{osm}: no such OpenStreetMap file")
-    try:
-        for _, el in ET.iterparse(str(osm), events=("start",)):
-            if el.tag != "osm":
-                raise ConfigError(f"{osm}: not an OpenStreetMap XML file (root element <{el.tag}>, expected <osm>)")
-            break
-        else:
-            raise ConfigError(f"{osm}: empty file")
+    root = None
+    try:  # the whole file: a truncated download is refused here, not deep inside netconvert
+        for event, el in ET.iterparse(str(osm), events=("start", "end")):
+            if root is None:
+                root = el.tag
+                if root != "osm":
+                    raise ConfigError(f"{osm}: not an OpenStreetMap XML file (root element <{root}>, expected <osm>)")
+            elif event == "end" and el.tag in ("node", "way", "relation"):
+                el.clear()
     except ET.ParseError as e:
         raise ConfigError(f"{osm}: not an OpenStreetMap XML file ({e})") from None
 

@@ -10,8 +10,18 @@ import numpy as np
 import pytest
 
 from sncosim.stress.generate import generate_stress, plan_entries, resolve_inputs
-from sncosim.stress.timing import (GREEN, LETTER_CLASS, RED, TIMING_CLASS, TIMINGS, YELLOW, arrival_letter,
-                                   cycle_position, intervals, target_position, warmup_for)
+from sncosim.stress.timing import (
+    LETTER_CLASS,
+    RED,
+    TIMING_CLASS,
+    TIMINGS,
+    YELLOW,
+    arrival_letter,
+    cycle_position,
+    intervals,
+    target_position,
+    warmup_for,
+)
 from sncosim.sumo.programs import Phase, SignalProgram
 
 PROGRAM = SignalProgram("J", "0", "static", 7.0, (Phase(30, "Gr"), Phase(4, "yr"), Phase(30, "rG"), Phase(4, "ry")))
@@ -69,8 +79,8 @@ def test_sumo_offset_convention(tmp_path):
     tls, base = sorted(read_programs(net).items())[0]
     prog = SignalProgram(tls, "x", "static", 13.0, base.phases)
     add = tmp_path / "tls.add.xml"
-    add.write_text("<additional><tlLogic id=\"%s\" type=\"static\" programID=\"x\" offset=\"13\">%s</tlLogic>"
-                   "</additional>" % (tls, "".join(f'<phase duration="{p.duration:g}" state="{p.state}"/>'
+    add.write_text("<additional><tlLogic id=\"{}\" type=\"static\" programID=\"x\" offset=\"13\">{}</tlLogic>"
+                   "</additional>".format(tls, "".join(f'<phase duration="{p.duration:g}" state="{p.state}"/>'
                                                    for p in base.phases)))
     assert read_programs(net, (add,))[tls] == prog
     libsumo.start(["sumo", "-n", str(net), "-a", str(add), "--step-length", "0.1", "--no-warnings"])

@@ -21,8 +21,8 @@ from sncosim.config import ADVERSARY_KINDS, ConfigError
 from sncosim.stress.junctions import Approach, approaches
 from sncosim.stress.timing import TIMINGS, warmup_for
 
-__all__ = ["StressEntry", "StressInputs", "generate_stress", "plan_entries", "resolve_inputs", "toml_value",
-           "write_scenario"]
+__all__ = ["StressEntry", "StressInputs", "generate_stress", "plan_entries", "relative_path", "resolve_inputs",
+           "toml_value", "write_scenario"]
 
 DEFAULT_BASE_WARMUP_S = 60.0  # s of background traffic before the earliest ego (demand fills the net)
 DEFAULT_DURATION_S = 25.0  # s, the paper's scene length
@@ -159,7 +159,8 @@ def write_scenario(out: Path, top: dict, egos: list[dict], comment: str = "") ->
     return out
 
 
-def _rel(path: Path, folder: Path) -> str:
+def relative_path(path: Path, folder: Path) -> str:
+    """``path`` relative to ``folder`` (posix), as scenario files write their paths."""
     return Path(os.path.relpath(path, folder.resolve())).as_posix()
 
 
@@ -185,9 +186,9 @@ def generate_stress(inputs: StressInputs, out: str | Path, *, name: str | None =
             f"{inputs.network.name}: ego approaches straight/left/right timed to arrive at early green, late green, "
             f"yellow onset or red (free-flow estimate), adversaries {', '.join(adversaries) or 'none'}.")
     top = {"name": name, "description": desc, "tags": ["signalized", "stress"],
-           "network": _rel(inputs.network, folder),
-           "additional_files": [_rel(p, folder) for p in inputs.additional_files],
-           "route_files": [_rel(p, folder) for p in inputs.route_files],
+           "network": relative_path(inputs.network, folder),
+           "additional_files": [relative_path(p, folder) for p in inputs.additional_files],
+           "route_files": [relative_path(p, folder) for p in inputs.route_files],
            "seeds": list(seeds), "warmup_s": inputs.base_warmup_s, "duration_s": duration_s,
            "step_s": inputs.step_s, "begin_s": inputs.begin_s}
     egos = []

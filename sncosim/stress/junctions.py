@@ -154,7 +154,8 @@ def _approach(roadmap, prev, node, in_edge, out_edge, direction, min_approach_m,
     route = [in_edge, out_edge]
     length = _edge_length(roadmap, in_edge)
     speed = max(roadmap.lanes[_car_lanes(roadmap, in_edge)[0]].speed_limit, 1.0)
-    while length < max(min_approach_m, MIN_ARRIVAL_S * speed):  # upstream: straight first, unsignalized first, then by id
+    # upstream: straight first, unsignalized first, then by id
+    while length < max(min_approach_m, MIN_ARRIVAL_S * speed):
         cands = sorted((p for p in prev.get(route[0], []) if p[0] not in route),
                        key=lambda p: (_signalized_edge(roadmap, p[0]), _rank(p[1]), p[0]))
         if not cands:
