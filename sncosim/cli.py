@@ -193,8 +193,10 @@ def build_parser() -> argparse.ArgumentParser:
     nb.add_argument("--out", default=None, help="output folder (default: networks/ in place)")
     nb.set_defaults(func=cmd_networks_build)
     from sncosim.networks import register_generate
+    from sncosim.osm import register_import_osm
 
     register_generate(nsub)
+    register_import_osm(nsub)
 
     pl = sub.add_parser("planners", help="list planner names")
     pl.set_defaults(func=cmd_planners)

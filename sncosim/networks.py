@@ -352,14 +352,6 @@ def cmd_generate(args) -> int:
 
 
 def register_generate(nsub) -> None:
-    """Add ``generate`` and ``import-osm`` to the ``sncosim networks`` subcommands."""
-    _register_generate(nsub)
-    from sncosim.osm import register_import_osm  # noqa: PLC0415
-
-    register_import_osm(nsub)
-
-
-def _register_generate(nsub) -> None:
     """Add ``generate`` to the ``sncosim networks`` subcommands."""
     g = nsub.add_parser("generate", help="a netgenerate network with randomTrips demand and its scenario file")
     g.add_argument("name", help="network / scenario name (letters, digits, _ -)")

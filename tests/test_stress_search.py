@@ -15,8 +15,16 @@ import pytest
 
 from sncosim.config import ConfigError
 from sncosim.scenario import AdversarySpec, load_scenes
-from sncosim.stress.search import (COLLISION_WEIGHT, ERROR_SCORE, Dimension, make_space, min_ttc, parse_param,
-                                   row_score, run_search)
+from sncosim.stress.search import (
+    COLLISION_WEIGHT,
+    ERROR_SCORE,
+    Dimension,
+    make_space,
+    min_ttc,
+    parse_param,
+    row_score,
+    run_search,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 EVENT_COLUMNS = ("collision", "close_call", "discomfort_braking", "passiveness", "off_route", "miles",
@@ -37,9 +45,10 @@ def test_parse_param():
 
 
 def test_score_orders_collisions_close_calls_and_ttc():
-    crash = {"status": "ok", "collision": True, "close_call": False, "close_call_detail": "suppressed (min TTC 0.40 s)"}
-    close = {"status": "ok", "collision": False, "close_call": True, "close_call_detail": "ttc at ... min TTC 1.20 s, x"}
-    calm = {"status": "ok", "collision": False, "close_call": False, "close_call_detail": "no close call (min TTC inf s)"}
+    ok = {"status": "ok", "collision": False, "close_call": False}
+    crash = dict(ok, collision=True, close_call_detail="suppressed (min TTC 0.40 s)")
+    close = dict(ok, close_call=True, close_call_detail="ttc at t=3 s (min distance 2 m, min TTC 1.20 s, x)")
+    calm = dict(ok, close_call_detail="no close call (min TTC inf s)")
     tight = dict(calm, close_call_detail="no close call (min distance 3 m, min TTC 2.50 s, min headway 1 s)")
     err = {"status": "error", "collision": True}
     assert min_ttc(close) == 1.2 and math.isinf(min_ttc(calm)) and min_ttc(tight) == 2.5

@@ -21,12 +21,15 @@ from sncosim.config import ADVERSARY_KINDS, ConfigError
 from sncosim.stress.junctions import Approach, approaches
 from sncosim.stress.timing import TIMINGS, warmup_for
 
-__all__ = ["StressEntry", "StressInputs", "generate_stress", "plan_entries", "relative_path", "resolve_inputs",
-           "toml_value", "write_scenario"]
+__all__ = ["StressEntry", "StressInputs", "balanced_subset", "generate_stress", "plan_entries", "relative_path",
+           "resolve_inputs", "toml_value", "write_scenario"]
 
 DEFAULT_BASE_WARMUP_S = 60.0  # s of background traffic before the earliest ego (demand fills the net)
 DEFAULT_DURATION_S = 25.0  # s, the paper's scene length
 SUBSET_SEED = 0  # the fixed draw that picks --max-scenes entries (the file is reproducible)
+# Approach directions an adversary kind is crossed with (others: every direction). The oncoming
+# left-turner that fails to yield conflicts with an ego going straight or turning right (issue #13).
+KIND_DIRECTIONS = {"left_turn_no_yield": ("straight", "right")}
 
 
 @dataclass(frozen=True)
@@ -84,7 +87,7 @@ def plan_entries(inputs: StressInputs, *, adversaries: tuple[str, ...] = (), int
                  junctions: list[str] | None = None, timings: tuple[str, ...] = TIMINGS,
                  max_entries: int | None = None) -> list[StressEntry]:
     """The entries of a stress file, in (approach, timing, kind, intensity) order; at most
-    ``max_entries`` of them (a fixed random subset, order kept). Raises ConfigError when the
+    ``max_entries`` of them (:func:`balanced_subset`). Raises ConfigError when the
     network has no signalized approach to time."""
     from sncosim.sumo.network import load_roadmap  # noqa: PLC0415 - the one network reader
     from sncosim.sumo.programs import read_programs  # noqa: PLC0415
@@ -117,14 +120,41 @@ def plan_entries(inputs: StressInputs, *, adversaries: tuple[str, ...] = (), int
                            base_warmup_s=inputs.base_warmup_s, step_s=inputs.step_s)
             if w is None:
                 continue
-            entries += [StressEntry(a, t, w, adv) for adv in advs]
+            entries += [StressEntry(a, t, w, adv) for adv in advs
+                        if all(a.direction in KIND_DIRECTIONS.get(k, (a.direction,)) for k, _ in adv)]
     if not entries:
         raise ConfigError(f"{inputs.network}: no signalized approach with a static program to time "
                           f"({len(aps)} approaches)")
     if max_entries is not None and len(entries) > max_entries:
-        keep = sorted(random.Random(SUBSET_SEED).sample(range(len(entries)), max_entries))
-        entries = [entries[i] for i in keep]
+        entries = balanced_subset(entries, max_entries)
     return entries
+
+
+def balanced_subset(entries: list[StressEntry], n: int) -> list[StressEntry]:
+    """``n`` entries spread evenly over the adversary settings and, within each, over the timings:
+    a round robin over the settings, each of which yields its entries in a round robin over its
+    timings (entries, timings and settings shuffled with SUBSET_SEED). The original order is kept."""
+    rng = random.Random(SUBSET_SEED)
+    by_adv: dict[tuple, dict[str, list[int]]] = {}
+    for i, e in enumerate(entries):
+        by_adv.setdefault(e.adversaries, {}).setdefault(e.timing, []).append(i)
+    queues = []
+    for adv in sorted(by_adv):
+        subs = [by_adv[adv][t] for t in sorted(by_adv[adv])]
+        for q in subs:
+            rng.shuffle(q)
+        rng.shuffle(subs)  # which timing comes first differs between settings
+        order = []
+        while any(subs):
+            order += [q.pop() for q in subs if q]
+        queues.append(order[::-1])  # pop() from the end takes them in round-robin order
+    rng.shuffle(queues)  # which settings get one more entry when n is no multiple of their number
+    keep: list[int] = []
+    while len(keep) < n:
+        for q in queues:
+            if q and len(keep) < n:
+                keep.append(q.pop())
+    return [entries[i] for i in sorted(keep)]
 
 
 def toml_value(v) -> str:
