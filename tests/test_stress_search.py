@@ -99,3 +99,20 @@ def test_search_runs_its_budget_and_reproduces_the_best(base, tmp_path):
     want = results[results["scene"] == best["index"]].iloc[0]
     for col in EVENT_COLUMNS:
         assert again[col] == want[col], col
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--budget", "1"], "--budget must be >= 2"),
+    (["--budget", "4", "--scene", "99"], "--scene 99"),
+    (["--budget", "4", "--param", "speed"], "expected name=lo:hi"),
+    (["--budget", "4", "--kind", "alien"], "--kind 'alien'"),
+    (["--budget", "4", "--random-fraction", "0"], "--random-fraction"),
+])
+def test_cli_search_bad_input_is_one_line(tmp_path, capsys, extra, message):
+    from sncosim.cli import main
+
+    rc = main(["stress", "search", "--planner", "idm", "--scenario-base", str(REPO / "scenarios" / "intersection.toml"),
+               "--out", str(tmp_path / "s"), "--kind", "cut_in", *extra])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err.startswith("sncosim: error: ") and "\n" not in err and message in err, err
+    assert not (tmp_path / "s" / "results.parquet").exists()
