@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sncosim.stress.audit import arrival
 from sncosim.stress.generate import generate_stress, plan_entries, resolve_inputs
 from sncosim.stress.timing import (
     LETTER_CLASS,
@@ -30,7 +31,6 @@ PROGRAM = SignalProgram("J", "0", "static", 7.0, (Phase(30, "Gr"), Phase(4, "yr"
 # yield to oncoming traffic, which no offline estimate sees: only the signal class is checked there.
 STRAIGHT_TOLERANCE_S = 1.5
 MAX_RUNS = 24  # expert runs (about 0.4 s each)
-ARRIVE_M = 3.0  # m before the stop line: where a stopping expert counts as arrived
 
 
 def test_intervals_merge_and_wrap():
@@ -54,10 +54,10 @@ def test_target_positions_fall_in_their_class():
 
 @pytest.mark.parametrize("timing", TIMINGS)
 def test_warmup_puts_the_arrival_in_the_phase(timing):
-    for arrival in (6.0, 13.3, 40.0):
-        w = warmup_for(PROGRAM, 0, timing, arrival, begin_s=0.0, base_warmup_s=60.0)
+    for arrival_s in (6.0, 13.3, 40.0):
+        w = warmup_for(PROGRAM, 0, timing, arrival_s, begin_s=0.0, base_warmup_s=60.0)
         assert 60.0 <= w < 60.0 + PROGRAM.cycle_s
-        letter = arrival_letter(PROGRAM, 0, w + 0.1 + arrival)
+        letter = arrival_letter(PROGRAM, 0, w + 0.1 + arrival_s)
         assert LETTER_CLASS[letter] == TIMING_CLASS[timing]
 
 
@@ -95,22 +95,6 @@ def test_sumo_offset_convention(tmp_path):
     assert cycle_position(prog, 13.1) == pytest.approx(0.0)
 
 
-def _arrival(ep, stop_line) -> tuple[float, str]:
-    """(time, signal letter) when the expert reached the stop line ``stop_line`` (2, 2): the last
-    step before its next link changed, or the first step within ARRIVE_M of the line on red."""
-    prev = None
-    for t, lk in zip(ep.log.times, ep.next_links):
-        if prev is not None and (lk is None or lk[1] > prev[1] + 5.0):
-            return prev[2], prev[0]
-        if lk is None or np.abs(np.asarray(lk[2]) - stop_line).max() > 0.5:  # another junction's signal
-            prev = None
-            continue
-        if lk[1] <= ARRIVE_M and lk[0] in "rsu":
-            return float(t), lk[0]
-        prev = (lk[0], lk[1], float(t))
-    raise AssertionError("the expert never reached a signal")
-
-
 @pytest.fixture(scope="module")
 def spider(tmp_path_factory) -> Path:
     from sncosim.networks import GeneratedSpec, generate
@@ -142,7 +126,8 @@ def test_expert_arrives_in_the_planned_phase(spider, tmp_path):
         predicted = scene.ego_depart_s + 0.1 + e.approach.arrival_s
         if e.approach.upstream_signals or len(left) + checked >= MAX_RUNS:
             continue  # a red upstream may delay the ego: the free-flow estimate does not hold
-        t, letter = _arrival(run_expert(scene), roadmap.stop_lines[e.approach.stop_lane])
+        ep = run_expert(scene)
+        t, letter = arrival(ep.log.times, ep.next_links, roadmap.stop_lines[e.approach.stop_lane], ep.log.ego[:, 3])
         want = TIMING_CLASS[e.timing]
         got = LETTER_CLASS.get(letter)
         # the classes the link shows within the tolerance of the predicted arrival
@@ -161,3 +146,18 @@ def test_expert_arrives_in_the_planned_phase(spider, tmp_path):
     assert checked >= 12
     assert hits >= 0.75 * checked, (hits, checked)
     assert sum(left) >= len(left) / 2, left
+
+
+def test_audit_checks_a_generated_scene(tmp_path):
+    from sncosim.scenario import load_scenes
+    from sncosim.stress.audit import check_scene, main
+
+    repo = Path(__file__).resolve().parent.parent
+    inputs = resolve_inputs(repo / "scenarios" / "intersection.toml", base_warmup_s=30.0)
+    path, _ = generate_stress(inputs, tmp_path / "ix.toml", timings=("early_green", "red"), junctions=["C"])
+    scenes = [s for s in load_scenes(path) if " W_in straight, " in s.label]
+    assert [s.label.split(", ")[1] for s in scenes] == ["early green", "red"]
+    for s in scenes:
+        c = check_scene(s)
+        assert c.hit and c.observed_s is not None, c
+    assert main([str(path), "--scenes", "1"]) == 0
