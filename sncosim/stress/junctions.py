@@ -3,8 +3,8 @@
 An approach is (junction, incoming edge, direction): the ego comes in on the edge and goes
 straight, left or right (the connection's ``dir``: s, l/L, r/R; turnarounds are skipped). Its
 route is extended upstream to at least ``min_approach_m`` before the stop line and downstream to
-at least ``min_exit_m`` after the junction, preferring straight-on edges and, upstream, edges that
-do not pass another signal (so the free-flow arrival estimate holds). The lane sequence the
+at least ``min_exit_m`` after the junction: upstream only straight on (preferring edges that do not
+pass another signal, so the free-flow arrival estimate holds), downstream preferring straight on. The lane sequence the
 harness will drive (``roadmap.route_lane_sequence``) fixes the ego's lane at the stop line and so
 its signal link index.
 """
@@ -156,8 +156,10 @@ def _approach(roadmap, prev, node, in_edge, out_edge, direction, min_approach_m,
     speed = max(roadmap.lanes[_car_lanes(roadmap, in_edge)[0]].speed_limit, 1.0)
     # upstream: straight first, unsignalized first, then by id
     while length < max(min_approach_m, MIN_ARRIVAL_S * speed):
-        cands = sorted((p for p in prev.get(route[0], []) if p[0] not in route),
-                       key=lambda p: (_signalized_edge(roadmap, p[0]), _rank(p[1]), p[0]))
+        # straight on only: the ego is inserted at full speed, and a turn upstream would slow it
+        # (and tight turns of imported networks put SUMO's own driver on the kerb)
+        cands = sorted((p for p in prev.get(route[0], []) if p[0] not in route and p[1] == "s"),
+                       key=lambda p: (_signalized_edge(roadmap, p[0]), p[0]))
         if not cands:
             break
         route.insert(0, cands[0][0])
