@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         by[("timing", c.timing)].append(c)
         by[("direction", c.direction)].append(c)
         by[("all", "")].append(c)
-        if c.observed_s is not None:
+        if c.observed_s is not None and LETTER_CLASS.get(c.letter) != RED:  # crossed: a time to compare
             errs.append(c.observed_s - c.predicted_s)
         obs = f"{c.observed_s:.1f}" if c.observed_s is not None else "never"
         print(f"{s.scene_id} {c.label[:60]:<60} pred {c.predicted_s:7.1f} obs {obs:>7} {c.letter or '-'} "
@@ -113,8 +113,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{key[0]:>9} {key[1]:<12} {sum(c.hit for c in cs):>3}/{len(cs):<3} hit")
     if errs:
         e = np.asarray(errs)
-        print(f"arrival error (observed - predicted): median {np.median(e):+.2f} s, |error| <= 1.5 s in "
-              f"{np.mean(np.abs(e) <= 1.5):.0%} of {len(e)} arrivals")
+        print(f"stop-line crossing time error (observed - predicted): median {np.median(e):+.2f} s, "
+              f"|error| <= 1.5 s in {np.mean(np.abs(e) <= 1.5):.0%} of {len(e)} crossings")
     return 0
 
 

@@ -269,8 +269,11 @@ def write_found(evals: list[dict], space: SearchSpace, path: Path, keep: int = 5
     egos = []
     for e in ok:
         s = e["scene"]
+        what = "collision" if e["collision"] else "close call" if e["close_call"] else f"min TTC {e['min_ttc_s']:g} s"
+        advs_text = "".join(f", {a.label} tta {a.trigger_tta_s:g} s" for a in s.adversaries
+                            if a.trigger_tta_s is not None)
         ego = {"route": list(s.ego_route), "warmup_s": s.warmup_s,
-               "label": f"search {e['index']}: score {e['score']:.3f}{', collision' if e['collision'] else ''}"}
+               "label": f"search {e['index']}: score {e['score']:.3f} ({what}), warm-up {s.warmup_s:g} s{advs_text}"}
         advs = []
         for a in s.adversaries:
             d = {"kind": a.kind, "intensity": a.intensity}
