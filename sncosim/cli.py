@@ -193,8 +193,10 @@ def build_parser() -> argparse.ArgumentParser:
     nb.add_argument("--out", default=None, help="output folder (default: networks/ in place)")
     nb.set_defaults(func=cmd_networks_build)
     from sncosim.networks import register_generate
+    from sncosim.osm import register_import_osm
 
     register_generate(nsub)
+    register_import_osm(nsub)
 
     pl = sub.add_parser("planners", help="list planner names")
     pl.set_defaults(func=cmd_planners)
@@ -205,11 +207,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _registrars():
-    """Subcommands that live beside their modules (ml: record/train/eval-open-loop; matrix/report/demo)."""
+    """Subcommands that live beside their modules (ml: record/train/eval-open-loop; matrix/report/demo;
+    stress: generate/search)."""
     from sncosim.ml.cli import register as ml_register
     from sncosim.runner.matrix_cli import register as matrix_register
+    from sncosim.stress.cli import register as stress_register
 
-    return [ml_register, matrix_register]
+    return [ml_register, matrix_register, stress_register]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -272,10 +272,20 @@ class GeneratedSpec:
         return [*cmd, "-o", str(output)]
 
     def random_trips_command(self, net: Path, trips: Path, routes: Path) -> list[str]:
-        return [sys.executable, str(sumo_home() / "tools" / "randomTrips.py"), "-n", str(net), "-o", str(trips),
-                "-r", str(routes), "--seed", str(self.seed), "--period", f"{self.period}", "--end", f"{self.end_s}",
-                "--fringe-factor", "5", "--min-distance", "200", "--vehicle-class", "passenger", "--validate",
-                "--prefix", "veh"]
+        return random_trips_command(net, trips, routes, seed=self.seed, period=self.period, end_s=self.end_s)
+
+
+def random_trips_command(net: Path, trips: Path, routes: Path, *, seed: int, period: float, end_s: float) -> list[str]:
+    """SUMO's randomTrips.py: passenger trips (mostly from the fringe, >= 200 m), routed and validated."""
+    return [sys.executable, str(sumo_home() / "tools" / "randomTrips.py"), "-n", str(net), "-o", str(trips),
+            "-r", str(routes), "--seed", str(seed), "--period", f"{period}", "--end", f"{end_s}",
+            "--fringe-factor", "5", "--min-distance", "200", "--vehicle-class", "passenger", "--validate",
+            "--prefix", "veh"]
+
+
+def run_tool(cmd: list[str], what: str) -> None:
+    """Run a SUMO tool; RuntimeError with its output when it fails."""
+    _run(cmd, what)
 
 
 def _run(cmd: list[str], what: str) -> None:
