@@ -100,10 +100,23 @@ def test_headway_and_distance_without_ttc():
     assert fails(obs, ms.constant(obs))[0] == set()  # 20 m at 10 m/s
 
 
-def test_ttc_oncoming_in_lane_beyond_the_horizon_of_collision():
-    obs = ms.observation(v=10, agents=[ms.agent("O", 100.0 + 2.4 + 2.25, 0.0, theta=np.pi, v=10.0)])
-    causes, first = fails(obs, ms.constant(obs))
-    assert causes == {"ttc"} and first == 41
+def test_oncoming_in_lane_is_the_box_checks_not_ttc():
+    # SSM (the close-call metric) has no oncoming TTC: beyond the horizon's collision nothing fails;
+    # within it the boxes do
+    far = ms.observation(v=10, agents=[ms.agent("O", 100.0 + 2.4 + 2.25, 0.0, theta=np.pi, v=10.0)])
+    assert fails(far, ms.constant(far)) == (set(), 41)
+    near = ms.observation(v=10, agents=[ms.agent("O", 60.0, 0.0, theta=np.pi, v=10.0)])
+    assert "ttc" not in fails(near, ms.constant(near))[0]
+
+
+def test_ttc_and_headway_are_the_close_call_metrics_following_encounters():
+    # a car 50 deg off the ego's heading (merging at an angle) 10 m ahead: the old corridor TTC counted
+    # it (closing 10 - 8 cos 50 deg); SSM's following encounter needs |dth| < 45 deg
+    angled = ms.observation(v=10, agents=[ms.agent("M", 14.0, 0.4, theta=np.radians(50), v=8.0)])
+    assert not {"ttc", "headway"} & fails(angled, ms.constant(angled, a0=-4.0))[0]
+    # a real follower 8 m ahead at 4 m/s slower: ttc
+    slower = ms.observation(v=10, agents=[ms.agent("L", 8.0 + 4.65, 0.0, v=6.0)])
+    assert "ttc" in fails(slower, ms.constant(slower))[0]
 
 
 def test_cut_in_that_the_plan_resolves_passes():

@@ -4,8 +4,10 @@ Everything is vectorised over candidates × time × agent modes: agent modes tha
 near the candidates' envelope are dropped, a bounding-circle prefilter keeps only near pairs,
 which then get the separating-axis test (``geometry.boxes_overlap``).
 Along the trajectory, the leader in the ego's path at each state (an agent ahead inside the
-ego's corridor, bent by the ego's curvature) gives the bumper gap for the RSS safe distance,
-time-to-collision (gap / closing speed) and time headway (gap / ego speed). State 0 (now) is
+ego's corridor, bent by the ego's curvature) gives the bumper gap for the RSS safe distance;
+time-to-collision (gap / closing speed) and time headway (gap / ego speed) are the close-call
+metric's (SUMO SSM's) following encounters only: a vehicle within 45 deg of the ego's heading in
+the band of half widths + 0.2 m, headway above 0.5 m/s (sncosim.metrics.footprints). State 0 (now) is
 not checked (no plan can change it); being run into from behind by a same-direction agent, or
 while at rest, is not the ego's fault (nuPlan's at-fault rule) and does not count, and TTC is
 only defined while the ego moves; a longitudinal metric fails only where it is both
@@ -14,6 +16,7 @@ below its threshold and worse than at state 0, so a plan that resolves a cut-in 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,13 +24,23 @@ import numpy as np
 from sncosim.fallback.limits import PAPER_CLOSE_CALL_M, PAPER_HEADWAY_S, PAPER_TTC_S, PLAN_RSS, RssParams
 from sncosim.fallback.prediction import AgentForecast
 from sncosim.geometry import boxes_overlap
+from sncosim.metrics.footprints import (
+    FOLLOW_MAX_HEADING_DIFF_RAD,
+    HEADWAY_MIN_SPEED_MPS,
+    LEADER_LATERAL_MARGIN_M,
+    MIN_CLOSING_SPEED_MPS,
+)
 from sncosim.types import KAPPA, THETA, A, V, VehicleParams, X, Y
 
 CAUSES = ("collision_agent", "collision_static", "unsafe_distance", "ttc", "headway")
-CORRIDOR_MARGIN_M = 0.3  # m added to the half widths when deciding "in the ego's path"
+CORRIDOR_MARGIN_M = 0.3  # m added to the half widths when deciding "in the ego's path" (RSS)
 LEADER_RANGE_M = 80.0  # m, agents further ahead are not leaders
-SAME_DIRECTION_COS = 0.5  # |heading difference| < 60 deg: a leader for headway / RSS
-MIN_SPEED = 0.1  # m/s, below this headway and TTC are not defined
+SAME_DIRECTION_COS = 0.5  # |heading difference| < 60 deg: a leader for RSS
+MIN_SPEED = 0.1  # m/s, below this the ego is at rest (no TTC, not at fault when hit)
+# TTC and headway are the close-call metric's (sncosim.metrics.footprints.agent_encounters, SUMO's
+# SSM device): a FOLLOWING encounter is a vehicle ahead heading within 45 deg of the ego, inside
+# the band of half widths + 0.2 m; TTC = gap / closing speed, headway = gap / v_ego above 0.5 m/s.
+FOLLOW_COS = math.cos(FOLLOW_MAX_HEADING_DIFF_RAD)
 
 
 @dataclass(frozen=True)
@@ -150,23 +163,31 @@ def collision_failures(
     keep = np.abs(lat) < 0.5 * vehicle.width + ext_lat + CORRIDOR_MARGIN_M
     ni, ti, mi = ni[keep], ti[keep], mi[keep]
     gap = np.maximum(lon[keep] - 0.5 * vehicle.length - ext_lon[keep], 0.0)
-    cd = cd[keep]
+    cd, lat, ext_lat = cd[keep], lat[keep], ext_lat[keep]
     v_e = s[ni, ti, V]
     v_lon = p_v[mi, ti] * cd  # agent speed along the ego heading
-    closing = np.where(v_e > MIN_SPEED, v_e - v_lon, 0.0)  # TTC is the moving ego's: none at rest
+    # the close-call metric's FOLLOWING encounters (SSM): TTC and headway are measured on them only;
+    # oncoming and crossing agents are the box check's (and right_of_way's), as SSM has no oncoming TTC
+    follow = ((cd > FOLLOW_COS) & ~p_ped[mi]
+              & (np.abs(lat) < 0.5 * vehicle.width + ext_lat + LEADER_LATERAL_MARGIN_M))
+    closing = v_e - v_lon
+    ttc_ok = follow & (v_e > MIN_SPEED) & (closing > MIN_CLOSING_SPEED_MPS)  # TTC is the moving ego's
     ttc = np.full((n, t), np.inf)
-    np.minimum.at(ttc, (ni, ti), np.where(closing > MIN_SPEED, gap / np.maximum(closing, MIN_SPEED), np.inf))
+    np.minimum.at(ttc, (ni[ttc_ok], ti[ttc_ok]), gap[ttc_ok] / closing[ttc_ok])
+    gf = np.full((n, t), np.inf)
+    np.minimum.at(gf, (ni[follow], ti[follow]), gap[follow])
+    v = s[..., V]
+    headway = np.where(np.isfinite(gf) & (v > HEADWAY_MIN_SPEED_MPS), gf / np.maximum(v, HEADWAY_MIN_SPEED_MPS),
+                       np.inf)
+    # RSS: the nearest same-direction (60 deg) vehicle in the wider corridor, and its speed
     same = (cd > SAME_DIRECTION_COS) & ~p_ped[mi]
     g = np.full((n, t), np.inf)
     np.minimum.at(g, (ni[same], ti[same]), gap[same])
-    # the leader's speed: of the nearest same-direction agent at each state
     vf = np.zeros((n, t))
     is_lead = same.copy()
     is_lead[same] = gap[same] <= g[ni[same], ti[same]]
     vf[ni[is_lead], ti[is_lead]] = v_lon[is_lead]
     has = np.isfinite(g)
-    v = s[..., V]
-    headway = np.where(has & (v > MIN_SPEED), g / np.maximum(v, MIN_SPEED), np.inf)
     dmin = rss_safe_distance(v, vf, config.rss, accel_rear=s[..., A])
     deficit = np.where(has, dmin - np.where(has, g, 0.0), -np.inf)
     tol = 1e-6
