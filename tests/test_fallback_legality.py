@@ -232,3 +232,37 @@ def test_sumo_route_footprints_stay_on_the_drivable_area():
     corners = footprint_corners(off, VehicleParams())
     outside = ~ras.contains(corners[..., 0], corners[..., 1]).all(-1)
     assert outside.mean() > 0.5
+
+
+def test_off_drivable_reads_the_collision_metrics_kerb():
+    """Step 3 of s16: the check reads roadmap.road_surface shrunk by the paper's 5 cm (the kerb rule
+    of the collision metric), exactly at the boundary; the old check let a corner 0.5 m past the bare
+    area. The micro road's right kerb is at y = -1.6 m; the ego box is 1.9 m wide (rear axle centred)."""
+    import dataclasses
+
+    from sncosim.fallback.legality_map import DrivableRaster
+
+    rm = dataclasses.replace(RM, road_surface=RM.drivable_area)
+    lmap = LegalityMap.build(rm, OFF_DRIVABLE_TOL_M)
+
+    def shifted(dy):
+        obs = ms.observation(v=10, y=dy)
+        return obs, ms.constant(obs)
+
+    for dy, kerb_hit in ((-0.62, True), (-0.58, False)):  # right side at 3 cm / 7 cm from the kerb
+        obs, traj = shifted(dy)
+        out = legality_failures(traj.states, traj.dt, obs, lmap)
+        assert bool(out["off_drivable"][0]) is kerb_hit
+        assert not legality_failures(traj.states, traj.dt, obs, RM_LEGALITY)["off_drivable"][0]  # old: bare + 0.5 m
+    # exact at the boundary: agrees with shapely on random points near the kerb, raster cells or not
+    ras = DrivableRaster(RM.drivable_area, -0.05)
+    rng = np.random.default_rng(1)
+    x, y = rng.uniform(-50, 50, 4000), rng.uniform(-1.9, -1.3, 4000)
+    import shapely
+
+    truth = shapely.contains_xy(RM.drivable_area.buffer(-0.05), x, y)
+    assert (ras.contains(x, y) == truth).all()
+    # a plan that starts within 5 cm of the kerb (the ego is there) passes by steering away for good
+    obs, _ = shifted(-0.62)
+    back = ms.constant(obs, kappa=0.004)
+    assert not legality_failures(back.states, back.dt, obs, lmap)["off_drivable"][0]

@@ -21,7 +21,10 @@ the front bumper now). Rules (SUMO link letters, docs/sumo.md):
   already inside the junction on an internal lane (its link is then no longer ahead).
 - pedestrian_crosswalk: the ego's footprint on a crosswalk while one of its pedestrians
   (constant velocity) is within PED_CLEARANCE_M of the footprint.
-- off_drivable: a footprint corner further than OFF_DRIVABLE_TOL_M outside roadmap.drivable_area.
+- off_drivable: a footprint corner or edge midpoint within the paper's 5 cm of the collision metric's
+  kerb (outside roadmap.road_surface shrunk by COLLISION_DISTANCE_M; without a road surface: further
+  than OFF_DRIVABLE_TOL_M outside roadmap.drivable_area). As for wrong_way, a plan that starts there
+  fails only if it does not get clear, or comes back after it has.
 - wrong_way: a footprint corner more than OFF_DRIVABLE_TOL_M inside a normal lane whose direction
   differs from the ego's heading by more than WRONG_WAY_ANGLE_RAD (an oncoming lane). A plan that
   starts in an oncoming lane fails only if it does not leave it, or enters one again after it has.
@@ -273,11 +276,28 @@ def legality_failures(
     if any(cw.pedestrians for cw in obs.crosswalks):
         out["pedestrian_crosswalk"] = _crosswalk_violation(s, corners, obs, dt, config)
     if legality_map is not None and legality_map.drivable is not None:
-        inside = legality_map.drivable.contains(corners[..., 0], corners[..., 1])
-        out["off_drivable"] = ~inside[:, 1:].all(axis=(1, 2))
+        pts = footprint_outline(corners)
+        off = ~legality_map.drivable.contains(pts[..., 0], pts[..., 1]).all(-1)  # (N, T)
+        out["off_drivable"] = _enters_after_clear(off)
     if legality_map is not None and legality_map.directions is not None:
         out["wrong_way"] = _wrong_way(s, corners, legality_map)
     return out
+
+
+def footprint_outline(corners: np.ndarray) -> np.ndarray:
+    """(N, T, 8, 2): the box corners (N, T, 4, 2) and their edge midpoints, so an edge cutting a kerb
+    corner between two corners that stay on the road is caught too."""
+    return np.concatenate([corners, 0.5 * (corners + np.roll(corners, -1, axis=-2))], axis=-2)
+
+
+def _enters_after_clear(bad: np.ndarray) -> np.ndarray:
+    """(N,) from per-state violations (N, T) with state 0 first: a violation after the plan was
+    clear of it, or at every state. A plan that starts in violation (the ego is already there; no
+    plan can change state 0) passes by leaving it for good; one that starts clear fails at any state."""
+    clear = ~bad
+    first_clear = np.where(clear.any(1), np.argmax(clear, axis=1), bad.shape[1])
+    after = np.arange(bad.shape[1])[None] > first_clear[:, None]
+    return (bad & after).any(1) | ~clear.any(1)
 
 
 def _wrong_way(s: np.ndarray, corners: np.ndarray, legality_map: LegalityMap) -> np.ndarray:
@@ -285,10 +305,7 @@ def _wrong_way(s: np.ndarray, corners: np.ndarray, legality_map: LegalityMap) ->
     heading = legality_map.directions.heading(corners[..., 0], corners[..., 1])  # (N, T, 4)
     off = np.abs(wrap_angle(s[..., THETA][..., None] - heading))
     against = (np.isfinite(heading) & (off > WRONG_WAY_ANGLE_RAD)).any(-1)  # (N, T)
-    clear = ~against
-    first_clear = np.where(clear.any(1), np.argmax(clear, axis=1), against.shape[1])
-    after = np.arange(against.shape[1])[None] > first_clear[:, None]
-    return (against & after).any(1) | ~clear.any(1)
+    return _enters_after_clear(against)
 
 
 def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_v, foe_a, config) -> np.ndarray:

@@ -1,7 +1,9 @@
 """The legality checks' map geometry, built once per episode from the RoadMap.
 
-- ``DrivableRaster``: the drivable area buffered by the off-drivable tolerance, rasterised lazily
-  in tiles of RASTER_TILE_CELLS x RASTER_CELL_M (51.2 m) so a footprint check is an array lookup.
+- ``DrivableRaster``: the road surface of the collision metric's kerb rule (``roadmap.road_surface``:
+  lanes, junctions and the swept turning envelopes) shrunk by the paper's 5 cm, or without one the
+  bare drivable area buffered by the off-drivable tolerance, rasterised lazily in tiles of
+  RASTER_TILE_CELLS x RASTER_CELL_M (51.2 m) so a footprint check is an array lookup.
 - ``LaneDirectionRaster``: the travel direction (rad) of the normal (non-internal) car lanes, in
   the same lazy tiles, over each lane's interior more than the tolerance inside its sides
   (NaN off lanes, inside junctions and where lanes of different directions overlap): what the
@@ -19,6 +21,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString
 
+from sncosim.paper import COLLISION_DISTANCE_M
 from sncosim.roadmap import RoadMap
 
 RASTER_CELL_M = 0.2
@@ -28,28 +31,53 @@ MAX_CHAIN_LANES = 4  # junction-internal lanes followed after a via lane (SUMO s
 
 
 class DrivableRaster:
-    """Lazily rasterised, tolerance-buffered drivable area: O(1) point lookups in numpy."""
+    """Lazily rasterised drivable area buffered by ``tol`` (m; < 0 shrinks it): point lookups in numpy.
+
+    Each cell is *inside* (its whole square is in the buffered area: the centre lies half a cell
+    diagonal inside), *outside* (the centre lies half a diagonal outside) or *boundary*; only points
+    in boundary cells are tested exactly against the tile's prepared geometry, so the verdict is
+    exact (up to shapely's arithmetic) and costs an array lookup almost everywhere."""
 
     def __init__(self, area, tol: float, cell: float = RASTER_CELL_M, tile: int = RASTER_TILE_CELLS) -> None:
         self.area, self.tol, self.cell, self.tile = area, tol, cell, tile
-        self.cache = TileCache(self._tile, tile, bool)
+        self.cache = TileCache(self._tile, tile, np.int8)
+        self.exact: list = []  # per tile slot (in build order): the tile's buffered geometry, prepared
 
     def _tile(self, ix: int, iy: int) -> np.ndarray:
         size = self.cell * self.tile
         x0, y0 = ix * size, iy * size
-        local = shapely.clip_by_rect(self.area, x0 - 2 * self.tol - 1, y0 - 2 * self.tol - 1,
-                                     x0 + size + 2 * self.tol + 1, y0 + size + 2 * self.tol + 1)
+        half = self.cell * np.sqrt(0.5)
+        pad = 2 * (abs(self.tol) + half) + 1
+        local = shapely.clip_by_rect(self.area, x0 - pad, y0 - pad, x0 + size + pad, y0 + size + pad)
         if local.is_empty:
-            return np.zeros((self.tile, self.tile), bool)
-        local = local.buffer(self.tol)
-        shapely.prepare(local)
+            self.exact.append(None)
+            return np.zeros((self.tile, self.tile), np.int8)
+        exact = local.buffer(self.tol)
+        shapely.prepare(exact)
+        self.exact.append(exact)
+        sure, maybe = local.buffer(self.tol - half), local.buffer(self.tol + half)
+        shapely.prepare(sure)
+        shapely.prepare(maybe)
         c = (np.arange(self.tile) + 0.5) * self.cell
         gx, gy = np.meshgrid(x0 + c, y0 + c, indexing="ij")
-        return shapely.contains_xy(local, gx, gy)
+        out = np.where(shapely.contains_xy(maybe, gx, gy), BOUNDARY, OUTSIDE).astype(np.int8)
+        out[(out == BOUNDARY) & shapely.contains_xy(sure, gx, gy)] = INSIDE
+        return out
 
     def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Boolean array like ``x``: the point (m) lies in the buffered area."""
-        return self.cache.lookup(self.cell, x, y)
+        code, slot = self.cache.lookup(self.cell, x, y, with_slots=True)
+        out = code == INSIDE
+        edge = np.flatnonzero(code.ravel() == BOUNDARY)
+        if len(edge):
+            flat, xs, ys, slots = out.reshape(-1), np.ravel(x)[edge], np.ravel(y)[edge], slot.ravel()[edge]
+            for k in np.unique(slots):
+                m = slots == k
+                flat[edge[m]] = shapely.contains_xy(self.exact[k], xs[m], ys[m])
+        return out
+
+
+INSIDE, BOUNDARY, OUTSIDE = 1, 2, 0  # DrivableRaster cell codes
 
 
 DENSE_TILE_TABLE = 16  # points within this many tiles' bounding box: slot table over the box
@@ -76,8 +104,8 @@ class TileCache:
             self.slots[key] = len(self.slots)
         return self.slots[key]
 
-    def lookup(self, cell: float, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """The cells' values at points (m), shaped like ``x``."""
+    def lookup(self, cell: float, x: np.ndarray, y: np.ndarray, with_slots: bool = False):
+        """The cells' values at points (m), shaped like ``x`` (and their tile slots, with ``with_slots``)."""
         gx = np.floor(np.ravel(x) / cell).astype(np.int64)
         gy = np.floor(np.ravel(y) / cell).astype(np.int64)
         tx, ty = gx // self.tile, gy // self.tile
@@ -90,7 +118,8 @@ class TileCache:
             _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
             table = np.array([self.slot(int(tx[f]), int(ty[f])) for f in first])
             slots = table[inverse]
-        return self.block[slots, gx - tx * self.tile, gy - ty * self.tile].reshape(np.shape(x))
+        values = self.block[slots, gx - tx * self.tile, gy - ty * self.tile].reshape(np.shape(x))
+        return (values, slots.reshape(np.shape(x))) if with_slots else values
 
 
 class LaneDirectionRaster:
@@ -225,9 +254,14 @@ class LegalityMap:
     directions: LaneDirectionRaster | None = None
 
     @staticmethod
-    def build(roadmap: RoadMap, off_drivable_tol: float) -> LegalityMap:
-        """The map for ``roadmap``, its drivable area buffered by ``off_drivable_tol`` (m)."""
+    def build(roadmap: RoadMap, off_drivable_tol: float, kerb_margin: float = COLLISION_DISTANCE_M) -> LegalityMap:
+        """The map for ``roadmap``: its ``road_surface`` (the collision metric's kerb) shrunk by
+        ``kerb_margin`` (m), or without one its bare drivable area buffered by ``off_drivable_tol`` (m)."""
+        surface = getattr(roadmap, "road_surface", None)
         area = getattr(roadmap, "drivable_area", None)
-        drivable = DrivableRaster(area, off_drivable_tol) if area is not None else None
+        if surface is not None:
+            drivable = DrivableRaster(surface, -kerb_margin)
+        else:
+            drivable = DrivableRaster(area, off_drivable_tol) if area is not None else None
         return LegalityMap(roadmap=roadmap, drivable=drivable, crossings=LaneCrossings(roadmap),
                            directions=LaneDirectionRaster(roadmap, off_drivable_tol))
