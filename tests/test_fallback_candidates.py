@@ -42,7 +42,7 @@ def test_every_candidate_starts_at_the_ego_state_and_returns_to_the_lane_centre(
     c, _ = generate_candidates(obs, 40, 0.1)
     S = c.states
     assert len(S) >= 50 and S.shape[1] == 41
-    assert set(c.family) == {"speed_keeping", "distance_keeping", "stopping", "emergency_stop"}
+    assert set(c.family) == {"speed_keeping", "distance_keeping", "stopping", "comfort_stop", "emergency_stop"}
     e = obs.ego
     assert np.abs(S[:, 0, 0] - e.x).max() < 1e-6 and np.abs(S[:, 0, 1] - e.y).max() < 1e-6
     assert np.abs(wrap_angle(S[:, 0, 2] - e.theta)).max() < 1e-3

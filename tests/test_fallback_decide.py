@@ -152,3 +152,20 @@ def test_a_close_call_candidate_beats_an_emergency_stop_but_a_collision_does_not
     check.unsafe[:] = True  # every candidate would collide: a real emergency
     check.check = lambda indices: None
     assert ClosestFeasibleSelector().select(proposal.states, screen, check) is None
+
+
+def test_queue_at_walking_pace_is_a_comfortable_stop_not_an_emergency():
+    """s16: 2.5 m/s with 4 m to a stopped car. Old: the jerk-limited maximum-braking stop (-9.5 m/s³,
+    discomfort braking when executed) because a comfortable stop's TTC dips to 1.45 s on the way;
+    now a comfortable stop that keeps the boxes clear and the RSS distance wins."""
+    from sncosim.fallback.candidates import COMFORT_STOP_JERK
+    from sncosim.types import VehicleParams
+
+    ctx = FallbackContext.build(ms.roadmap(), FallbackConfig())
+    gap = 4.0
+    obs = ms.observation(v=2.5, agents=[ms.agent("S", VehicleParams().front_from_rear_axle + gap + 2.25, 0.0)])
+    d = decide(obs, ms.constant(obs), ctx)
+    a = d.executed.states[:, 4]
+    assert d.label == "fallback" and d.candidate_family != "emergency_stop"
+    assert (np.diff(a) / 0.1).min() >= -COMFORT_STOP_JERK - 1e-6
+    assert d.executed.states[-1, 3] < 0.1  # it stops

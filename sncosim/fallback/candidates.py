@@ -3,8 +3,10 @@
 Longitudinal s(t) families (Werling et al. 2012, sample grids after his code, see
 docs/fallback.md): speed keeping (quartic to a target speed), distance keeping behind the
 leader (quintic to the constant-time-gap target), stopping at the stop line of the next link
-that is not a priority link (quintic to rest), and an emergency stop (maximum physical
-deceleration, jerk-limited). Speed keeping also aims at the *curve speed*: the fastest constant
+that is not a priority link (quintic to rest), comfortable stops (jerk-limited to rest at a few
+gentle decelerations, whatever lies ahead: what brakes early instead of late and hard) and an
+emergency stop (maximum physical deceleration, jerk-limited; both closed form).
+Speed keeping also aims at the *curve speed*: the fastest constant
 speed at which following the reference line over the horizon stays within the comfort limits on
 lateral acceleration, curvature rate and steering jerk (so a turn is driven through, and a car
 stopped in a turn starts again, instead of only slowing to a stop). Lateral motion back to the lane
@@ -48,9 +50,15 @@ OFF_LANE_MAX_M = 150.0  # m, longest off-lane return tried
 PRIORITY_STATES = "GMO"
 REF_DS_M = 0.5  # m, reference-line resampling
 REF_SMOOTH_M = 4.0  # m, moving-average window on the reference heading
-EMERGENCY_SUBSTEP_S = 0.02
 EMERGENCY_MARGIN = 0.95  # jerk used below the limit: the Frenet -> Cartesian scaling adds a little
 EMERGENCY_STOP = "emergency_stop"  # the family name of the emergency stops
+# Comfortable stops (family 'comfort_stop'): jerk-limited to rest at these decelerations (m/s²; the
+# last is 90 % of the nuPlan comfort bound 4.05), braking early and gently instead of late and hard.
+COMFORT_STOP_DECELS = (1.5, 2.5, 3.6)
+# m/s³: the tracker (sncosim.control) commands the plan's acceleration 0.3 s ahead through a 0.2 s
+# actuator lag, so at a braking onset the executed jerk reaches about 1.5x the plan's; the paper's
+# discomfort threshold 5 m/s³ / 1.5, with a 10 % margin
+COMFORT_STOP_JERK = 3.0
 
 
 @dataclass(frozen=True)
@@ -130,32 +138,53 @@ def _poly_then_hold(s0, v0, a0, c3, c4, c5, T, t):
 
 def emergency_profile(s0, v0, a0, t, limits: FeasibilityLimits = PHYSICAL):
     """Brake at the physical maximum, jerk-limited on the way in and out, to rest; (1, T) arrays."""
-    j, b = EMERGENCY_MARGIN * limits.max_lon_jerk, limits.max_decel
-    h = EMERGENCY_SUBSTEP_S
-    n = int(round(t[-1] / h)) + 1
-    s, v, a = s0, max(v0, 0.0), min(a0, limits.max_accel)
-    rows = []
-    j_release = 0.0  # > 0 once the brake is being released (a rises linearly to 0 as v reaches 0)
-    for _ in range(n):
-        row = [s, v, a, 0.0]
-        if v <= 1e-6 and j_release == 0.0 and a >= 0:
-            a_next, v_next = 0.0, 0.0
-        else:
-            a_next = max(a - j * h, -b)
-            if j_release == 0.0 and a < 0 and v + 0.5 * (a + a_next) * h <= a_next * a_next / (2 * j):
-                j_release = a * a / (2 * max(v, 1e-9))  # <= j: the curve a² = 2 j v is not yet crossed
-            if j_release > 0.0:
-                a_next = min(a + j_release * h, 0.0)
-            v_next = v + 0.5 * (a + a_next) * h
-            if v_next <= 0.0 or (j_release > 0.0 and a_next >= 0.0):
-                v_next, a_next = 0.0, 0.0
-        s += 0.5 * (v + v_next) * h
-        row[3] = (a_next - a) / h
-        rows.append(row)
-        v, a = v_next, a_next
-    out = np.array(rows).T
-    idx = np.clip(np.round(t / h).astype(int), 0, n - 1)
-    return tuple(out[i, idx][None] for i in range(4))
+    return smooth_stops(s0, v0, min(a0, limits.max_accel), t, EMERGENCY_MARGIN * limits.max_lon_jerk,
+                        [limits.max_decel])
+
+
+def smooth_stops(s0: float, v0: float, a0: float, t: np.ndarray, jerk: float, decels) -> tuple[np.ndarray, ...]:
+    """Closed-form jerk-limited stops to rest, one per deceleration in ``decels`` (m/s², > 0): the
+    acceleration goes from ``a0`` to -b at ``jerk`` (m/s³), holds, and is released at ``jerk`` so it
+    reaches 0 as the speed does (a² = 2 jerk v); an ego already braking harder than b keeps its
+    deceleration. Returns s, v, a, jerk (K, T) at times ``t`` (s)."""
+    b = np.maximum(np.asarray(decels, float), -a0)[:, None]  # (K, 1)
+    j = float(jerk)
+    tt = t[None, :]
+    if v0 <= 1e-6:
+        z = np.zeros((len(b), len(t)))
+        return z + s0, z, z, z
+    t1 = (a0 + b) / j  # ramp from a0 down to -b
+    # release already in the ramp: v0 + a0 τ - j τ²/2 = (a0 - j τ)² / (2 j)
+    t_curve = (a0 + np.sqrt(0.5 * a0 * a0 + j * v0)) / j
+    inside = (a0 < 0) & (v0 <= a0 * a0 / (2 * j))  # already past the release curve: release now
+    ramp_release = (t_curve < t1) | inside
+    t_r = np.where(inside, 0.0, np.where(ramp_release, np.minimum(t_curve, t1), 0.0))
+    # ramp-released: state at t_r from the ramp; else ramp, then hold -b until v = b² / (2 j)
+    v1 = v0 + a0 * t1 - 0.5 * j * t1 * t1
+    s1 = a0 * t1 * t1 / 2 + v0 * t1 - j * t1**3 / 6
+    t2 = np.maximum(v1 - b * b / (2 * j), 0.0) / b
+    t_r = np.where(ramp_release, t_r, t1 + t2)
+    a_r = np.where(ramp_release, a0 - j * t_r, -b)
+    v_r = np.where(ramp_release, v0 + a0 * t_r - 0.5 * j * t_r**2, v1 - b * t2)
+    s_r = np.where(ramp_release, v0 * t_r + 0.5 * a0 * t_r**2 - j * t_r**3 / 6, s1 + v1 * t2 - 0.5 * b * t2 * t2)
+    v_r = np.maximum(v_r, 1e-9)
+    j_r = np.where(a_r < 0, a_r * a_r / (2 * v_r), j)  # = jerk on the release curve
+    t_e = t_r - np.minimum(a_r, 0.0) / j_r  # at rest
+    s_e = s_r + v_r * (t_e - t_r) + 0.5 * a_r * (t_e - t_r) ** 2 + j_r * (t_e - t_r) ** 3 / 6
+    # evaluate per phase
+    in_ramp = tt < np.where(ramp_release, t_r, t1)
+    in_hold = ~in_ramp & (tt < t_r)
+    in_rel = (tt >= t_r) & (tt < t_e)
+    u = tt - t1
+    w = tt - t_r
+    s = np.where(in_ramp, v0 * tt + 0.5 * a0 * tt**2 - j * tt**3 / 6,
+        np.where(in_hold, s1 + v1 * u - 0.5 * b * u * u,
+        np.where(in_rel, s_r + v_r * w + 0.5 * a_r * w * w + j_r * w**3 / 6, s_e)))
+    v = np.where(in_ramp, v0 + a0 * tt - 0.5 * j * tt**2, np.where(in_hold, v1 - b * u,
+        np.where(in_rel, v_r + a_r * w + 0.5 * j_r * w * w, 0.0)))
+    a = np.where(in_ramp, a0 - j * tt, np.where(in_hold, -b, np.where(in_rel, a_r + j_r * w, 0.0)))
+    jk = np.where(in_ramp, -j, np.where(in_hold, 0.0, np.where(in_rel, j_r, 0.0)))
+    return s0 + s, np.maximum(v, 0.0), a, jk
 
 
 @dataclass(frozen=True)
@@ -276,6 +305,8 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
         TT, DS = np.meshgrid(STOP_T_S, STOP_DS_M, indexing="ij")
         target = s0 + stop.distance - STOP_LINE_GAP_M + DS.ravel()
         lon.append(("stopping", *quintic(s0, sd0, sdd0, target, 0.0, 0.0, TT.ravel(), t)))
+    if "comfort_stop" not in off:
+        lon.append(("comfort_stop", *smooth_stops(s0, sd0, sdd0, t, COMFORT_STOP_JERK, COMFORT_STOP_DECELS)))
     lon.append((EMERGENCY_STOP, *emergency_profile(s0, sd0, sdd0, t)))
 
     fam = np.concatenate([np.full(len(x[1]), x[0], dtype=object) for x in lon])

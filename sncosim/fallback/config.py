@@ -9,7 +9,8 @@ from sncosim.fallback.legality import LegalityConfig
 from sncosim.fallback.limits import COMFORT, PHYSICAL, FeasibilityLimits
 
 CHECK_FAMILIES = ("feasibility", "legality", "collision")  # the paper's three checks
-CANDIDATE_FAMILIES = ("speed_keeping", "distance_keeping", "stopping", "curve_speed", "off_lane_return")
+CANDIDATE_FAMILIES = ("speed_keeping", "distance_keeping", "stopping", "comfort_stop", "curve_speed",
+                      "off_lane_return")
 # curve_speed / off_lane_return: the speed-keeping targets at the curve speed and the off-lane lateral
 # returns (candidates.py); the emergency stop (stage 6) cannot be switched off.
 ABLATIONS = CHECK_FAMILIES + CANDIDATE_FAMILIES

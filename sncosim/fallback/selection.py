@@ -4,10 +4,13 @@ Distance is L2 over x, y of all states (the common prefix when lengths differ). 
 pass the cheap checks (filters.py) are walked in order of distance and collision-checked lazily,
 ``chunk_size`` at a time, until one is collision-free: the result equals the full argmin, only the
 collision checks of farther candidates are skipped. Comfort-feasible candidates are tried first,
-then physically feasible ones; when every one of those fails a collision-likelihood cause, the
-closest physically feasible, legal candidate whose boxes stay clear and that keeps the RSS safe
-distance (only the close-call metrics TTC and headway fail) still beats an emergency stop: that is kept for real
-emergencies, where every candidate would collide, break a rule or exceed the physical limits.
+then physically feasible ones. Within a tier, when every candidate fails a collision-likelihood
+cause, the closest whose boxes stay clear and that keeps the RSS safe distance (only the
+close-call metrics TTC and headway fail) is taken before the next tier: a comfortable stop whose
+TTC dips below 1.5 s while it brakes beats a jerk-limited maximum-braking stop that avoids the dip
+(that is what made the layer emergency-brake at 2.5 m/s with 4 m to a queue). Emergency stops
+are kept for real emergencies: every candidate would collide, break a rule or exceed the physical
+limits, or no comfortable one is safe.
 """
 
 from __future__ import annotations
@@ -48,9 +51,9 @@ class ClosestFeasibleSelector:
                 collision_free = chunk[~collisions.collides[chunk]]
                 if len(collision_free):
                     return int(collision_free[0])
-        # every tier-1/2 candidate was collision-checked above: the closest that is safe (boxes clear,
-        # RSS distance kept) though a close call (TTC or headway)
-        order = np.flatnonzero(screen.physical_ok & screen.legal_ok & ~collisions.unsafe & collisions.checked)
-        if len(order):
-            return int(order[np.argmin(distance[order])])
+            # every candidate of this tier was collision-checked above: the closest that is safe
+            # (boxes clear, RSS distance kept) though a close call (TTC or headway) beats a harder tier
+            safe = order[~collisions.unsafe[order]]
+            if len(safe):
+                return int(safe[0])
         return None
