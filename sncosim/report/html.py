@@ -31,6 +31,8 @@ from sncosim.metrics.distance import METERS_PER_MILE
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.planners.registry import FALLBACK_SUFFIX
 from sncosim.report import plots
+from sncosim.report.fallback_causes import SECTIONS as CAUSE_SECTIONS
+from sncosim.report.fallback_causes import fallback_cause_tables
 from sncosim.report.formatting import fmt, pct, pct_interval, pval
 from sncosim.report.plots import _num
 from sncosim.report.reproduce import reproduce_command
@@ -183,6 +185,17 @@ def fallback_section(df: pd.DataFrame) -> str:
              f"<th>Scenes with a fallback</th><th>Driving time</th></tr></thead><tbody>{''.join(rows)}</tbody></table>")
     return (table + "<p class='note'>Share of failed checks by cause, counted per 0.1 s step (one step can fail "
             "several checks), as in the paper's Fig. 6.</p><div class='figs'>" + "".join(parts) + "</div>")
+
+
+def fallback_causes_section(root: Path, df: pd.DataFrame) -> str:
+    """The cause-resolved tables of :mod:`sncosim.report.fallback_causes` ('' without fallback cells)."""
+    tables = fallback_cause_tables(root, df)
+    if tables is None:
+        return ""
+    parts = [f"<h3>{esc(title)}</h3>" + tables[key].to_html(index=False, border=0, classes="small",
+                                                              float_format=lambda v: f"{v:.3f}")
+             for key, title in CAUSE_SECTIONS if len(tables[key])]
+    return "".join(parts)
 
 
 # ------------------------------------------------------------------ Fig. 3: checkpoints
@@ -432,6 +445,7 @@ def write_report(root: str | Path, scenes: Iterable[str] | None = None, sample_s
         "<h2 id='table-i'>Table I — events per 1,000 miles</h2>", table_one_html(df),
         ("<h2 id='pairs-h'>Change rates between any two planners</h2>" + pairs_html) if pairs_html else "",
         "<h2 id='fallback'>Fallback triggers (Fig. 6) and time on fallback</h2>", fallback_section(df),
+        fallback_causes_section(root, df) if len(df) else "",
         ("<h2 id='checkpoints'>Events vs training-set size (Fig. 3)</h2>" + fig3) if fig3 else "",
         "<h2 id='scenarios'>Per scenario</h2>", scenario_section(df) if len(df) else "",
         "<h2 id='scenes'>Per scene</h2>", scenes_section(df, manifest, pages) if len(df) else "",

@@ -51,3 +51,12 @@ def table_one_text(df: pd.DataFrame) -> str:
         lines.append(f"change rate: (with - without) / without; p: exact two-sided test of equal rates (binomial "
                      f"on the two counts given the miles); {NOT_SIGNIFICANT}: not significant at 5%")
     return "\n".join(lines)
+
+
+def fallback_causes_text(root, df: pd.DataFrame) -> str:
+    """Which candidate family won and where the comfort events came from, per fallback planner
+    (:mod:`sncosim.report.fallback_causes`); '' without fallback cells."""
+    from sncosim.report.fallback_causes import fallback_cause_tables, summary_lines
+
+    tables = fallback_cause_tables(root, df)
+    return "\n".join(["Fallback causes", *summary_lines(tables)]) if tables else ""
