@@ -100,3 +100,30 @@ def test_emergency_stop_stops_within_physical_limits():
     assert any(v.any() for v in feasibility_failures(em, 0.1, obs.ego, COMFORT).values())
     s, v, a, _ = emergency_profile(0.0, 15.0, 0.0, T)
     assert s[0, -1] == pytest.approx(15.0**2 / 16 + 15.0 * 0.8 / 2, rel=0.15)  # ≈ v²/2b + ramp delays
+
+
+def test_footprint_legality_by_arc_length_matches_every_state():
+    """filters.footprint_states_by_arc (one lateral profile sampled along arc length) gives the same
+    verdicts as the per-(candidate, state) footprint check, on poses in the lane, near the kerb,
+    off the lane and in the oncoming lane, with the collision metric's kerb (road_surface)."""
+    import dataclasses
+
+    from sncosim.fallback import FallbackConfig
+    from sncosim.fallback.filters import screen_candidates
+    from sncosim.fallback.legality_map import LegalityMap
+
+    rm = ms.roadmap()
+    rm = dataclasses.replace(rm, road_surface=rm.drivable_area)
+    lmap = LegalityMap.build(rm, 0.5)
+    cfg = FallbackConfig()
+    rng = np.random.default_rng(3)
+    n_failing = 0
+    for y, th in [(0.0, 0.0), (-0.6, 0.0), (-0.62, -0.05), (1.8, 0.1), (3.2, 0.0), (2.5, -0.2)] + [
+            (rng.uniform(-0.7, 3.6), rng.uniform(-0.3, 0.3)) for _ in range(10)]:
+        obs = ms.observation(v=float(rng.uniform(0, 14)), y=y, theta=th)
+        c, _ = generate_candidates(obs, 40, 0.1)
+        by_arc = screen_candidates(c, 0.1, obs, cfg, lmap)
+        per_state = screen_candidates(dataclasses.replace(c, arc=None), 0.1, obs, cfg, lmap)
+        assert (by_arc.legal_ok == per_state.legal_ok).all()
+        n_failing += int((~per_state.legal_ok & per_state.physical_ok).sum())
+    assert n_failing > 0  # the poses do exercise failing footprints

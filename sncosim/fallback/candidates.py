@@ -196,6 +196,17 @@ class Candidates:
     s_end: np.ndarray  # (N,) arc length of the last state along the reference line
     s0: float  # arc length of the ego now
     lateral_length: np.ndarray  # (N,) m of arc length over which d returns to the centre
+    arc: np.ndarray | None = None  # (N, T) arc length s of every state along ``ref``
+    ref: ReferenceLine | None = None
+    lateral_start: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the ego's (d, d', d'') now
+
+    def path_states(self, length: float, s: np.ndarray) -> np.ndarray:
+        """States (K, 7) of the lateral profile of return length ``length`` (m) at arc lengths ``s``
+        (K,): x, y and heading as every candidate with that profile has them there (v, a, j zero).
+        A candidate's footprint is a function of its arc length alone."""
+        d, dp, dpp = _lateral(*self.lateral_start, np.full((1, 1), length), np.clip(s - self.s0, 0.0, None)[None])
+        z = np.zeros_like(d)
+        return frenet_to_states(self.ref, s[None], z, z, z, d, dp, dpp)[0]
 
 
 def leader_on_route(obs: Observation, ref: ReferenceLine, s_ego: float):
@@ -327,7 +338,8 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
     sig = np.clip(S - s0, 0.0, None)
     d, dp, dpp = _lateral(d0, dp0, dpp0, L, sig)
     states = frenet_to_states(ref, S, SD, SDD, SDDD, d, dp, dpp)
-    return Candidates(states=states, family=fam, s_end=S[:, -1], s0=s0, lateral_length=L[:, 0]), ref
+    return Candidates(states=states, family=fam, s_end=S[:, -1], s0=s0, lateral_length=L[:, 0], arc=S, ref=ref,
+                      lateral_start=(d0, float(dp0), float(dpp0))), ref
 
 
 def _lateral(d0, dp0, dpp0, L, sig):

@@ -16,7 +16,7 @@ from sncosim.fallback.checks import any_failure
 from sncosim.fallback.config import FallbackConfig
 from sncosim.fallback.feasibility import feasibility_failures
 from sncosim.fallback.legality import CAUSES as LEGALITY_CAUSES
-from sncosim.fallback.legality import legality_failures
+from sncosim.fallback.legality import footprint_corners, footprint_state_masks, legality_failures
 from sncosim.fallback.legality_map import LegalityMap
 from sncosim.types import Observation
 
@@ -29,6 +29,35 @@ class CandidateScreen:
     physical_ok: np.ndarray  # bool: within the physical preset
     legal_ok: np.ndarray  # bool: no legality cause fails (False where legality was not checked)
     failure_count: np.ndarray  # int: physical-feasibility plus legality causes failed
+
+
+ARC_STEP_M = 0.1  # m between the arc-length samples of a candidate's footprint (footprint_states_by_arc)
+
+
+def footprint_states_by_arc(candidates: Candidates, rows: np.ndarray, legality_map: LegalityMap,
+                            vehicle) -> dict[str, np.ndarray] | None:
+    """legality.footprint_state_masks of candidates ``rows`` (K, T), computed once per lateral profile on an
+    arc-length grid of ARC_STEP_M instead of at every (candidate, state): a candidate's footprint depends
+    on its arc length alone. A state between two samples takes the worse of both (a superset of the
+    per-state answer off by at most ARC_STEP_M of travel). None when the candidates do not carry their arc."""
+    if candidates.arc is None or candidates.ref is None or not len(rows):
+        return None
+    arc = candidates.arc[rows]
+    lengths = candidates.lateral_length[rows]
+    s0 = candidates.s0
+    top = float(arc.max())
+    grid = s0 + ARC_STEP_M * np.arange(int(np.ceil(max(top - s0, 0.0) / ARC_STEP_M)) + 2)
+    pos = np.clip((arc - s0) / ARC_STEP_M, 0.0, len(grid) - 1)
+    lo, hi = np.floor(pos).astype(int), np.ceil(pos).astype(int)
+    out: dict[str, np.ndarray] = {}
+    for length in np.unique(lengths):
+        path = candidates.path_states(float(length), grid)[None]  # (1, G, 7)
+        masks = footprint_state_masks(path, footprint_corners(path, vehicle), legality_map)
+        sel = lengths == length
+        for cause, bad in masks.items():
+            m = out.setdefault(cause, np.zeros(arc.shape, bool))
+            m[sel] = bad[0, lo[sel]] | bad[0, hi[sel]]
+    return out
 
 
 def screen_candidates(candidates: Candidates, dt: float, observation: Observation, config: FallbackConfig,
@@ -45,7 +74,10 @@ def screen_candidates(candidates: Candidates, dt: float, observation: Observatio
     checked = np.flatnonzero(physical_ok | (candidates.family == EMERGENCY_STOP))
     legality_masks = {cause: np.ones(count, bool) for cause in LEGALITY_CAUSES}
     if config.uses("legality"):
-        found = legality_failures(states[checked], dt, observation, legality_map, config.legality, stopped_at)
+        per_state = None if legality_map is None else footprint_states_by_arc(candidates, checked, legality_map,
+                                                                               observation.vehicle)
+        found = legality_failures(states[checked], dt, observation, legality_map, config.legality, stopped_at,
+                                  footprint_states=per_state)
     else:
         found = {cause: np.zeros(len(checked), bool) for cause in LEGALITY_CAUSES}
     for cause, mask in found.items():

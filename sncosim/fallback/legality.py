@@ -220,9 +220,12 @@ def legality_failures(
     legality_map: LegalityMap | None = None,
     config: LegalityConfig = LegalityConfig(),
     stopped_at: frozenset[str] = frozenset(),
+    footprint_states: dict[str, np.ndarray] | None = None,
 ) -> dict[str, np.ndarray]:
     """Masks (N,) for each cause in CAUSES. ``stopped_at``: from-lanes of stop links where the
-    ego has already made its full stop (remembered by the caller across steps)."""
+    ego has already made its full stop (remembered by the caller across steps).
+    ``footprint_states``: the per-state masks of :func:`footprint_state_masks` when the caller has
+    them already (the candidates' footprints depend on arc length only: filters.py)."""
     s = states if states.ndim == 3 else states[None]
     n, t = s.shape[:2]
     veh = obs.vehicle
@@ -272,15 +275,30 @@ def legality_failures(
         out["right_of_way"] |= _yield_violation(
             travel, times, jf.ego_distance, ego_exit, jf.foe_distance, foe_exit, fv, fa, config
         )
-    corners = footprint_corners(s, veh)
+    corners = None
     if any(cw.pedestrians for cw in obs.crosswalks):
+        corners = footprint_corners(s, veh)
         out["pedestrian_crosswalk"] = _crosswalk_violation(s, corners, obs, dt, config)
-    if legality_map is not None and legality_map.drivable is not None:
+    if legality_map is not None:
+        if footprint_states is None:
+            footprint_states = footprint_state_masks(s, footprint_corners(s, veh) if corners is None else corners,
+                                                     legality_map)
+        for cause, bad in footprint_states.items():
+            out[cause] = _enters_after_clear(bad)
+    return out
+
+
+def footprint_state_masks(s: np.ndarray, corners: np.ndarray, legality_map: LegalityMap) -> dict[str, np.ndarray]:
+    """Per state (N, T): the footprint within the kerb margin of the road surface ('off_drivable'),
+    and a corner in an oncoming lane ('wrong_way'); only the causes the map can check."""
+    out = {}
+    if legality_map.drivable is not None:
         pts = footprint_outline(corners)
-        off = ~legality_map.drivable.contains(pts[..., 0], pts[..., 1]).all(-1)  # (N, T)
-        out["off_drivable"] = _enters_after_clear(off)
-    if legality_map is not None and legality_map.directions is not None:
-        out["wrong_way"] = _wrong_way(s, corners, legality_map)
+        out["off_drivable"] = ~legality_map.drivable.contains(pts[..., 0], pts[..., 1]).all(-1)
+    if legality_map.directions is not None:
+        heading = legality_map.directions.heading(corners[..., 0], corners[..., 1])  # (N, T, 4)
+        off = np.abs(wrap_angle(s[..., THETA][..., None] - heading))
+        out["wrong_way"] = (np.isfinite(heading) & (off > WRONG_WAY_ANGLE_RAD)).any(-1)
     return out
 
 
@@ -298,14 +316,6 @@ def _enters_after_clear(bad: np.ndarray) -> np.ndarray:
     first_clear = np.where(clear.any(1), np.argmax(clear, axis=1), bad.shape[1])
     after = np.arange(bad.shape[1])[None] > first_clear[:, None]
     return (bad & after).any(1) | ~clear.any(1)
-
-
-def _wrong_way(s: np.ndarray, corners: np.ndarray, legality_map: LegalityMap) -> np.ndarray:
-    """(N,) a corner in an oncoming lane at a state after the plan was clear of them (or at every state)."""
-    heading = legality_map.directions.heading(corners[..., 0], corners[..., 1])  # (N, T, 4)
-    off = np.abs(wrap_angle(s[..., THETA][..., None] - heading))
-    against = (np.isfinite(heading) & (off > WRONG_WAY_ANGLE_RAD)).any(-1)  # (N, T)
-    return _enters_after_clear(against)
 
 
 def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_v, foe_a, config) -> np.ndarray:
