@@ -303,9 +303,11 @@ def footprint_state_masks(s: np.ndarray, corners: np.ndarray, legality_map: Lega
 
 
 def footprint_outline(corners: np.ndarray) -> np.ndarray:
-    """(N, T, 8, 2): the box corners (N, T, 4, 2) and their edge midpoints, so an edge cutting a kerb
-    corner between two corners that stay on the road is caught too."""
-    return np.concatenate([corners, 0.5 * (corners + np.roll(corners, -1, axis=-2))], axis=-2)
+    """(N, T, 6, 2): the box corners (N, T, 4, 2, ordered front-left, rear-left, rear-right,
+    front-right) and the midpoints of the long sides, so a side cutting a kerb corner between two
+    corners that stay on the road is caught too."""
+    mid = 0.5 * (corners[..., [0, 2], :] + corners[..., [1, 3], :])
+    return np.concatenate([corners, mid], axis=-2)
 
 
 def _enters_after_clear(bad: np.ndarray) -> np.ndarray:
