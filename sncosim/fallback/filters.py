@@ -31,7 +31,7 @@ class CandidateScreen:
     failure_count: np.ndarray  # int: physical-feasibility plus legality causes failed
 
 
-ARC_STEP_M = 0.25  # m between the arc-length samples of a candidate's footprint (footprint_states_by_arc)
+ARC_STEP_M = 0.1  # m between the arc-length samples of a candidate's footprint (footprint_states_by_arc)
 
 
 def footprint_states_by_arc(candidates: Candidates, rows: np.ndarray, legality_map: LegalityMap,
