@@ -21,7 +21,10 @@ the front bumper now). Rules (SUMO link letters, docs/sumo.md):
   already inside the junction on an internal lane (its link is then no longer ahead).
 - pedestrian_crosswalk: the ego's footprint on a crosswalk while one of its pedestrians
   (constant velocity) is within PED_CLEARANCE_M of the footprint.
-- off_drivable: a footprint corner further than OFF_DRIVABLE_TOL_M outside roadmap.drivable_area.
+- off_drivable: a footprint corner or edge midpoint within the paper's 5 cm of the collision metric's
+  kerb (outside roadmap.road_surface shrunk by COLLISION_DISTANCE_M; without a road surface: further
+  than OFF_DRIVABLE_TOL_M outside roadmap.drivable_area). As for wrong_way, a plan that starts there
+  fails only if it does not get clear, or comes back after it has.
 - wrong_way: a footprint corner more than OFF_DRIVABLE_TOL_M inside a normal lane whose direction
   differs from the ego's heading by more than WRONG_WAY_ANGLE_RAD (an oncoming lane). A plan that
   starts in an oncoming lane fails only if it does not leave it, or enters one again after it has.
@@ -217,9 +220,12 @@ def legality_failures(
     legality_map: LegalityMap | None = None,
     config: LegalityConfig = LegalityConfig(),
     stopped_at: frozenset[str] = frozenset(),
+    footprint_states: dict[str, np.ndarray] | None = None,
 ) -> dict[str, np.ndarray]:
     """Masks (N,) for each cause in CAUSES. ``stopped_at``: from-lanes of stop links where the
-    ego has already made its full stop (remembered by the caller across steps)."""
+    ego has already made its full stop (remembered by the caller across steps).
+    ``footprint_states``: the per-state masks of :func:`footprint_state_masks` when the caller has
+    them already (the candidates' footprints depend on arc length only: filters.py)."""
     s = states if states.ndim == 3 else states[None]
     n, t = s.shape[:2]
     veh = obs.vehicle
@@ -269,26 +275,49 @@ def legality_failures(
         out["right_of_way"] |= _yield_violation(
             travel, times, jf.ego_distance, ego_exit, jf.foe_distance, foe_exit, fv, fa, config
         )
-    corners = footprint_corners(s, veh)
+    corners = None
     if any(cw.pedestrians for cw in obs.crosswalks):
+        corners = footprint_corners(s, veh)
         out["pedestrian_crosswalk"] = _crosswalk_violation(s, corners, obs, dt, config)
-    if legality_map is not None and legality_map.drivable is not None:
-        inside = legality_map.drivable.contains(corners[..., 0], corners[..., 1])
-        out["off_drivable"] = ~inside[:, 1:].all(axis=(1, 2))
-    if legality_map is not None and legality_map.directions is not None:
-        out["wrong_way"] = _wrong_way(s, corners, legality_map)
+    if legality_map is not None:
+        if footprint_states is None:
+            footprint_states = footprint_state_masks(s, footprint_corners(s, veh) if corners is None else corners,
+                                                     legality_map)
+        for cause, bad in footprint_states.items():
+            out[cause] = _enters_after_clear(bad)
     return out
 
 
-def _wrong_way(s: np.ndarray, corners: np.ndarray, legality_map: LegalityMap) -> np.ndarray:
-    """(N,) a corner in an oncoming lane at a state after the plan was clear of them (or at every state)."""
-    heading = legality_map.directions.heading(corners[..., 0], corners[..., 1])  # (N, T, 4)
-    off = np.abs(wrap_angle(s[..., THETA][..., None] - heading))
-    against = (np.isfinite(heading) & (off > WRONG_WAY_ANGLE_RAD)).any(-1)  # (N, T)
-    clear = ~against
-    first_clear = np.where(clear.any(1), np.argmax(clear, axis=1), against.shape[1])
-    after = np.arange(against.shape[1])[None] > first_clear[:, None]
-    return (against & after).any(1) | ~clear.any(1)
+def footprint_state_masks(s: np.ndarray, corners: np.ndarray, legality_map: LegalityMap) -> dict[str, np.ndarray]:
+    """Per state (N, T): the footprint within the kerb margin of the road surface ('off_drivable'),
+    and a corner in an oncoming lane ('wrong_way'); only the causes the map can check."""
+    out = {}
+    if legality_map.drivable is not None:
+        pts = footprint_outline(corners)
+        out["off_drivable"] = ~legality_map.drivable.contains(pts[..., 0], pts[..., 1]).all(-1)
+    if legality_map.directions is not None:
+        heading = legality_map.directions.heading(corners[..., 0], corners[..., 1])  # (N, T, 4)
+        off = np.abs(wrap_angle(s[..., THETA][..., None] - heading))
+        out["wrong_way"] = (np.isfinite(heading) & (off > WRONG_WAY_ANGLE_RAD)).any(-1)
+    return out
+
+
+def footprint_outline(corners: np.ndarray) -> np.ndarray:
+    """(N, T, 6, 2): the box corners (N, T, 4, 2, ordered front-left, rear-left, rear-right,
+    front-right) and the midpoints of the long sides, so a side cutting a kerb corner between two
+    corners that stay on the road is caught too."""
+    mid = 0.5 * (corners[..., [0, 2], :] + corners[..., [1, 3], :])
+    return np.concatenate([corners, mid], axis=-2)
+
+
+def _enters_after_clear(bad: np.ndarray) -> np.ndarray:
+    """(N,) from per-state violations (N, T) with state 0 first: a violation after the plan was
+    clear of it, or at every state. A plan that starts in violation (the ego is already there; no
+    plan can change state 0) passes by leaving it for good; one that starts clear fails at any state."""
+    clear = ~bad
+    first_clear = np.where(clear.any(1), np.argmax(clear, axis=1), bad.shape[1])
+    after = np.arange(bad.shape[1])[None] > first_clear[:, None]
+    return (bad & after).any(1) | ~clear.any(1)
 
 
 def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_v, foe_a, config) -> np.ndarray:
