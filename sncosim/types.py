@@ -313,3 +313,5 @@ class EpisodeLog:
     drivable_area: object | None = None
     sumo_collisions: tuple[tuple[float, str], ...] = ()  # (time, other id) SUMO reported for the ego
     route_lanes: tuple[np.ndarray, ...] = ()
+    # what the scene's adversaries did: (time s, kind, actor id, action, acted) (sncosim/sumo/adversaries)
+    adversary_events: tuple[tuple[float, str, str, str, bool], ...] = ()

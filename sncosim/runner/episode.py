@@ -3,7 +3,7 @@
   start_episode   warm-up (background traffic alone), ego insertion, lead-in (SUMO drives the ego;
                   its last second becomes the history the planner sees)
   hand_over       the vehicle model takes the ego over from SUMO's state
-  _step           1 observe, 2 plan, 3 track, 4 move the ego and step SUMO, 5 record
+  _step           1 observe, 2 plan, 3 track, 4 move the ego, let the adversaries act, step SUMO, 5 record
   EpisodeRecorder builds the EpisodeLog and the Episode
   run_episode     a planner's closed loop; run_expert: SUMO drives the ego all along (the log)
 """
@@ -23,6 +23,7 @@ from sncosim.planners.expert import EXPERT_NAME
 from sncosim.roadmap import RoadMap, route_lane_lines
 from sncosim.scenario import Scene
 from sncosim.sumo import ego as ego_mod
+from sncosim.sumo.adversaries import AdversaryController
 from sncosim.sumo.network import load_roadmap
 from sncosim.sumo.observe import FrameWindow, RawFrame, build_observation, observed_ego_state
 from sncosim.sumo.session import SumoConfig, SumoSession
@@ -78,9 +79,11 @@ def sumo_config(scene: Scene, ssm_file: str = "") -> SumoConfig:
 # ------------------------------------------------------------------------------------ start
 
 
-def start_episode(sim: SumoSession, scene: Scene, roadmap: RoadMap, route: Route) -> FrameWindow:
-    """Warm-up, ego insertion and lead-in; returns the frames read during the lead-in (the
-    ego's history). Raises EgoInsertionError when the ego cannot be put on or kept on the road."""
+def start_episode(sim: SumoSession, scene: Scene, roadmap: RoadMap, route: Route,
+                  adversaries: AdversaryController | None = None) -> FrameWindow:
+    """Warm-up, ego insertion and lead-in (the adversaries act from the ego's insertion on); returns
+    the frames read during the lead-in (the ego's history). Raises EgoInsertionError when the ego
+    cannot be put on or kept on the road."""
     if not (math.isfinite(scene.warmup_s) and 0.0 <= scene.warmup_s <= MAX_WARMUP_S):  # scenes built in code
         raise ValueError(f"scene {scene.scene_id}: warmup_s must be in [0, {MAX_WARMUP_S:g}] s, got {scene.warmup_s}")
     max_steps = math.ceil(MAX_WARMUP_S / scene.step_s) + 1  # a simulated-time limit, whatever the clock does
@@ -104,6 +107,8 @@ def start_episode(sim: SumoSession, scene: Scene, roadmap: RoadMap, route: Route
     window = FrameWindow(ego_mod.EGO_ID, LOG_RADIUS_M)
     for _ in range(int(round(LEAD_IN_S / scene.step_s))):  # SUMO drives the ego
         window.read(with_foes=False)
+        if adversaries is not None:
+            adversaries.step()
         sim.step()
         if not ego_mod.ego_present():
             raise ego_mod.EgoInsertionError(f"scene {scene.scene_id}: the ego left the network during lead-in")
@@ -129,6 +134,7 @@ class EpisodeRecorder:
                  keep_plans: bool = False) -> None:
         self.scene, self.planner, self.vehicle, self.roadmap, self.route = scene, planner, vehicle, roadmap, route
         self.keep_plans = keep_plans
+        self.adversaries = AdversaryController(scene.adversaries, roadmap, scene.seed)
         self.times: list[float] = []
         self.ego_rows: list[np.ndarray] = []
         self.next_links: list = []
@@ -178,7 +184,7 @@ class EpisodeRecorder:
             route_centerline=self.route.centerline, decisions=tuple(self.decisions),
             drivable_area=self.roadmap.road_surface if self.roadmap.road_surface is not None else
             self.roadmap.drivable_area, sumo_collisions=tuple(self.sumo_collisions),
-            route_lanes=route_lane_lines(self.roadmap, self.route),
+            route_lanes=route_lane_lines(self.roadmap, self.route), adversary_events=tuple(self.adversaries.events),
         )
         if sumo_drove and len(log.ego) > 2:
             log = _with_finite_difference_controls(log)
@@ -232,9 +238,10 @@ def _step(
     clock.plan += clock.lap()
     # 3. track the plan with the vehicle model
     vstate = step_vehicle(vstate, track(vstate, out.trajectory, vehicle), scene.step_s, vehicle)
-    # 4. move the ego and step SUMO
+    # 4. move the ego, let the adversaries act and step SUMO
     ego_mod.move_ego(vstate.x, vstate.y, vstate.theta, vehicle, lane_hint=obs.ego_lane_id)
     clock.control += clock.lap()
+    recorder.adversaries.step()
     sim.step()
     if ego_mod.ego_present():
         ego_mod.report_ego_speed(vstate.v, vstate.a)
@@ -271,7 +278,7 @@ def run_episode(
     wall0 = time.perf_counter()
     recorder = EpisodeRecorder(scene, planner.name, vehicle, roadmap, route, keep_plans)
     with SumoSession(sumo_config(scene, ssm_file)) as sim:
-        window = start_episode(sim, scene, roadmap, route)
+        window = start_episode(sim, scene, roadmap, route, recorder.adversaries)
         planner.initialize(PlannerInit(route=route, roadmap=roadmap, vehicle=vehicle, dt=scene.step_s, seed=scene.seed))
         vstate = hand_over(window, vehicle)
         n_steps = int(round(scene.duration_s / scene.step_s))
@@ -297,7 +304,7 @@ def run_expert(scene: Scene, vehicle: VehicleParams | None = None, ssm_file: str
     recorder = EpisodeRecorder(scene, EXPERT_NAME, vehicle, roadmap, route)
     clock = _Clock()
     with SumoSession(sumo_config(scene, ssm_file)) as sim:
-        window = start_episode(sim, scene, roadmap, route)
+        window = start_episode(sim, scene, roadmap, route, recorder.adversaries)
         for k in range(int(round(scene.duration_s / scene.step_s))):
             if not _next_frame(window, recorder):
                 break
@@ -306,6 +313,7 @@ def run_expert(scene: Scene, vehicle: VehicleParams | None = None, ssm_file: str
             clock.observe += clock.lap()
             if recorder.route_completed():
                 break
+            recorder.adversaries.step()
             sim.step()
             recorder.sumo_step(sim.time)
             clock.sumo += clock.lap()
