@@ -22,7 +22,16 @@ from sncosim.metrics.score import score_episode
 from sncosim.planners.expert import EXPERT_NAME
 from sncosim.planners.registry import make_planner
 from sncosim.runner.episode import Episode, run_episode, run_expert
-from sncosim.runner.store import MAX_ERROR_CHARS, plans_path, reference_path, scene_row, trace_path, with_defaults
+from sncosim.runner.store import (
+    MAX_ERROR_CHARS,
+    adversary_log_frame,
+    adversary_log_path,
+    plans_path,
+    reference_path,
+    scene_row,
+    trace_path,
+    with_defaults,
+)
 from sncosim.scenario import Scene
 from sncosim.types import STATE_COLUMNS, EpisodeLog
 
@@ -159,6 +168,11 @@ def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None =
         rel = trace_path(scene, planner_name)
         write_compressed(trace_frame(ep), out_dir / rel)
         row["trace"] = str(rel)
+        row["adversary_acted"] = any(e[4] for e in ep.log.adversary_events)
+        if scene.adversaries:  # who misbehaved: the adversary log beside the trace
+            log_path = adversary_log_path(scene, planner_name)
+            write_compressed(adversary_log_frame(ep.log.adversary_events), out_dir / log_path)
+            row["adversary_log"] = str(log_path)
         if ep.proposals:
             write_compressed(plans_frame(ep), out_dir / plans_path(scene, planner_name))
             row["plans"] = str(plans_path(scene, planner_name))

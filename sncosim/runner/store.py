@@ -39,10 +39,13 @@ from sncosim.scenario import Scene
 RESULT_COLUMNS = (
     "scenario", "scene", "scene_id", "planner", "model", "seed", "status", "error", "miles", "duration_s",
     *BUILTIN_NAMES, "fallback_fraction", "route_completion", "end_reason", "sumo_collision", "wall_s", "trace", "plans",
+    "adversaries", "adversary_acted", "adversary_log",
 )
 CELL_COLUMNS = ("cell", "run_scene", "cell_wall_s", "worker_pid", "peak_rss_mb")  # added to a row by a matrix run
-BOOL_COLUMNS = (*BUILTIN_NAMES, "sumo_collision")
-TEXT_COLUMNS = ("scenario", "scene_id", "planner", "model", "status", "error", "end_reason", "trace", "plans", "cell")
+BOOL_COLUMNS = (*BUILTIN_NAMES, "sumo_collision", "adversary_acted")
+TEXT_COLUMNS = ("scenario", "scene_id", "planner", "model", "status", "error", "end_reason", "trace", "plans", "cell",
+                "adversaries", "adversary_log")
+ADVERSARY_LOG_COLUMNS = ("time", "kind", "actor", "action", "acted")  # the adversary log's table (docs/results.md)
 SORT_COLUMNS = ("scenario", "scene", "planner", "model", "seed")  # the order of results.parquet
 MAX_ERROR_CHARS = 500  # an error row keeps this much of the message
 MANIFEST_FORMAT = "sncosim-results"
@@ -87,6 +90,7 @@ def scene_row(scene: Scene, planner: str, model: str = "") -> dict:
     return {
         "scenario": scene.scenario, "scene": scene.index, "scene_id": scene.scene_id, "planner": planner,
         "model": model, "seed": scene.seed, "status": "ok", "error": "",
+        "adversaries": ";".join(a.label for a in scene.adversaries),
     }
 
 
@@ -122,6 +126,17 @@ def trace_path(scene: Scene, planner: str) -> Path:
 
 def plans_path(scene: Scene, planner: str) -> Path:
     return Path("plans") / safe_name(scene.scenario) / f"{scene.index:03d}__{safe_name(planner)}.parquet"
+
+
+def adversary_log_path(scene: Scene, planner: str) -> Path:
+    """The adversary log of a cell, beside its trace."""
+    return Path("traces") / safe_name(scene.scenario) / f"{scene.index:03d}__{safe_name(planner)}.adversaries.parquet"
+
+
+def adversary_log_frame(events) -> pd.DataFrame:
+    """The adversary events of an episode (time s, kind, actor, action, acted) as a table."""
+    return pd.DataFrame(list(events), columns=list(ADVERSARY_LOG_COLUMNS)).astype(
+        {"time": float, "kind": str, "actor": str, "action": str, "acted": bool})
 
 
 def reference_path(scene: Scene) -> Path:

@@ -17,7 +17,6 @@ import zlib
 import numpy as np
 
 from sncosim.roadmap import RoadMap
-from sncosim.scenario import AdversarySpec
 from sncosim.sumo.adversaries import kinds
 from sncosim.sumo.adversaries.junction import JunctionTracker
 
@@ -46,7 +45,7 @@ class AdversaryController:
     """The adversaries of one episode. ``step()`` before every SUMO step once the ego is on the
     road; a scene without adversaries makes it a no-op (no libsumo call)."""
 
-    def __init__(self, adversaries: tuple[AdversarySpec, ...], roadmap: RoadMap, seed: int) -> None:
+    def __init__(self, adversaries: tuple, roadmap: RoadMap, seed: int) -> None:
         self.events: list[AdversaryEvent] = []
         self.trackers: dict[str, JunctionTracker] = {}
         self.behaviours = []

@@ -54,7 +54,8 @@ class LanePath:
         return logic.point_at(self.line, -self.line_s0 - 0.5)[2]
 
 
-def lane_path(roadmap: RoadMap, in_lane: str, via: str, out_lane: str, tls_id: str = "", link_index: int = -1) -> LanePath:
+def lane_path(roadmap: RoadMap, in_lane: str, via: str, out_lane: str, tls_id: str = "",
+              link_index: int = -1) -> LanePath:
     """The LanePath of the connection ``in_lane`` -> ``out_lane`` through ``via`` (split internal lanes followed)."""
     chain = [via] if via else []
     while chain and chain[-1].startswith(":") and len(chain) < 8:
@@ -71,7 +72,8 @@ def lane_path(roadmap: RoadMap, in_lane: str, via: str, out_lane: str, tls_id: s
     for ln in lengths[:-1]:
         starts.append(starts[-1] + ln)
     pts = [roadmap.lanes[lid].centerline for lid in lanes]
-    line = np.concatenate([p if k == 0 else p[1:] if np.allclose(p[0], pts[k - 1][-1]) else p for k, p in enumerate(pts)])
+    line = np.concatenate([p if k == 0 else p[1:] if np.allclose(p[0], pts[k - 1][-1]) else p
+                           for k, p in enumerate(pts)])
     geo_in = float(polyline_arclength(pts[0])[-1])
     direction = next((c.direction for c in roadmap.connections.get(in_lane, ()) if c.via == via), "")
     return LanePath(lanes=lanes, starts=tuple(starts), lengths=lengths, line=line, line_s0=-geo_in,
@@ -146,7 +148,7 @@ class JunctionTracker:
         lane = ls.vehicle.getLaneID(eid)
         pos = float(ls.vehicle.getLanePosition(eid))
         if self.path is None:
-            for tls, idx, dist, _state in ls.vehicle.getNextTLS(eid):
+            for tls, idx, _dist, _state in ls.vehicle.getNextTLS(eid):
                 link = self.links(tls)[idx] if idx < len(self.links(tls)) else None
                 if link is None or link[0] not in self.roadmap.lanes:
                     continue

@@ -13,7 +13,6 @@ import math
 import numpy as np
 
 from sncosim.roadmap import RoadMap
-from sncosim.scenario import AdversarySpec
 from sncosim.sumo import ego as ego_mod
 from sncosim.sumo.adversaries import logic
 from sncosim.sumo.adversaries.junction import EgoView, JunctionTracker, LanePath, angle_between, conflict
@@ -89,10 +88,10 @@ def _route_from(view: EgoView) -> list[str]:
 
 
 class Behaviour:
-    """Base: one AdversarySpec of a scene; ``k`` its index in the scene (actor ids), ``rng`` its
+    """Base: one scenario.AdversarySpec of a scene; ``k`` its index in the scene (actor ids), ``rng`` its
     seeded generator (numpy, from the scene seed and ``k``)."""
 
-    def __init__(self, spec: AdversarySpec, k: int, roadmap: RoadMap, tracker: JunctionTracker,
+    def __init__(self, spec, k: int, roadmap: RoadMap, tracker: JunctionTracker,
                  rng: np.random.Generator) -> None:
         self.spec, self.k, self.roadmap, self.tracker, self.rng = spec, k, roadmap, tracker, rng
         self.cfg = logic.settings(spec)
@@ -256,6 +255,11 @@ class CrossingFoe(Behaviour):
         ls.vehicle.setSpeed(self.actor, max(v, 0.0))
 
 
+def _opposite(heading: float, foe: LanePath) -> bool:
+    """The foe approaches from the other side of the junction (headings > 135 deg apart)."""
+    return angle_between(heading, foe.heading_at_line()) > math.radians(135)
+
+
 def _ranked(foes, key) -> list:
     return [f for f in sorted(foes, key=key)]
 
@@ -265,7 +269,8 @@ class RedLightRunner(CrossingFoe):
 
     def pick_paths(self, ego, foes):
         h = ego.heading_at_line()
-        cross = [f for f in foes if f[0].direction == "s" and math.radians(45) < angle_between(h, f[0].heading_at_line())
+        cross = [f for f in foes if f[0].direction == "s"
+                 and math.radians(45) < angle_between(h, f[0].heading_at_line())
                  < math.radians(135)]
         return _ranked(cross, key=lambda f: f[1])
 
@@ -278,7 +283,7 @@ class LeftTurnNoYield(CrossingFoe):
 
     def pick_paths(self, ego, foes):
         h = ego.heading_at_line()
-        opp = [f for f in foes if f[0].direction in "lL" and angle_between(h, f[0].heading_at_line()) > math.radians(135)]
+        opp = [f for f in foes if f[0].direction in "lL" and _opposite(h, f[0])]
         return _ranked(opp, key=lambda f: f[1])
 
 
@@ -312,7 +317,7 @@ class TurningTruck(CrossingFoe):
 
     def pick_paths(self, ego, foes):
         h = ego.heading_at_line()
-        opp = [f for f in foes if f[0].direction in "lL" and angle_between(h, f[0].heading_at_line()) > math.radians(135)]
+        opp = [f for f in foes if f[0].direction in "lL" and _opposite(h, f[0])]
         turns = [f for f in foes if f not in opp and f[0].direction in "lLrR"]
         return _ranked(opp, key=lambda f: f[1]) + _ranked(turns, key=lambda f: f[1])
 
@@ -475,7 +480,9 @@ class CutIn(Behaviour):
                 return
             ls.vehicle.setLaneChangeMode(a, logic.LANE_CHANGE_MODE_FORCED)
             ls.vehicle.setMaxSpeedLat(a, cfg.lateral_mps)
-            ls.vehicle.changeLane(a, self.roadmap.lanes[self.ego_lane].index, 5.0)
+            # the sublane model's own lateral move (changeLane alone was not carried out next to the ego)
+            ls.vehicle.changeSublane(a, (self.roadmap.lanes[self.ego_lane].index - ls.vehicle.getLaneIndex(a))
+                                     * self.roadmap.lanes[self.ego_lane].width)
             ls.vehicle.setSpeed(a, max(ls.vehicle.getSpeed(a), 1.0))
             self.phase, self.t_release = "acting", ls.simulation.getTime()
             log(a, f"cuts into the ego's lane {self.ego_lane} at {cfg.lateral_mps:.1f} m/s sideways", True)
@@ -654,7 +661,8 @@ class InattentiveFollowers(Behaviour):
             lo, hi = fronts[-1] - length - 2.0, rear - 0.5
             for v in ls.lane.getLastStepVehicleIDs(view.lane):  # background followers in the way are replaced
                 p = ls.vehicle.getLanePosition(v)
-                if v != ego_mod.EGO_ID and not v.startswith(ADV_PREFIX) and p >= lo and p - ls.vehicle.getLength(v) <= hi:
+                background = v != ego_mod.EGO_ID and not v.startswith(ADV_PREFIX)
+                if background and p >= lo and p - ls.vehicle.getLength(v) <= hi:
                     ls.vehicle.remove(v)
                     log(v, "removed to make room for the inattentive followers", False)
             step_s = ls.simulation.getDeltaT()
@@ -669,7 +677,8 @@ class InattentiveFollowers(Behaviour):
                 _spawn(vid, _route_from(view), view.lane_index, f, view.speed, tid)
                 self.ids.append(vid)
                 log(vid, f"spawned behind the ego at {gap:.1f} m with driverstate (min awareness "
-                         f"{cfg.min_awareness:.2f}), action step {cfg.action_step_s:.1f} s, tau {cfg.tau_s:.1f} s", False)
+                         f"{cfg.min_awareness:.2f}), action step {cfg.action_step_s:.1f} s, "
+                         f"tau {cfg.tau_s:.1f} s", False)
             self.actor, self.phase = self.ids[0], "acting"
         elif self.phase == "acting":
             fol = ls.vehicle.getFollower(ego_mod.EGO_ID, 40.0) if view is not None else None

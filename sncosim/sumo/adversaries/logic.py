@@ -217,8 +217,8 @@ def settings(spec):
     elif k == "yellow_dilemma_leader":  # brakes at yellow onset at 5.5 -> 9 m/s^2
         s = BrakeSettings(decel_mps2=lerp(SUMO_DECEL_MPS2 + 1.0, SUMO_EMERGENCY_DECEL_MPS2, i),
                           headway_s=lerp(2.0, 1.0, i), trigger_tta_s=math.inf)
-    elif k == "cut_in":  # gap 10 -> 2 m, 0 -> 4 m/s slower, lateral 1 -> 3 m/s (SUMO's maxSpeedLat is 1)
-        s = CutInSettings(gap_m=lerp(10.0, 2.0, i), slower_mps=lerp(0.0, 4.0, i), lateral_mps=lerp(1.0, 3.0, i),
+    elif k == "cut_in":  # gap 12 -> 4 m, 0 -> 1.5 m/s slower, lateral 1 -> 3 m/s (SUMO's maxSpeedLat is 1)
+        s = CutInSettings(gap_m=lerp(12.0, 4.0, i), slower_mps=lerp(0.0, 1.5, i), lateral_mps=lerp(1.0, 3.0, i),
                           trigger_tta_s=4.0)
     elif k == "blocked_lane":  # stands 40 -> 5 m past the junction
         s = BlockerSettings(past_m=lerp(40.0, 5.0, i))
