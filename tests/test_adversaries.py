@@ -23,6 +23,7 @@ from sncosim.sumo.session import SumoSession
 REPO = Path(__file__).resolve().parents[1]
 GREEN_WARMUP_S = 55.0  # the W->E ego crosses its stop line ~18 s into its green (seed 1)
 YELLOW_WARMUP_S = 67.5  # ... its leader is ~2 s from the line at the yellow onset
+RED_WARMUP_S = 69.0  # ... the ego has to stop for the red
 
 
 def _scene(kind: str, intensity: float = 1.0, warmup: float = GREEN_WARMUP_S, route=("W_in", "E_out"), **kw):
@@ -169,7 +170,6 @@ def test_sudden_brake_leader_decelerates_beyond_its_type_decel():
     assert acc < -decel - 1.0, (worst, ctrl.events)
 
 
-@pytest.mark.xfail(strict=True, reason="unfinished: the leader's yellow trigger does not fire on this scene yet")
 def test_yellow_dilemma_leader_brakes_hard_at_yellow():
     worst = []
 
@@ -227,7 +227,7 @@ def test_inattentive_followers_have_the_driverstate_device_and_follow_the_ego():
         if fol and fol[0] in ctrl.behaviours[0].ids:
             seen[fol[0]] = float(ls.vehicle.getParameter(fol[0], "device.driverstate.awareness"))
 
-    ctrl = _run(_scene("inattentive_follower", warmup=YELLOW_WARMUP_S), probe)
+    ctrl = _run(_scene("inattentive_follower", warmup=RED_WARMUP_S), probe)
     assert seen and all(0.0 < aw <= 1.0 for aw in seen.values()), (seen, ctrl.events)
 
 

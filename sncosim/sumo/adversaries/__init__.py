@@ -65,6 +65,7 @@ class AdversaryController:
             def log(actor: str, action: str, acted: bool, b=b) -> None:
                 self.events.append((t, b.spec.kind, actor, action, bool(acted)))
 
+            b.settle()
             b.step(views[b.spec.junction], log)
 
     @property

@@ -185,6 +185,23 @@ class JunctionTracker:
             out.append(lane_path(self.roadmap, link[0], link[2], link[1], self.path.tls_id, idx))
         return out
 
+    def green_left_s(self, tls: str, index: int) -> float:
+        """s until link ``index`` of ``tls`` stops being green (G/g) in its current program; 0 when
+        it is not green now, inf when it never changes."""
+        import libsumo as ls
+
+        if self.signal(tls, index) not in "Gg":
+            return 0.0
+        phases = ls.trafficlight.getAllProgramLogics(tls)[0].phases
+        k = ls.trafficlight.getPhase(tls)
+        left = ls.trafficlight.getNextSwitch(tls) - ls.simulation.getTime()
+        for n in range(1, len(phases)):
+            ph = phases[(k + n) % len(phases)]
+            if ph.state[index] not in "Gg":
+                return left
+            left += ph.duration
+        return math.inf
+
     def signal(self, tls: str, index: int) -> str:
         """SUMO's live link letter of ``tls`` link ``index``."""
         import libsumo as ls

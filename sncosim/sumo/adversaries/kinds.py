@@ -22,6 +22,7 @@ CAR_TYPE = "sncosim_adv_car"
 RED_LETTERS = "rRu"  # SUMO link states that forbid entering (red, red-yellow)
 YELLOW_LETTERS = "yY"
 RELEASE_DONE_PAST_M = 25.0  # m into the out-lane after which a released actor drives normally again
+INSERTION_GRACE_S = 3.0  # s a spawned actor may wait for SUMO to insert it
 JUNCTION_REACH_M = 60.0  # m before its stop line within which an existing vehicle counts as near the junction
 
 
@@ -97,6 +98,34 @@ class Behaviour:
         self.cfg = logic.settings(spec)
         self.phase = "waiting"  # waiting -> armed -> acting -> done
         self.actor = ""
+        self._seen: set[str] = set()
+        self._asked: dict[str, float] = {}
+        self._place: dict[str, tuple[str, float]] = {}  # vid -> (lane, front position m) once inserted
+
+    def settle(self) -> None:
+        """Actors inserted further ahead than wanted (SUMO refuses an insertion closer than the
+        follower's secure gap) are moved back to their place along the lane (vehicle.moveTo)."""
+        if not self._place:
+            return
+        ls = _ls()
+        present = set(ls.vehicle.getIDList())
+        for vid, (lane, pos) in list(self._place.items()):
+            if vid in present:
+                if ls.vehicle.getLaneID(vid) == lane:
+                    ls.vehicle.moveTo(vid, lane, pos)
+                del self._place[vid]
+
+    def gone(self, vid: str) -> bool:
+        """``vid`` has left the network: absent after it had been seen, or never inserted within
+        INSERTION_GRACE_S of its spawn (SUMO inserts an added vehicle at the next step, or later
+        when the spot is unsafe)."""
+        ls = _ls()
+        t = ls.simulation.getTime()
+        if vid in ls.vehicle.getIDList():
+            self._seen.add(vid)
+            return False
+        first = self._asked.setdefault(vid, t)
+        return vid in self._seen or t - first > INSERTION_GRACE_S
 
     def actor_id(self, n: int = 0) -> str:
         return f"{ADV_PREFIX}{self.k}_{self.spec.kind}" + (f"_{n}" if n else "")
@@ -220,8 +249,9 @@ class CrossingFoe(Behaviour):
     def _follow(self, view: EgoView | None, log) -> None:
         ls = _ls()
         a = self.actor
-        if not _present(a):
+        if self.gone(a):
             self.phase = "done"
+        if self.phase == "done" or not _present(a):
             return
         lane, pos = ls.vehicle.getLaneID(a), ls.vehicle.getLanePosition(a)
         s = self.foe.s_of(lane, pos)
@@ -351,13 +381,18 @@ class Leader(Behaviour):
     """A leader on the ego's route ``headway_s`` ahead: the existing one when it is about that
     close, else one spawned there at the ego's speed."""
 
+    def _should_arm(self, view: EgoView) -> bool:
+        """Shortly before it acts, so the ego has not yet dropped back from it."""
+        return logic.fires(view.tta(0.0), self.cfg.trigger_tta_s + logic.LEADER_LEAD_S)
+
     def _arm(self, view: EgoView, log) -> None:
         ls = _ls()
-        if view.s is None or view.lane.startswith(":") or view.tta(0.0) > logic.ARM_TTA_S:
+        if view.s is None or view.lane.startswith(":") or view.s > 0.0 or not self._should_arm(view):
             return
         want = max(self.cfg.headway_s * view.speed, 4.0)
         lead = ls.vehicle.getLeader(ego_mod.EGO_ID, 2.0 * want + 10.0)
-        room = lead is None or not lead[0] or lead[1] > want + 5.0 + 2.0 * 3.0  # m: a spawned leader fits in between
+        # m: a spawned leader (5 m) fits in between with 3 m to spare
+        room = lead is None or not lead[0] or lead[1] > want + 5.0 + 3.0
         if not room and not lead[0].startswith(ADV_PREFIX):
             self.actor = lead[0]
             log(self.actor, f"took over the ego's leader, {lead[1]:.1f} m ahead", False)
@@ -368,7 +403,12 @@ class Leader(Behaviour):
                 return
             self.actor = self.actor_id()
             _ensure_type(CAR_TYPE)
-            _spawn(self.actor, _route_from(view), view.lane_index, pos, view.speed, CAR_TYPE)
+            ahead = pos + logic.LEADER_INSERT_AHEAD_S * view.speed  # m: where SUMO accepts it; moved back next step
+            if ahead > lane_len - 1.0 or not _lane_free(view.lane, ahead, 5.0, clear=3.0):
+                return
+            _spawn(self.actor, _route_from(view), view.lane_index, ahead, view.speed, CAR_TYPE)
+            self._place[self.actor] = (view.lane, pos)
+            ls.vehicle.setLaneChangeMode(self.actor, ego_mod.REFERENCE_LANE_CHANGE_MODE)  # stays in the ego's lane
             log(self.actor, f"spawned leader {want:.1f} m ahead of the ego on {view.lane}", False)
         self.phase = "armed"
 
@@ -392,8 +432,10 @@ class SuddenBrakeLeader(Leader):
                 self._arm(view, log)
             return
         a = self.actor
-        if self.phase == "done" or not _present(a):
+        if self.phase == "done" or self.gone(a):
             self.phase = "done"
+            return
+        if not _present(a):
             return
         if self.phase == "armed":
             v = ls.vehicle.getSpeed(a)
@@ -427,6 +469,13 @@ class SuddenBrakeLeader(Leader):
 class YellowDilemmaLeader(SuddenBrakeLeader):
     """The ego's leader brakes hard when its signal turns yellow (``go_late`` 1: drives on through
     the yellow and the red instead)."""
+
+    def _should_arm(self, view):
+        """The ego's green ends within YELLOW_LEAD_S, the ego within ARM_TTA_S of its line."""
+        p = view.path
+        if p is None or not logic.fires(view.tta(0.0), logic.ARM_TTA_S):
+            return False
+        return 0.0 < self.tracker.green_left_s(p.tls_id, p.link_index) <= logic.YELLOW_LEAD_S
 
     def _fire(self, view):
         ls = _ls()
@@ -488,8 +537,9 @@ class CutIn(Behaviour):
             log(a, f"cuts into the ego's lane {self.ego_lane} at {cfg.lateral_mps:.1f} m/s sideways", True)
         elif self.phase == "acting":
             a = self.actor
-            if not _present(a):
+            if self.gone(a):
                 self.phase = "done"
+            if self.phase == "done" or not _present(a):
                 return
             if ls.vehicle.getLaneID(a) == self.ego_lane and view is not None:
                 gap = ls.vehicle.getLanePosition(a) - ls.vehicle.getLength(a) - view.lane_pos
@@ -530,7 +580,7 @@ class BlockedLane(Behaviour):
             ls.vehicle.setLaneChangeMode(a, logic.LANE_CHANGE_MODE_FORCED)
             self.phase = "acting"
             log(a, f"blocks {ls.vehicle.getLaneID(a)} standing {self.cfg.past_m:.1f} m past the junction", True)
-        elif self.phase == "acting" and not _present(self.actor):
+        elif self.phase == "acting" and self.gone(self.actor):
             self.phase = "done"
 
 
@@ -667,9 +717,13 @@ class InattentiveFollowers(Behaviour):
                     log(v, "removed to make room for the inattentive followers", False)
             step_s = ls.simulation.getDeltaT()
             tid = f"sncosim_adv_inattentive_{self.k}"
+            errors = {f"device.driverstate.{k}": f"{v * cfg.error_scale:.3f}"
+                      for k, v in logic.DRIVERSTATE_ERRORS.items()}
             _ensure_type(tid, params={"has.driverstate.device": "true",
                                       "device.driverstate.minAwareness": f"{cfg.min_awareness:.2f}",
-                                      "device.driverstate.initialAwareness": f"{cfg.min_awareness:.2f}"})
+                                      "device.driverstate.initialAwareness": f"{cfg.min_awareness:.2f}",
+                                      "device.driverstate.maximalReactionTime": f"{cfg.action_step_s:.1f}",
+                                      **errors})
             ls.vehicletype.setActionStepLength(tid, max(step_s, round(cfg.action_step_s / step_s) * step_s), True)
             ls.vehicletype.setTau(tid, cfg.tau_s)
             for k, f in enumerate(fronts):
@@ -686,7 +740,7 @@ class InattentiveFollowers(Behaviour):
                 self.seen.add(fol[0])
                 aw = ls.vehicle.getParameter(fol[0], "device.driverstate.awareness")
                 log(fol[0], f"follows the ego {fol[1]:.1f} m behind, inattentive (driverstate awareness {aw})", True)
-            if not any(_present(v) for v in self.ids):
+            if all(self.gone(v) for v in self.ids):
                 self.phase = "done"
 
 

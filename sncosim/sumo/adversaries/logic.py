@@ -34,7 +34,12 @@ LANE_CHANGE_MODE_FORCED = 0
 # ------------------------------------------------------------------ timing
 
 MIN_TTA_SPEED_MPS = 0.5  # below this the ego is taken as waiting: no time to arrival (inf)
-ARM_TTA_S = 10.0  # s of ego time to arrival at which preparatory spawns (leader, blocker) happen
+ARM_TTA_S = 10.0  # s of ego time to arrival at which preparatory spawns (dilemma leader, blocker) may happen
+# s of the ego's speed ahead of its place where a leader is inserted: the ego's type has tau 1.5 s
+# (sncosim/data/ego_vtype.add.xml) and SUMO refuses to insert inside the follower's secure gap
+LEADER_INSERT_AHEAD_S = 1.5
+LEADER_LEAD_S = 1.5  # s before its trigger a leader is placed (too early and the ego has dropped back)
+YELLOW_LEAD_S = 3.0  # s before the ego's green ends that the dilemma leader is placed
 ARM_DISTANCE_M = 120.0  # m before its stop line from which a blocker stands (whatever the ego's speed)
 # CARLA ScenarioRunner, "opposite vehicle running a red light": released when the ego is 2.2 s
 # from the conflict point (notes/adversaries.md); our default for crossing kinds is a little earlier
@@ -189,6 +194,13 @@ class FollowerSettings:
     action_step_s: float
     min_awareness: float
     tau_s: float
+    error_scale: float = 1.0  # x SUMO's driverstate error coefficients (DRIVERSTATE_ERRORS)
+
+
+# SUMO's driverstate device defaults (sumo.dlr.de "Driver State"): the perception-error coefficients
+# an inattentive follower has scaled by FollowerSettings.error_scale
+DRIVERSTATE_ERRORS = {"errorNoiseIntensityCoefficient": 0.2, "speedDifferenceErrorCoefficient": 0.15,
+                      "headwayErrorCoefficient": 0.75}
 
 
 def _crossing(spec, speed: tuple[float, float], offset: tuple[float, float], trigger: float,
@@ -214,9 +226,9 @@ def settings(spec):
     elif k == "sudden_brake_leader":  # SUMO's decel 4.5 -> emergency 9 m/s^2, 2.0 -> 1.0 s ahead
         s = BrakeSettings(decel_mps2=lerp(SUMO_DECEL_MPS2 + 1.0, SUMO_EMERGENCY_DECEL_MPS2, i),
                           headway_s=lerp(2.0, 1.0, i), trigger_tta_s=2.5)
-    elif k == "yellow_dilemma_leader":  # brakes at yellow onset at 5.5 -> 9 m/s^2
+    elif k == "yellow_dilemma_leader":  # brakes at yellow onset at 5.5 -> 9 m/s^2, placed 2.0 -> 1.2 s ahead
         s = BrakeSettings(decel_mps2=lerp(SUMO_DECEL_MPS2 + 1.0, SUMO_EMERGENCY_DECEL_MPS2, i),
-                          headway_s=lerp(2.0, 1.0, i), trigger_tta_s=math.inf)
+                          headway_s=lerp(2.0, 1.2, i), trigger_tta_s=math.inf)
     elif k == "cut_in":  # gap 12 -> 4 m, 0 -> 1.5 m/s slower, lateral 1 -> 3 m/s (SUMO's maxSpeedLat is 1)
         s = CutInSettings(gap_m=lerp(12.0, 4.0, i), slower_mps=lerp(0.0, 1.5, i), lateral_mps=lerp(1.0, 3.0, i),
                           trigger_tta_s=4.0)
@@ -224,9 +236,10 @@ def settings(spec):
         s = BlockerSettings(past_m=lerp(40.0, 5.0, i))
     elif k == "jaywalker":  # walks 1.2 -> 2.5 m/s (a run), reaches the ego's path 2 s after -> 0.3 s before
         s = PedestrianSettings(speed_mps=lerp(1.2, 2.5, i), offset_s=lerp(2.0, -0.3, i), trigger_tta_s=3.0)
-    elif k == "inattentive_follower":  # 1 -> 2 followers, headway 1.5 -> 0.6 s, reaction 0.5 -> 1.5 s
-        s = FollowerSettings(count=round(lerp(1.0, 2.0, i)), headway_s=lerp(1.5, 0.6, i),
-                             action_step_s=lerp(0.5, 1.5, i), min_awareness=lerp(0.5, 0.1, i), tau_s=lerp(1.0, 0.5, i))
+    elif k == "inattentive_follower":  # 1 -> 2 followers, headway 1.5 -> 0.5 s, reaction 0.5 -> 2.0 s
+        s = FollowerSettings(count=round(lerp(1.0, 2.0, i)), headway_s=lerp(1.5, 0.5, i),
+                             action_step_s=lerp(0.5, 2.0, i), min_awareness=lerp(0.5, 0.1, i), tau_s=lerp(1.0, 0.5, i),
+                             error_scale=lerp(1.0, 5.0, i))
     else:
         raise ValueError(f"unknown adversary kind {k!r}")
     over = dict(spec.params)
