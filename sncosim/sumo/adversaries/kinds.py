@@ -432,6 +432,16 @@ class SuddenBrakeLeader(Leader):
                 self._arm(view, log)
             return
         a = self.actor
+        if self.phase == "armed" and a not in self._seen and self.gone(a):  # SUMO never inserted it: try again
+            try:
+                _ls().vehicle.remove(a)  # still pending insertion
+            except Exception:  # noqa: BLE001 - libsumo's TraCIException: not pending any more
+                pass
+            self._place.pop(a, None)
+            self.phase, self.actor = "waiting", ""
+            self._asked.pop(a, None)
+            log(a, "was not inserted; trying again", False)
+            return
         if self.phase == "done" or self.gone(a):
             self.phase = "done"
             return
