@@ -75,7 +75,7 @@ def test_ego_tables(tmp_path):
     assert error_of(write(tmp_path, base + "ego = [1]\n")) == "ego[0]: expected a table, got int"
     assert error_of(write(tmp_path, base + "[[ego]]\nroute = []\n")) == "ego[0].route: must not be empty"
     assert error_of(write(tmp_path, base + "[[ego]]\nroute = ['a']\ncolour = 1\n")) == (
-        "ego[0].colour: unknown key (allowed: route, via_junction)")
+        "ego[0].colour: unknown key (allowed: adversaries, label, route, via_junction, warmup_s)")
     assert error_of(write(tmp_path, base + "[[ego]]\n")) == "ego[0]: give exactly one of 'route' or 'via_junction'"
 
 
