@@ -163,7 +163,7 @@ def run_cell(scene: Scene, planner_name: str, out_dir: Path, model: str | None =
         row["adversary_acted"] = any(e[4] for e in ep.log.adversary_events)
         if scene.adversaries:  # who misbehaved: the adversary log beside the trace
             log_path = adversary_log_path(scene, planner_name)
-            write_compressed(adversary_log_frame(ep.log.adversary_events), out_dir / log_path)
+            atomic_write_parquet(adversary_log_frame(ep.log.adversary_events), out_dir / log_path)
             row["adversary_log"] = str(log_path)
         if ep.proposals:
             write_plans(plans_frame(ep), out_dir / plans_path(scene, planner_name))
