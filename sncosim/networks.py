@@ -214,8 +214,8 @@ def build_all(out_dir: Path | None = None, names: list[str] | None = None) -> li
 # ------------------------------------------------------------------ generated networks (netgenerate + randomTrips)
 
 GENERATED_KINDS = ("grid", "spider", "random")
-JUNCTION_TYPES = ("traffic_light", "priority")
-MIN_SPEED_MPS, MAX_SPEED_MPS = 13.9, 22.0  # m/s: the range of road speeds asked of generated networks
+JUNCTION_TYPES = ("traffic_light", "priority", "allway_stop")
+MIN_SPEED_MPS, MAX_SPEED_MPS = 8.0, 28.0  # m/s: the range of road speeds asked of generated networks
 MIN_LANES, MAX_LANES = 1, 3
 EGO_DEMAND_ROUTES = 4  # ego entries (routes drawn through junctions) written into a generated scenario
 
@@ -232,8 +232,8 @@ _SHAPE_OPTIONS = {
 class GeneratedSpec:
     """A network drawn by netgenerate plus demand from SUMO's randomTrips.py.
 
-    ``kind`` grid | spider | random; ``lanes`` per direction (1-3); ``speed`` m/s (13.9-22);
-    ``junctions`` traffic_light | priority; ``sidewalks``: sidewalks and crossings guessed by
+    ``kind`` grid | spider | random; ``lanes`` per direction (1-3); ``speed`` m/s (8-28);
+    ``junctions`` traffic_light | priority | allway_stop; ``sidewalks``: sidewalks and crossings guessed by
     netconvert; ``period`` s between generated trips; ``seed`` for netgenerate (random) and
     randomTrips.
     """
