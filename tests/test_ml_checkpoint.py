@@ -65,3 +65,43 @@ def test_truncated_checkpoint(tmp_path):
     p.write_bytes(data[: len(data) // 2])
     with pytest.raises(CheckpointError, match=str(p).replace("\\", "\\\\")):
         load_model(p)
+
+
+def _legacy_file(tmp_path):
+    """A checkpoint as written before the lane-relative inputs (no lane_relative / ego_dim keys)."""
+    torch.manual_seed(5)
+    m = SafetyNetModel(replace(TINY_MODEL, ego_dim=3)).eval()
+    p = tmp_path / "legacy.pt"
+    save_checkpoint(p, m, replace(TINY_FEATURES, lane_relative=False))
+    blob = torch.load(p, weights_only=True)
+    del blob["feature_config"]["lane_relative"], blob["model_config"]["ego_dim"]
+    torch.save(blob, p)
+    return p, m
+
+
+def test_checkpoint_without_lane_relative_keys_loads_as_legacy(tmp_path):
+    p, m = _legacy_file(tmp_path)
+    m2, fcfg, _ = load_model(p)
+    assert fcfg.lane_relative is False and fcfg.ego_dim == 3 and m2.cfg.ego_dim == 3
+    b = _batch()
+    b["ego"] = b["ego"][:, :3]
+    assert torch.equal(m(*(b[k] for k in FEATURE_FIELDS)).states, m2(*(b[k] for k in FEATURE_FIELDS)).states)
+
+
+def test_warm_start_from_a_legacy_checkpoint_predicts_what_it_did(tmp_path):
+    """init_from: the new ego-embedding columns start at zero, so at offset 0 / heading error 0 the
+    warm-started model equals the old one, and it does see the new inputs once they are non-zero."""
+    from sncosim.ml.checkpoint import init_from
+
+    p, old = _legacy_file(tmp_path)
+    new = SafetyNetModel(TINY_MODEL).eval()
+    assert init_from(p, new) == []
+    b = _batch()
+    b["ego"][:, 3:] = 0.0
+    b3 = {**b, "ego": b["ego"][:, :3]}
+    before = old(*(b3[k] for k in FEATURE_FIELDS)).states
+    torch.testing.assert_close(new(*(b[k] for k in FEATURE_FIELDS)).states, before)
+    with torch.no_grad():
+        new.ego_embed[0].weight[:, 3:] += 0.1
+    b["ego"][:, 3] = 1.0
+    assert not torch.allclose(new(*(b[k] for k in FEATURE_FIELDS)).states, before)

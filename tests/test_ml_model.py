@@ -79,10 +79,10 @@ def test_tiny_model_overfits_tiny_dataset():
     y = torch.where(kap[:, None].abs() > 0, (1 - torch.cos(th)) / kap[:, None], 0 * t)
     target = torch.stack([x, y, th, v[:, None].expand_as(x)], dim=-1)
     m = SafetyNetModel(TINY_MODEL)
-    opt = torch.optim.Adam(m.parameters(), lr=3e-3)
+    opt = torch.optim.Adam(m.parameters(), lr=1e-3)
     cfg = TrainConfig(alpha_kappa=0.0, beta_jerk=0.0)
     first = None
-    for _ in range(200):
+    for _ in range(300):
         pred = m(*(b[k] for k in FEATURE_FIELDS))
         loss, parts = loss_fn(pred, target, cfg)
         first = first or parts["l1"]
@@ -100,9 +100,12 @@ def test_perturbation_keeps_ego_at_origin_and_moves_world_consistently():
     b["target"][..., 0] = torch.arange(1, TINY_MODEL.horizon + 1) * 1.0
     out = perturb(b, TrainConfig(perturb_prob=1.0), torch.Generator().manual_seed(0))
     np.testing.assert_allclose(out["points"][:, 0, -1, :4], torch.tensor([[0, 0, 1, 0]] * 4).float(), atol=1e-5)
-    # the first agent's current point and the target moved by the same rigid transform
+    # the first agent's current point and the end of the target (past the recovery distance, where
+    # the recovery target is back on the demonstrated path) moved by the same rigid transform
     a = TINY_FEATURES.slots()["agents"].start
-    before = b["points"][:, a, -1, :2] - b["target"][:, 0, :2]
-    after = out["points"][:, a, -1, :2] - out["target"][:, 0, :2]
+    before = b["points"][:, a, -1, :2] - b["target"][:, -1, :2]
+    after = out["points"][:, a, -1, :2] - out["target"][:, -1, :2]
     torch.testing.assert_close(before.norm(dim=-1), after.norm(dim=-1), rtol=1e-4, atol=1e-4)
     assert not torch.allclose(out["target"], b["target"])
+    # the recovery target starts where the displaced ego is: its first point is one 1 m step ahead
+    torch.testing.assert_close(out["target"][:, 0, :2].norm(dim=-1), torch.ones(4), rtol=0.05, atol=0.05)

@@ -24,7 +24,7 @@ from pathlib import Path
 import torch
 
 from sncosim.files import atomic_write
-from sncosim.ml.features import FeatureConfig
+from sncosim.ml.features import EGO_DIM_LEGACY, FeatureConfig
 from sncosim.ml.model import ModelConfig, SafetyNetModel
 
 FORMAT = "sncosim-ml-checkpoint"
@@ -93,6 +93,11 @@ def _config(cls, data: dict, path: Path, what: str):
         raise CheckpointError(f"{path}: bad {what}: {exc}") from None
 
 
+def _legacy(data: dict, key: str, value) -> dict:
+    """Checkpoints written before ``key`` existed were trained with ``value``."""
+    return data if key in data else {**data, key: value}
+
+
 def _diff(a: dict, b: dict) -> list[str]:
     return [f"{k}={a.get(k)!r} (checkpoint {b.get(k)!r})" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
 
@@ -101,8 +106,8 @@ def load_model(path: str | os.PathLike) -> tuple[SafetyNetModel, FeatureConfig, 
     """Build the model a checkpoint describes and load its weights (eval mode, CPU)."""
     path = Path(path)
     blob = read_checkpoint(path)
-    fcfg = _config(FeatureConfig, blob["feature_config"], path, "feature config")
-    mcfg = _config(ModelConfig, blob["model_config"], path, "model config")
+    fcfg = _config(FeatureConfig, _legacy(blob["feature_config"], "lane_relative", False), path, "feature config")
+    mcfg = _config(ModelConfig, _legacy(blob["model_config"], "ego_dim", EGO_DIM_LEGACY), path, "model config")
     model = SafetyNetModel(mcfg)
     _load_state(model, blob, path)
     model.eval()
@@ -113,10 +118,10 @@ def load_into(path: str | os.PathLike, model: SafetyNetModel, feature_cfg: Featu
     """Load weights into an existing model; refuse when the configs differ. Returns the blob."""
     path = Path(path)
     blob = read_checkpoint(path)
-    d = _diff(feature_cfg.to_dict(), blob["feature_config"])
+    d = _diff(feature_cfg.to_dict(), _legacy(blob["feature_config"], "lane_relative", False))
     if d:
         raise CheckpointError(f"{path}: feature config differs from this model's: {', '.join(d)}")
-    d = _diff(model.cfg.to_dict(), blob["model_config"])
+    d = _diff(model.cfg.to_dict(), _legacy(blob["model_config"], "ego_dim", EGO_DIM_LEGACY))
     if d:
         raise CheckpointError(f"{path}: model config differs from this model's: {', '.join(d)}")
     _load_state(model, blob, path)
@@ -135,3 +140,27 @@ def _load_state(model: SafetyNetModel, blob: dict, path: Path) -> None:
     except RuntimeError as exc:
         first = str(exc).strip().splitlines()[0]
         raise CheckpointError(f"{path}: weights do not fit the model ({first[:160]})") from None
+
+
+def init_from(path: str | os.PathLike, model: SafetyNetModel) -> list[str]:
+    """Warm start: copy the weights of the checkpoint at ``path`` into ``model`` wherever the shapes
+    agree; an input layer that gained input columns (the ego embedding of a checkpoint without
+    lane-relative inputs) gets the old columns and zeros for the new ones, so the model starts out
+    computing what the old one did. Returns the names of the weights left as initialised."""
+    path = Path(path)
+    blob = read_checkpoint(path)
+    own = model.state_dict()
+    left = []
+    with torch.no_grad():
+        for name, value in own.items():
+            old = blob["model"].get(name)
+            if not isinstance(old, torch.Tensor):
+                left.append(name)
+            elif old.shape == value.shape:
+                value.copy_(old)
+            elif old.dim() == 2 and old.shape[0] == value.shape[0] and old.shape[1] < value.shape[1]:
+                value.zero_()
+                value[:, : old.shape[1]] = old
+            else:
+                left.append(name)
+    return left

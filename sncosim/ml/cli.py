@@ -91,8 +91,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
     _threads(args.threads)
     fcfg, ss = _samples(args)
     hours = sum(ss.scene_hours)
-    metrics = train(ss, args.out, fcfg, ModelConfig(), _train_config(args), resume=args.resume,
-                    meta={"data": str(args.data), "data_demo_hours": round(hours, 2)}, progress=not args.no_progress)
+    meta = {"data": str(args.data), "data_demo_hours": round(hours, 2)}
+    if args.init:
+        meta["init"] = str(args.init)
+    metrics = train(ss, args.out, fcfg, ModelConfig(ego_dim=fcfg.ego_dim), _train_config(args), resume=args.resume,
+                    meta=meta, progress=not args.no_progress, init=args.init or None)
     print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in metrics.items()}, indent=2))
     return 0
 
@@ -170,6 +173,7 @@ def register(subparsers) -> None:
     _common_data(p)
     p.add_argument("--out", required=True, help="checkpoint path (written after every epoch)")
     p.add_argument("--resume", action="store_true", help="continue from --out if it exists")
+    p.add_argument("--init", default="", help="warm start from this checkpoint's weights (where shapes agree)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _common_train(p)
     p.set_defaults(func=_guard(_cmd_train))

@@ -15,7 +15,11 @@ Layout of one sample (P = total polylines, N = ``points_per_polyline``), all flo
   speed limit, element type one-hot (6), agent kind one-hot (6), on-route flag, internal-lane flag,
   signal class one-hot (6).
 - ``poly_mask`` (P,): True where a polyline is real. Slot 0 (the ego) is always real.
-- ``ego`` (3,): the ego's current ``v`` (m/s), ``a`` (m/s^2) and the current lane's speed limit.
+- ``ego`` (EGO_DIM,): the ego's current ``v`` (m/s), ``a`` (m/s^2), the current lane's speed limit and,
+  with ``FeatureConfig.lane_relative`` (default), its signed lateral offset from the route centre line
+  (m, + = left, clipped to +-LANE_OFFSET_CLIP_M) and its heading error to it (rad, wrapped). These two
+  are what keeps a planner in its lane: in the polylines a 1 m offset is a 0.05 change of a point
+  coordinate (scale 1/20 m) and the model learnt to ignore it (docs/ml.md, "Drift").
 
 Polyline slots are fixed: ``[ego | agents | lanes | crosswalks | stop lines | route]`` with the
 caps of :class:`FeatureConfig`; each group is filled nearest first and padded with masks.
@@ -27,7 +31,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from sncosim.geometry import polyline_arclength
+from sncosim.geometry import polyline_arclength, project_to_polyline, wrap_angle
 from sncosim.types import AgentKind, Observation
 
 POINT_DIM = 6
@@ -58,7 +62,11 @@ ATTR_ON_ROUTE = ATTR_KIND + len(AGENT_KINDS)
 ATTR_INTERNAL = ATTR_ON_ROUTE + 1
 ATTR_SIGNAL = ATTR_INTERNAL + 1
 ATTR_DIM = ATTR_SIGNAL + len(SIGNAL_CLASSES)  # 23
-EGO_DIM = 3
+EGO_DIM_LEGACY = 3  # v, a, speed limit (checkpoints written before lane_relative)
+EGO_DIM = 5  # + lateral offset, heading error to the route centre line
+EGO_LATERAL, EGO_HEADING = 3, 4
+LANE_OFFSET_CLIP_M = 4.0  # m: beyond this the ego is not on the route lane any more
+ROUTE_PROJECTION_WINDOW_M = 30.0  # m of route either side of route_progress searched for the foot point
 
 
 @dataclass(frozen=True)
@@ -78,6 +86,7 @@ class FeatureConfig:
     max_stop_lines: int = 4
     route_behind: float = 10.0  # m
     route_ahead: float = 80.0  # m
+    lane_relative: bool = True  # ego lateral offset / heading error inputs (False: checkpoints before them)
 
     def __post_init__(self) -> None:
         if self.points_per_polyline < self.history_steps:
@@ -101,6 +110,10 @@ class FeatureConfig:
             out[name] = slice(i, i + n)
             i += n
         return out
+
+    @property
+    def ego_dim(self) -> int:
+        return EGO_DIM if self.lane_relative else EGO_DIM_LEGACY
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -378,5 +391,29 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
         attrs[k, ATTR_ON_ROUTE] = 1.0
         attrs[k, ATTR_SPEED_LIMIT] = obs.speed_limit
 
-    ego = np.array([e.v, e.a, obs.speed_limit], dtype=np.float32)
-    return Features(pts.astype(np.float32), pmask, attrs, polymask, ego)
+    ego = [e.v, e.a, obs.speed_limit]
+    if cfg.lane_relative:
+        ego += list(route_offset(obs))
+    return Features(pts.astype(np.float32), pmask, attrs, polymask, np.array(ego, dtype=np.float32))
+
+
+def route_offset(obs: Observation) -> tuple[float, float]:
+    """Signed lateral offset (m, + = left, clipped to +-LANE_OFFSET_CLIP_M) of the ego's rear axle
+    from the route centre line and its heading error to it (rad, wrapped), at the foot point
+    nearest ``route_progress`` (within ROUTE_PROJECTION_WINDOW_M); (0, 0) without a route."""
+    line = np.asarray(obs.route.centerline, dtype=float)
+    if len(line) < 2:
+        return 0.0, 0.0
+    arc = np.asarray(obs.route.arclength, dtype=float)
+    if len(arc) != len(line):
+        arc = polyline_arclength(line)
+    s0 = float(obs.route_progress)
+    lo = max(int(np.searchsorted(arc, s0 - ROUTE_PROJECTION_WINDOW_M)) - 1, 0)
+    hi = min(int(np.searchsorted(arc, s0 + ROUTE_PROJECTION_WINDOW_M)) + 1, len(line) - 1)
+    if hi <= lo:
+        lo, hi = max(hi - 1, 0), max(hi, 1)
+    sub = line[lo : hi + 1]
+    _, d, k = project_to_polyline(np.array([[obs.ego.x, obs.ego.y]]), sub, arc[lo : hi + 1] - arc[lo])
+    seg = sub[k[0] + 1] - sub[k[0]]
+    herr = float(wrap_angle(obs.ego.theta - np.arctan2(seg[1], seg[0])))
+    return float(np.clip(d[0], -LANE_OFFSET_CLIP_M, LANE_OFFSET_CLIP_M)), herr

@@ -25,7 +25,8 @@ from sncosim.types import PLAN_DT_S, PLAN_HORIZON_STEPS, VehicleParams
 # Fixed input scales (features are SI; the network sees values of order one).
 POINT_SCALE = (1 / 20.0, 1 / 20.0, 1.0, 1.0, 1 / 10.0, 1.0)  # x y cos sin v t
 ATTR_SCALE_HEAD = (1 / 5.0, 1 / 5.0, 1 / 15.0)  # length width speed-limit; the rest are flags
-EGO_SCALE = (1 / 10.0, 1 / 3.0, 1 / 15.0)  # v a speed-limit
+# v a speed-limit, lateral offset from the route (1 m -> 2: the closed loop must see 0.1 m), heading error
+EGO_SCALE = (1 / 10.0, 1 / 3.0, 1 / 15.0, 1 / 0.5, 1 / 0.1)
 
 
 def _default_limits() -> dict:
@@ -48,6 +49,7 @@ class ModelConfig:
     jerk_scale: float = 1.0  # m/s^3 per unit of network output
     kappa_scale: float = 0.02  # 1/m per unit of network output
     limits: dict = field(default_factory=_default_limits)  # KinematicLimits fields
+    ego_dim: int = EGO_DIM  # = FeatureConfig.ego_dim (3 in checkpoints without lane-relative inputs)
 
     @property
     def kinematic_limits(self) -> KinematicLimits:
@@ -110,7 +112,7 @@ class SafetyNetModel(nn.Module):
         attr_scale[:3] = torch.tensor(ATTR_SCALE_HEAD)
         self.register_buffer("point_scale", torch.tensor(POINT_SCALE), persistent=False)
         self.register_buffer("attr_scale", attr_scale, persistent=False)
-        self.register_buffer("ego_scale", torch.tensor(EGO_SCALE), persistent=False)
+        self.register_buffer("ego_scale", torch.tensor(EGO_SCALE[: cfg.ego_dim]), persistent=False)
         self.subgraph = LocalSubgraph(POINT_DIM, ATTR_DIM, cfg.subgraph_width, cfg.subgraph_layers)
         self.project = nn.Linear(cfg.subgraph_width, cfg.d_model)
         layer = nn.TransformerEncoderLayer(
@@ -122,7 +124,7 @@ class SafetyNetModel(nn.Module):
             norm_first=True,
         )
         self.global_graph = nn.TransformerEncoder(layer, cfg.global_layers, enable_nested_tensor=False)
-        self.ego_embed = nn.Sequential(nn.Linear(EGO_DIM, cfg.d_model), nn.ReLU())
+        self.ego_embed = nn.Sequential(nn.Linear(cfg.ego_dim, cfg.d_model), nn.ReLU())
         self.head = nn.Sequential(
             nn.Linear(2 * cfg.d_model, cfg.mlp_width),
             nn.ReLU(),

@@ -26,10 +26,11 @@ import torch
 
 from sncosim.ml.checkpoint import load_into, save_checkpoint
 from sncosim.ml.dataset import SampleSet
-from sncosim.ml.features import FEATURE_FIELDS, FeatureConfig
+from sncosim.ml.features import EGO_HEADING, EGO_LATERAL, FEATURE_FIELDS, LANE_OFFSET_CLIP_M, FeatureConfig
 from sncosim.ml.model import ModelConfig, Prediction, SafetyNetModel, count_parameters
 
 ADE_HORIZONS_S = (1.0, 2.0, 3.0, 4.0)
+RECOVERY_MIN_STEP_M = 0.05  # m per 0.1 s step below which the recovery path's heading is not used
 
 
 @dataclass(frozen=True)
@@ -42,11 +43,18 @@ class TrainConfig:
     beta_jerk: float = 0.01  # weight of sum jerk^2 (m^2/s^6)
     seed: int = 0
     val_fraction: float = 0.25
-    perturb_prob: float = 0.5
-    perturb_lateral_m: float = 1.0  # uniform in +-
+    perturb_prob: float = 0.6
+    perturb_lateral_m: float = 1.5  # uniform in +-
     perturb_longitudinal_m: float = 0.5
-    perturb_heading_rad: float = 0.1
+    perturb_heading_rad: float = 0.15
     perturb_fade_s: float = 1.0  # history displacement fades to 0 over this many seconds back
+    # share of perturbed samples whose whole history moves with the ego (a car that has been driving
+    # off the centre line, as a drifting closed loop does) instead of fading into the demonstrator's
+    perturb_rigid_prob: float = 0.5
+    # recovery target: the displacement fades out over this distance driven (smoothstep), instead of
+    # asking for the demonstrator's path 0.1 s later (an infeasible sideways jump for 1.5 m)
+    recovery_base_m: float = 10.0  # m
+    recovery_time_s: float = 1.5  # s of the current speed added to it
     max_steps: int = 0  # stop after this many optimiser steps (0 = no limit)
     time_budget_s: float = 0.0  # stop after this much wall time (0 = no limit)
     device: str = "auto"  # auto | cpu | cuda
@@ -69,6 +77,17 @@ def loss_fn(pred: Prediction, target: torch.Tensor, cfg: TrainConfig) -> tuple[t
     return loss, {"l1": float(l1.detach()), "kappa2": float(reg_k.detach()), "jerk2": float(reg_j.detach())}
 
 
+def recovery_keep(target: torch.Tensor, v0: torch.Tensor, cfg: TrainConfig) -> torch.Tensor:
+    """(B, T) share of the perturbation still in the recovery target at each step: a smoothstep from 1
+    to 0 over the first ``recovery_base_m + recovery_time_s * v0`` metres the demonstrator drives
+    (a standing car keeps its displaced pose; a moving one returns to the demonstrated path)."""
+    step = torch.hypot(*(torch.diff(target[..., :2], dim=1, prepend=torch.zeros_like(target[:, :1, :2])).unbind(-1)))
+    dist = torch.cumsum(step, dim=1)
+    length = cfg.recovery_base_m + cfg.recovery_time_s * v0.clamp(min=0.0)
+    u = (dist / length[:, None]).clamp(0.0, 1.0)
+    return 1.0 - u * u * (3.0 - 2.0 * u)
+
+
 def perturb(batch: dict[str, torch.Tensor], cfg: TrainConfig, gen: torch.Generator) -> dict[str, torch.Tensor]:
     """Displace the current ego pose of some samples (ChauffeurNet); see the module docstring."""
     pts = batch["points"]
@@ -82,6 +101,7 @@ def perturb(batch: dict[str, torch.Tensor], cfg: TrainConfig, gen: torch.Generat
     dx = uni(cfg.perturb_longitudinal_m) * on
     dy = uni(cfg.perturb_lateral_m) * on
     dth = uni(cfg.perturb_heading_rad) * on
+    rigid = (torch.rand(b, generator=gen) < cfg.perturb_rigid_prob).to(dev)
     c, s = torch.cos(dth), torch.sin(dth)
     p = pts.clone()
     x, y, hc, hs = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
@@ -99,13 +119,38 @@ def perturb(batch: dict[str, torch.Tensor], cfg: TrainConfig, gen: torch.Generat
     nx[:, 0] = c[:, None] * erx + s[:, None] * ery
     ny[:, 0] = -s[:, None] * erx + c[:, None] * ery
     nhc[:, 0], nhs[:, 0] = torch.cos(eth), torch.sin(eth)
+    # rigid: the whole history moved with the ego, so in the ego frame it is what it was
+    r = rigid[:, None]
+    nx[:, 0] = torch.where(r, x[:, 0], nx[:, 0])
+    ny[:, 0] = torch.where(r, y[:, 0], ny[:, 0])
+    nhc[:, 0] = torch.where(r, hc[:, 0], nhc[:, 0])
+    nhs[:, 0] = torch.where(r, hs[:, 0], nhs[:, 0])
     p[..., 0], p[..., 1], p[..., 2], p[..., 3] = nx, ny, nhc, nhs  # padding is masked anyway
     tg = batch["target"].clone()
-    tx, ty = tg[..., 0] - dx[:, None], tg[..., 1] - dy[:, None]
+    keep = recovery_keep(tg, batch["ego"][:, 0], cfg)  # (B, T): 1 = still displaced, 0 = back on the path
+    tx = tg[..., 0] + keep * dx[:, None]  # old frame: displaced start, converging to the path
+    ty = tg[..., 1] + keep * dy[:, None]
+    th = tg[..., 2] + keep * dth[:, None]
+    # heading of the recovery path where it moves; the (displaced) demonstrator heading where it stands
+    px = torch.cat([dx[:, None], tx], dim=1)
+    py = torch.cat([dy[:, None], ty], dim=1)
+    sx, sy = px[:, 1:] - px[:, :-1], py[:, 1:] - py[:, :-1]
+    moving = torch.hypot(sx, sy) > RECOVERY_MIN_STEP_M
+    rel = torch.atan2(sy, sx) - tg[..., 2]
+    th_path = tg[..., 2] + torch.atan2(torch.sin(rel), torch.cos(rel))  # unwrapped like the target
+    th = torch.where(moving & (keep < 1.0), th_path, th)
+    tx, ty = tx - dx[:, None], ty - dy[:, None]
     tg[..., 0] = c[:, None] * tx + s[:, None] * ty
     tg[..., 1] = -s[:, None] * tx + c[:, None] * ty
-    tg[..., 2] = tg[..., 2] - dth[:, None]
-    return {**batch, "points": p, "target": tg}
+    tg[..., 2] = th - dth[:, None]
+    ego = batch["ego"]
+    if ego.shape[-1] > EGO_HEADING:  # lane-relative inputs: the offset of the displaced pose
+        ego = ego.clone()
+        lat, herr = ego[:, EGO_LATERAL], ego[:, EGO_HEADING]
+        ego[:, EGO_LATERAL] = (lat + torch.sin(herr) * dx + torch.cos(herr) * dy).clamp(
+            -LANE_OFFSET_CLIP_M, LANE_OFFSET_CLIP_M)
+        ego[:, EGO_HEADING] = torch.atan2(torch.sin(herr + dth), torch.cos(herr + dth))
+    return {**batch, "points": p, "target": tg, "ego": ego}
 
 
 def predict(model: SafetyNetModel, batch: dict[str, torch.Tensor]) -> Prediction:
@@ -149,14 +194,17 @@ def train(
     val_idx: np.ndarray | None = None,
     resume: bool = False,
     meta: dict | None = None,
+    init: str | Path | None = None,
     log=lambda s: print(s, file=sys.stderr),
     progress: bool = True,
 ) -> dict:
     """Train and write the checkpoint ``out`` after every epoch; returns the final metrics."""
     from sncosim.ml.dataset import split_by_scene
 
-    mcfg = mcfg or ModelConfig()
+    mcfg = mcfg or ModelConfig(ego_dim=fcfg.ego_dim)
     tcfg = tcfg or TrainConfig()
+    if mcfg.ego_dim != fcfg.ego_dim:
+        raise ValueError(f"ModelConfig.ego_dim {mcfg.ego_dim} != FeatureConfig.ego_dim {fcfg.ego_dim}")
     device = resolve_device(tcfg.device)
     if train_idx is None or val_idx is None:
         train_idx, val_idx = split_by_scene(samples, tcfg.val_fraction, tcfg.seed)
@@ -165,6 +213,12 @@ def train(
     torch.manual_seed(tcfg.seed)
     np.random.seed(tcfg.seed)
     model = SafetyNetModel(mcfg).to(device)
+    if init and not (resume and Path(out).is_file()):
+        from sncosim.ml.checkpoint import init_from
+
+        left = init_from(init, model.cpu())
+        model.to(device)
+        log(f"initialised from {init}" + (f" (left as initialised: {', '.join(left)})" if left else ""))
     opt = torch.optim.AdamW(model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     start_epoch, step = 0, 0
     out = Path(out)

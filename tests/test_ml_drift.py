@@ -1,0 +1,100 @@
+"""Lane keeping of the ML planner: lane-relative inputs, perturbations that move them consistently,
+recovery targets, the lane-keeping metric, and the closed-loop micro-test on a road it never saw."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from sncosim.ml.drift import lane_keeping
+from sncosim.ml.features import EGO_HEADING, EGO_LATERAL, FEATURE_FIELDS, Features, extract_features, route_offset
+from sncosim.ml.train import TrainConfig, perturb, recovery_keep
+from sncosim.types import EgoState
+from tests.test_ml_helpers import TINY_FEATURES, make_obs
+
+torch.set_num_threads(1)
+
+
+def _shifted(obs, lateral, dtheta=0.0):
+    """The same observation with the ego moved ``lateral`` m to its left and turned by ``dtheta``."""
+    e = obs.ego
+    c, s = np.cos(e.theta), np.sin(e.theta)
+    ego = EgoState(e.time, e.x - s * lateral, e.y + c * lateral, e.theta + dtheta, e.v)
+    return replace(obs, ego=ego)
+
+
+@pytest.mark.parametrize("lateral,dtheta", [(0.0, 0.0), (0.7, 0.0), (-1.2, 0.05), (0.3, -0.1)])
+def test_route_offset_is_the_signed_lateral_offset_and_heading_error(lateral, dtheta):
+    d, h = route_offset(_shifted(make_obs(theta=0.4), lateral, dtheta))
+    assert d == pytest.approx(lateral, abs=1e-9) and h == pytest.approx(dtheta, abs=1e-9)
+    f = extract_features(_shifted(make_obs(theta=0.4), lateral, dtheta), TINY_FEATURES)
+    assert f.ego.shape == (5,)
+    assert f.ego[EGO_LATERAL] == pytest.approx(lateral, abs=1e-5)
+    assert f.ego[EGO_HEADING] == pytest.approx(dtheta, abs=1e-6)
+
+
+def test_legacy_features_have_three_ego_inputs():
+    f = extract_features(make_obs(), replace(TINY_FEATURES, lane_relative=False))
+    assert f.ego.shape == (3,)
+
+
+def test_perturbed_lateral_sign_matches_the_features_of_a_shifted_observation():
+    """Rebuilding the features of an observation moved by exactly (dx, dy, dth) gives the same ego
+    inputs as perturbing the original one's tensors by it."""
+    obs = make_obs(theta=-0.6)
+    base = {k: torch.from_numpy(getattr(Features.stack([extract_features(obs, TINY_FEATURES)]), k))
+            for k in FEATURE_FIELDS}
+    base["target"] = torch.zeros(1, 40, 4)
+    for seed in range(5):
+        gen = torch.Generator().manual_seed(seed)
+        cfg = TrainConfig(perturb_prob=1.0, perturb_longitudinal_m=0.0)
+        state = gen.get_state()
+        out = perturb(base, cfg, gen)
+        gen.set_state(state)
+        torch.rand(1, generator=gen)  # the 'on' draw
+        torch.rand(1, generator=gen)  # dx
+        dy = float((torch.rand(1, generator=gen) * 2 - 1) * cfg.perturb_lateral_m)
+        dth = float((torch.rand(1, generator=gen) * 2 - 1) * cfg.perturb_heading_rad)
+        d, h = route_offset(_shifted(obs, dy, dth))
+        assert float(out["ego"][0, EGO_LATERAL]) == pytest.approx(d, abs=1e-4)
+        assert float(out["ego"][0, EGO_HEADING]) == pytest.approx(h, abs=1e-5)
+
+
+def test_recovery_keep_standing_car_stays_displaced_moving_car_returns():
+    cfg = TrainConfig()
+    t = torch.arange(1, 41) * 0.1
+    moving = torch.stack([10.0 * t, 0 * t, 0 * t, 10.0 + 0 * t], dim=-1)[None]
+    standing = torch.zeros(1, 40, 4)
+    k_move = recovery_keep(moving, torch.tensor([10.0]), cfg)[0]
+    k_stand = recovery_keep(standing, torch.tensor([0.0]), cfg)[0]
+    assert torch.all(k_stand == 1.0)
+    assert torch.all(torch.diff(k_move) <= 0) and k_move[0] > 0.95 and k_move[-1] == 0.0
+    # back on the path after recovery_base_m + recovery_time_s * v = 25 m = 2.5 s
+    assert float(k_move[24]) == 0.0 and float(k_move[22]) > 0.0
+
+
+def test_lane_keeping_metric_on_a_known_offset():
+    line = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 100.0]])
+    x = np.linspace(5, 60, 50)
+    ego = np.stack([x, -0.4 + 0 * x, 0.01 + 0 * x], axis=-1)
+    lk = lane_keeping(ego, line)
+    assert lk.straight == 50 and lk.offset_mean_m == pytest.approx(-0.4) and lk.offset_abs_p95_m == pytest.approx(0.4)
+    assert lk.heading_err_mean_rad == pytest.approx(0.01)
+    near_corner = np.array([[95.0, 0.0, 0.0]])
+    assert lane_keeping(near_corner, line).straight == 0
+
+
+@pytest.mark.slow
+def test_shipped_model_keeps_its_lane_on_a_fast_road_it_never_saw(tmp_path):
+    """The drift micro-test: the shipped ``ml`` alone on the straight row of a generated one-lane
+    grid at 22 m/s (seed 91, not a training network), 20 s closed loop. Before the lane-relative
+    inputs it drifted to -0.96 m (p95) with a heading creeping by -0.024 rad."""
+    from sncosim.ml.drift import run_straight
+    from sncosim.planners.ml import MLPlanner
+
+    lk, ep = run_straight(MLPlanner(), tmp_path, speed=22.0, seed=91, duration_s=20.0)
+    assert lk.straight > 150
+    assert lk.offset_abs_p95_m <= 0.3, lk
+    assert abs(lk.final_heading_err_rad) <= 0.02, lk
+    assert ep.log.ego[:, 3].max() > 12.0  # it drives, it does not crawl
