@@ -4,7 +4,7 @@
 
 Prints the median / p95 / max wall time of one plan (features + network + rollout) and, for
 reference, of build_observation (the lead's observation step, not part of the planner budget).
-Target: <= 5 ms per plan on one core.
+Target: <= 3 ms median per plan on one core (issue #11).
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from sncosim.ml.drift import lane_keeping
-from sncosim.ml.features import EGO_HEADING, EGO_LATERAL, FEATURE_FIELDS, Features, extract_features, route_offset
+from sncosim.ml.features import EGO_HEADING, EGO_LATERAL, FEATURE_FIELDS, Features, extract_features, lane_offset
 from sncosim.ml.train import TrainConfig, perturb, recovery_keep
 from sncosim.types import EgoState
 from tests.test_ml_helpers import TINY_FEATURES, make_obs
@@ -25,8 +25,8 @@ def _shifted(obs, lateral, dtheta=0.0):
 
 
 @pytest.mark.parametrize("lateral,dtheta", [(0.0, 0.0), (0.7, 0.0), (-1.2, 0.05), (0.3, -0.1)])
-def test_route_offset_is_the_signed_lateral_offset_and_heading_error(lateral, dtheta):
-    d, h = route_offset(_shifted(make_obs(theta=0.4), lateral, dtheta))
+def test_lane_offset_is_the_signed_lateral_offset_and_heading_error(lateral, dtheta):
+    d, h = lane_offset(_shifted(make_obs(theta=0.4), lateral, dtheta))
     assert d == pytest.approx(lateral, abs=1e-9) and h == pytest.approx(dtheta, abs=1e-9)
     f = extract_features(_shifted(make_obs(theta=0.4), lateral, dtheta), TINY_FEATURES)
     assert f.ego.shape == (5,)
@@ -56,7 +56,7 @@ def test_perturbed_lateral_sign_matches_the_features_of_a_shifted_observation():
         torch.rand(1, generator=gen)  # dx
         dy = float((torch.rand(1, generator=gen) * 2 - 1) * cfg.perturb_lateral_m)
         dth = float((torch.rand(1, generator=gen) * 2 - 1) * cfg.perturb_heading_rad)
-        d, h = route_offset(_shifted(obs, dy, dth))
+        d, h = lane_offset(_shifted(obs, dy, dth))
         assert float(out["ego"][0, EGO_LATERAL]) == pytest.approx(d, abs=1e-4)
         assert float(out["ego"][0, EGO_HEADING]) == pytest.approx(h, abs=1e-5)
 
@@ -98,3 +98,26 @@ def test_shipped_model_keeps_its_lane_on_a_fast_road_it_never_saw(tmp_path):
     assert lk.offset_abs_p95_m <= 0.3, lk
     assert abs(lk.final_heading_err_rad) <= 0.02, lk
     assert ep.log.ego[:, 3].max() > 12.0  # it drives, it does not crawl
+
+
+def test_lane_offset_is_to_the_current_lane_not_the_route_line():
+    """A car on the route's edge but in the lane to the left of the one the route line follows has
+    offset 0 when it drives on that lane's centre (the route line would say +3.2 m)."""
+    obs = make_obs(theta=0.3)
+    on_l1 = replace(_shifted(obs, 3.2), ego_lane_id="L1")  # drives on the centre of the lane to the left
+    d, h = lane_offset(on_l1)
+    assert d == pytest.approx(0.0, abs=1e-9) and h == pytest.approx(0.0, abs=1e-9)
+    d, _ = lane_offset(replace(_shifted(obs, 2.7), ego_lane_id="L1"))
+    assert d == pytest.approx(-0.5, abs=1e-9)
+    # an unknown lane falls back to the route centre line
+    d, _ = lane_offset(replace(_shifted(obs, 0.8), ego_lane_id="nope"))
+    assert d == pytest.approx(0.8, abs=1e-9)
+
+
+def test_lane_offset_before_the_lane_start_uses_the_extended_first_segment():
+    obs = make_obs(theta=0.0, x=0.0, y=0.0)
+    lane = obs.lanes[0]
+    short = replace(lane, centerline=np.array([[5.0, 0.0], [50.0, 0.0]]))
+    o = replace(_shifted(obs, -0.6), lanes=(short, *obs.lanes[1:]))  # rear axle 5 m before the lane starts
+    d, h = lane_offset(o)
+    assert d == pytest.approx(-0.6, abs=1e-9) and h == pytest.approx(0.0, abs=1e-9)

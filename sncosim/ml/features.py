@@ -16,8 +16,9 @@ Layout of one sample (P = total polylines, N = ``points_per_polyline``), all flo
   signal class one-hot (6).
 - ``poly_mask`` (P,): True where a polyline is real. Slot 0 (the ego) is always real.
 - ``ego`` (EGO_DIM,): the ego's current ``v`` (m/s), ``a`` (m/s^2), the current lane's speed limit and,
-  with ``FeatureConfig.lane_relative`` (default), its signed lateral offset from the route centre line
-  (m, + = left, clipped to +-LANE_OFFSET_CLIP_M) and its heading error to it (rad, wrapped). These two
+  with ``FeatureConfig.lane_relative`` (default), its signed lateral offset from the centre line of
+  its current lane (m, + = left, clipped to +-LANE_OFFSET_CLIP_M) and its heading error to it (rad,
+  wrapped); see :func:`lane_offset`. These two
   are what keeps a planner in its lane: in the polylines a 1 m offset is a 0.05 change of a point
   coordinate (scale 1/20 m) and the model learnt to ignore it (docs/ml.md, "Drift").
 
@@ -31,7 +32,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from sncosim.geometry import polyline_arclength, project_to_polyline, wrap_angle
+from sncosim.geometry import polyline_arclength, wrap_angle
 from sncosim.types import AgentKind, Observation
 
 POINT_DIM = 6
@@ -393,27 +394,46 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
 
     ego = [e.v, e.a, obs.speed_limit]
     if cfg.lane_relative:
-        ego += list(route_offset(obs))
+        ego += list(lane_offset(obs))
     return Features(pts.astype(np.float32), pmask, attrs, polymask, np.array(ego, dtype=np.float32))
 
 
-def route_offset(obs: Observation) -> tuple[float, float]:
+def _signed_offset(line: np.ndarray, x: float, y: float) -> tuple[float, float]:
+    """Signed distance (m, + = left) of (x, y) from the extended line of the polyline segment nearest
+    to it, and that segment's heading (rad). Extending the segment keeps the offset continuous where
+    the point lies before the first or beyond the last vertex (a rear axle still behind the start of
+    the lane SUMO already puts the front bumper on)."""
+    p0, seg = line[:-1], np.diff(line, axis=0)
+    l2 = np.maximum((seg**2).sum(-1), 1e-12)
+    rel = np.array([x, y]) - p0
+    u = np.clip((rel * seg).sum(-1) / l2, 0.0, 1.0)
+    k = int(np.argmin(((rel - u[:, None] * seg) ** 2).sum(-1)))
+    d = (seg[k, 0] * rel[k, 1] - seg[k, 1] * rel[k, 0]) / np.sqrt(l2[k])
+    return float(d), float(np.arctan2(seg[k, 1], seg[k, 0]))
+
+
+def lane_offset(obs: Observation) -> tuple[float, float]:
     """Signed lateral offset (m, + = left, clipped to +-LANE_OFFSET_CLIP_M) of the ego's rear axle
-    from the route centre line and its heading error to it (rad, wrapped), at the foot point
-    nearest ``route_progress`` (within ROUTE_PROJECTION_WINDOW_M); (0, 0) without a route."""
-    line = np.asarray(obs.route.centerline, dtype=float)
-    if len(line) < 2:
-        return 0.0, 0.0
-    arc = np.asarray(obs.route.arclength, dtype=float)
-    if len(arc) != len(line):
-        arc = polyline_arclength(line)
-    s0 = float(obs.route_progress)
-    lo = max(int(np.searchsorted(arc, s0 - ROUTE_PROJECTION_WINDOW_M)) - 1, 0)
-    hi = min(int(np.searchsorted(arc, s0 + ROUTE_PROJECTION_WINDOW_M)) + 1, len(line) - 1)
-    if hi <= lo:
-        lo, hi = max(hi - 1, 0), max(hi, 1)
-    sub = line[lo : hi + 1]
-    _, d, k = project_to_polyline(np.array([[obs.ego.x, obs.ego.y]]), sub, arc[lo : hi + 1] - arc[lo])
-    seg = sub[k[0] + 1] - sub[k[0]]
-    herr = float(wrap_angle(obs.ego.theta - np.arctan2(seg[1], seg[0])))
-    return float(np.clip(d[0], -LANE_OFFSET_CLIP_M, LANE_OFFSET_CLIP_M)), herr
+    from the centre line of its current lane (``obs.ego_lane_id``) and its heading error to it
+    (rad, wrapped). Falls back to the route centre line near ``route_progress`` when the lane is not
+    among ``obs.lanes``; (0, 0) without either. The current lane, not the route: a car on the
+    route's edge may drive in another lane than the one the route line follows."""
+    e = obs.ego
+    line = None
+    for ln in obs.lanes:
+        if ln.id == obs.ego_lane_id and len(ln.centerline) >= 2:
+            line = np.asarray(ln.centerline, dtype=float)
+            break
+    if line is None:
+        route = np.asarray(obs.route.centerline, dtype=float)
+        if len(route) < 2:
+            return 0.0, 0.0
+        arc = np.asarray(obs.route.arclength, dtype=float)
+        if len(arc) != len(route):
+            arc = polyline_arclength(route)
+        s0 = float(obs.route_progress)
+        lo = max(int(np.searchsorted(arc, s0 - ROUTE_PROJECTION_WINDOW_M)) - 1, 0)
+        hi = min(int(np.searchsorted(arc, s0 + ROUTE_PROJECTION_WINDOW_M)) + 1, len(route) - 1)
+        line = route[lo : max(hi, lo + 1) + 1]
+    d, h = _signed_offset(line, e.x, e.y)
+    return float(np.clip(d, -LANE_OFFSET_CLIP_M, LANE_OFFSET_CLIP_M)), float(wrap_angle(e.theta - h))
