@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from sncosim.files import atomic_write
-from sncosim.ml.features import FEATURE_FIELDS, FeatureConfig, Features, extract_features
+from sncosim.ml.features import FEATURE_FIELDS, FEATURES_VERSION, FeatureConfig, Features, extract_features
 from sncosim.ml.record import DEMONSTRATOR_KIND, RecordedScene, iter_scenes, shard_paths
 from sncosim.types import PLAN_HORIZON_STEPS, VehicleParams
 
@@ -152,7 +152,7 @@ def _scene_job(args) -> tuple[str, float, dict | None]:
 
 def cache_key(data: str | os.PathLike, fcfg: FeatureConfig, opts: SampleOptions) -> str:
     h = hashlib.sha1()
-    h.update(json.dumps([fcfg.to_dict(), asdict(opts)], sort_keys=True).encode())
+    h.update(json.dumps([fcfg.to_dict(), asdict(opts), FEATURES_VERSION], sort_keys=True).encode())
     for p in shard_paths(data):
         st = p.stat()
         h.update(f"{p.name}:{st.st_size}:{int(st.st_mtime)}".encode())

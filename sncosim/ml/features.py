@@ -36,6 +36,9 @@ from sncosim.geometry import polyline_arclength, wrap_angle
 from sncosim.types import AgentKind, Observation
 
 POINT_DIM = 6
+# bump when extract_features computes something else for the same FeatureConfig: the dataset's
+# feature caches are keyed on it (2: ego lateral offset / heading error to the current lane)
+FEATURES_VERSION = 2
 # polyline element types
 ELEMENT_TYPES = ("ego", "agent", "lane", "crosswalk", "stop_line", "route")
 AGENT_KINDS = tuple(k.value for k in AgentKind)  # car bus truck cyclist motorcycle pedestrian

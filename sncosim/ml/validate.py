@@ -73,10 +73,12 @@ def _straight_offsets(out: Path, rows) -> np.ndarray:
     return np.concatenate(vals) if vals else np.zeros(0)
 
 
-def summarise(out: Path, results) -> dict:
-    """Per model (checkpoint path, '' = shipped) the figures of the module docstring."""
+def summarise(out: Path, results, expert_results=None) -> dict:
+    """Per model (checkpoint path, '' = shipped) the figures of the module docstring; the expert's
+    rows come from ``expert_results`` when given (the same scenes run in another folder)."""
     ok = results[results["status"] == "ok"]
-    expert = ok[ok["planner"] == "expert"].set_index(["scenario", "scene"])["route_completion"]
+    ex = ok if expert_results is None else expert_results[expert_results["status"] == "ok"]
+    expert = ex[ex["planner"] == "expert"].set_index(["scenario", "scene"])["route_completion"]
     summary = {}
     for model, g in ok[ok["planner"] == "ml"].groupby("model"):
         n = len(g)
@@ -109,22 +111,33 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", action="append", default=[], help="checkpoint (repeat; default: the shipped one)")
     ap.add_argument("--seeds", default="", help="comma-separated seeds overriding the scenarios' own")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--no-expert", action="store_true")
+    ap.add_argument("--expert-from", default="", help="take the expert's rows from this earlier run's folder "
+                    "(same scenes) instead of running it again")
     args = ap.parse_args(argv)
     raw = {
         "name": "ml-validate",
         "description": "ml alone per checkpoint, and the expert",
         "scenarios": [str(Path(s).resolve()) for s in args.scenarios],
-        "planners": ["ml"] if args.no_expert else ["ml", "expert"],
+        "planners": ["ml"] if args.expert_from else ["ml", "expert"],
         "models": [str(Path(m).resolve()) for m in args.model] or [""],
         "timeout_s": 600.0,
     }
     if args.seeds:
         raw["seeds"] = [int(s) for s in args.seeds.split(",")]
     spec = parse_matrix(raw, "", Path("/"))
+    if args.expert_from and (Path(args.expert_from) / "reference").is_dir():
+        import shutil
+
+        # the expert's logged egos (passiveness and displacement read them) instead of re-running it
+        shutil.copytree(Path(args.expert_from) / "reference", Path(args.out) / "reference", dirs_exist_ok=True)
     run = run_matrix(spec, args.out, workers=args.workers, resume=True, report=False, progress=False)
     res = run.results
-    print(json.dumps(summarise(Path(args.out), res), indent=1))
+    expert = None
+    if args.expert_from:
+        import pandas as pd
+
+        expert = pd.read_parquet(Path(args.expert_from) / "results.parquet")
+    print(json.dumps(summarise(Path(args.out), res, expert), indent=1))
     bad = res[res["status"] != "ok"]
     if len(bad):
         print(f"{len(bad)} cells failed; first: {bad.iloc[0]['error']}", file=sys.stderr)
