@@ -7,8 +7,9 @@ runs ``ml`` alone with every checkpoint plus ``expert`` (the reference for route
 passiveness) on the scenes of the given scenario files, through the ordinary matrix runner, and
 prints per checkpoint: scenes, scenes with an at-fault collision (with a Wilson 95 % interval), with
 a kerb collision, passive scenes, mean route completion of ``ml`` over that of the expert on the
-same scenes, and the p95 of the |lateral offset| from the route centre line on straight parts of
-the route (:func:`sncosim.ml.drift.lane_keeping` over every step of every scene).
+same scenes, and the p95 of the |lateral offset| from the nearest car-lane centre line of the
+route's edges on straight parts of the route (:func:`sncosim.ml.drift.offsets`), over every step of
+every scene.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import binomtest
 
+from sncosim.geometry import project_to_polyline
 from sncosim.ml.drift import offsets
 
 
@@ -46,34 +48,44 @@ class Rate:
         return f"{self.k}/{self.n} ({100 * self.k / max(self.n, 1):.1f} %, {100 * self.low:.0f}-{100 * self.high:.0f})"
 
 
-def _straight_offsets(out: Path, rows) -> np.ndarray:
-    """|lateral offset| (m) on straight route parts, every step of every scene of ``rows``."""
+def _straight_offsets(out: Path, rows, scenes: dict) -> np.ndarray:
+    """|lateral offset| (m) on straight route parts, every step of every scene of ``rows``
+    (``scenes``: :func:`scenes_of` the matrix)."""
     import pandas as pd
 
-    from sncosim.scenario import load_scenes
     from sncosim.sumo.network import load_roadmap
 
     vals = []
-    scenes_by_file: dict[str, list] = {}
     for _, r in rows.iterrows():
         if not isinstance(r.get("trace"), str) or not r["trace"]:
             continue
-        path = str(r["scenario_path"])
-        if path not in scenes_by_file:
-            scenes_by_file[path] = load_scenes(path)
-        scenes = {s.index: s for s in scenes_by_file[path]}
-        sc = scenes.get(int(r["scene"]))
+        sc = scenes.get(str(r["scenario"]), {}).get(int(r["scene"]))
         if sc is None:
             continue
         tr = pd.read_parquet(out / r["trace"], columns=["kind", "rear_x", "rear_y", "heading"])
         ego = tr[tr["kind"] == "ego"][["rear_x", "rear_y", "heading"]].to_numpy(float)
-        line = load_roadmap(str(sc.network)).route(sc.ego_route).centerline
-        d, _, straight = offsets(ego, line)
-        vals.append(np.abs(d[straight]))
+        rm = load_roadmap(str(sc.network))
+        line = rm.route(sc.ego_route).centerline
+        _, _, straight = offsets(ego, line)
+        vals.append(nearest_lane_offset(ego[straight, :2], _car_lanes(rm, sc.ego_route)))
     return np.concatenate(vals) if vals else np.zeros(0)
 
 
-def summarise(out: Path, results, expert_results=None) -> dict:
+def _car_lanes(rm, edges) -> list[np.ndarray]:
+    return [np.asarray(rm.lanes[lid].centerline, dtype=float) for e in edges for lid in rm.edge_lanes.get(e, ())
+            if rm.lanes[lid].allows_car and len(rm.lanes[lid].centerline) >= 2]
+
+
+def nearest_lane_offset(xy: np.ndarray, lanes: list[np.ndarray]) -> np.ndarray:
+    """|offset| (m) of each point (M, 2) from the nearest of the centre lines ``lanes`` (the car
+    lanes of the route's edges: an ego keeping a lane other than the one the route line follows
+    is not off its lane)."""
+    if not len(xy) or not lanes:
+        return np.zeros(0)
+    return np.min([np.abs(project_to_polyline(xy, ln)[1]) for ln in lanes], axis=0)
+
+
+def summarise(out: Path, results, scenes: dict, expert_results=None) -> dict:
     """Per model (checkpoint path, '' = shipped) the figures of the module docstring; the expert's
     rows come from ``expert_results`` when given (the same scenes run in another folder)."""
     ok = results[results["status"] == "ok"]
@@ -86,7 +98,7 @@ def summarise(out: Path, results, expert_results=None) -> dict:
         ref = np.array([expert.get(k, np.nan) for k in keys], dtype=float)
         rc = g["route_completion"].to_numpy(float)
         m = np.isfinite(ref)
-        offs = _straight_offsets(out, g)
+        offs = _straight_offsets(out, g, scenes)
         summary[model or "(default)"] = {
             "scenes": n,
             "at_fault_collision": Rate.of(int(g["collision_at_fault"].sum()), n).text(),
@@ -99,6 +111,14 @@ def summarise(out: Path, results, expert_results=None) -> dict:
             "miles": float(g["miles"].sum()),
         }
     return summary
+
+
+def scenes_of(spec) -> dict:
+    """Scenario name -> {scene index: Scene} of a matrix, its overrides (seeds) applied."""
+    from sncosim.runner.spec import scenario_specs
+    from sncosim.scenario import expand_scenes
+
+    return {sc.name: {s.index: s for s in expand_scenes(sc)} for sc in scenario_specs(spec)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,8 +156,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.expert_from:
         import pandas as pd
 
-        expert = pd.read_parquet(Path(args.expert_from) / "results.parquet")
-    print(json.dumps(summarise(Path(args.out), res, expert), indent=1))
+        cells = sorted((Path(args.expert_from) / "cells").glob("*.parquet"))  # finished cells, also mid-run
+        expert = pd.concat([pd.read_parquet(c) for c in cells], ignore_index=True)
+    print(json.dumps(summarise(Path(args.out), res, scenes_of(spec), expert), indent=1))
     bad = res[res["status"] != "ok"]
     if len(bad):
         print(f"{len(bad)} cells failed; first: {bad.iloc[0]['error']}", file=sys.stderr)
