@@ -95,10 +95,12 @@ def test_lane_relative_model_keeps_its_lane_on_a_fast_road_it_never_saw(tmp_path
     (p95 0.96 m, -0.83 m after 20 s, heading -0.024 rad); this one swings out once (p95 0.63 m) and
     comes back (0.01 m after 20 s). The issue's target (p95 <= 0.3 m) is not reached yet: the bounds
     here are what it does now."""
-    from sncosim.ml.drift import run_straight
+    from sncosim.ml.drift import straight_scene
     from sncosim.planners.ml import MLPlanner
+    from sncosim.runner.episode import run_episode
 
-    lk, ep = run_straight(MLPlanner(LANE_RELATIVE_CHECKPOINT), tmp_path, speed=22.0, seed=91, duration_s=20.0)
+    ep = run_episode(straight_scene(tmp_path, 22.0, 91, 20.0), MLPlanner(LANE_RELATIVE_CHECKPOINT))
+    lk = lane_keeping(ep.log.ego, ep.log.route_centerline)
     assert lk.straight > 150
     assert lk.offset_abs_p95_m <= 0.7, lk
     assert abs(lk.final_offset_m) <= 0.2, lk  # back on the centre line (the old model: -0.83 m)

@@ -1,19 +1,15 @@
-"""Lane-keeping of a planner in closed loop: heading creep and lateral offset on straight roads.
+"""Lane-keeping of a planner: heading creep and lateral offset on straight roads (pure metrics).
 
-``python -m sncosim.ml.drift [--checkpoint CKPT] [--speed 22] [--seed 91] [--duration 20]`` builds a
-one-lane ``netgenerate`` grid the model never saw (``sncosim networks generate`` with that seed and
-speed), runs the planner closed loop along its straight middle row and prints the lateral offset
-from the route centre line and the heading error, on straight parts of the route only.
-
-:func:`lane_keeping` is the pure metric (used by the tests and the report in docs/ml.md).
+:func:`offsets` / :func:`lane_keeping` measure rear-axle states against a route centre line;
+:func:`straight_scene` is the drift micro-test's scene (a one-lane ``netgenerate`` grid the model
+never saw, its straight middle row). The closed-loop run is ``python scripts/ml_drift.py`` (it needs
+the runner and the planners, which sncosim.ml must not import: DESIGN.md's package layering).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -96,36 +92,3 @@ def straight_scene(out_dir: Path, speed: float, seed: int, duration_s: float, la
                                       seed=seed, period=6.0), Path(out_dir))
     scene = load_scenes(scen)[0]
     return replace(scene, ego_route=GRID_STRAIGHT_ROUTE, duration_s=duration_s, warmup_s=20.0)
-
-
-def run_straight(planner, out_dir: Path, speed: float = 22.0, seed: int = 91, duration_s: float = 20.0):
-    """(LaneKeeping, Episode) of ``planner`` on the straight row of a generated grid."""
-    from sncosim.runner.episode import run_episode
-
-    scene = straight_scene(out_dir, speed, seed, duration_s)
-    ep = run_episode(scene, planner)
-    return lane_keeping(ep.log.ego, ep.log.route_centerline), ep
-
-
-def main(argv: list[str] | None = None) -> int:
-    import torch
-
-    from sncosim.planners.ml import MLPlanner
-
-    ap = argparse.ArgumentParser(prog="python -m sncosim.ml.drift", description=__doc__.splitlines()[0])
-    ap.add_argument("--checkpoint", default="")
-    ap.add_argument("--speed", type=float, default=22.0)
-    ap.add_argument("--seed", type=int, default=91)
-    ap.add_argument("--duration", type=float, default=20.0)
-    ap.add_argument("--out", default="/tmp/sncosim-drift")
-    args = ap.parse_args(argv)
-    torch.set_num_threads(1)
-    lk, ep = run_straight(MLPlanner(args.checkpoint or None), Path(args.out), args.speed, args.seed, args.duration)
-    e = ep.log.ego
-    print(json.dumps({**asdict(lk), "end_reason": ep.end_reason, "v_mean": float(e[:, 3].mean()),
-                      "theta_first": float(e[0, 2]), "theta_last": float(e[-1, 2])}, indent=1))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

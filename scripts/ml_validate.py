@@ -1,6 +1,6 @@
 """Closed-loop validation of ML checkpoints: the matrix that picks and judges the shipped model.
 
-    python -m sncosim.ml.validate --out /tmp/val SCENARIO.toml ... --model A.pt --model B.pt \
+    PYTHONPATH=. python scripts/ml_validate.py --out /tmp/val SCENARIO.toml ... --model A.pt --model B.pt \
         [--seeds 301,302] [--workers 2]
 
 runs ``ml`` alone with every checkpoint plus ``expert`` (the reference for route completion and
@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     from sncosim.runner.matrix import run_matrix
     from sncosim.runner.spec import parse_matrix
 
-    ap = argparse.ArgumentParser(prog="python -m sncosim.ml.validate", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="scripts/ml_validate.py", description=__doc__.splitlines()[0])
     ap.add_argument("scenarios", nargs="+")
     ap.add_argument("--out", required=True)
     ap.add_argument("--model", action="append", default=[], help="checkpoint (repeat; default: the shipped one)")
