@@ -15,7 +15,12 @@ Layout of one sample (P = total polylines, N = ``points_per_polyline``), all flo
   speed limit, element type one-hot (6), agent kind one-hot (6), on-route flag, internal-lane flag,
   signal class one-hot (6).
 - ``poly_mask`` (P,): True where a polyline is real. Slot 0 (the ego) is always real.
-- ``ego`` (3,): the ego's current ``v`` (m/s), ``a`` (m/s^2) and the current lane's speed limit.
+- ``ego`` (EGO_DIM,): the ego's current ``v`` (m/s), ``a`` (m/s^2), the current lane's speed limit and,
+  with ``FeatureConfig.lane_relative`` (default), its signed lateral offset from the centre line of
+  its current lane (m, + = left, clipped to +-LANE_OFFSET_CLIP_M) and its heading error to it (rad,
+  wrapped); see :func:`lane_offset`. These two
+  are what keeps a planner in its lane: in the polylines a 1 m offset is a 0.05 change of a point
+  coordinate (scale 1/20 m) and the model learnt to ignore it (docs/ml.md, "Drift").
 
 Polyline slots are fixed: ``[ego | agents | lanes | crosswalks | stop lines | route]`` with the
 caps of :class:`FeatureConfig`; each group is filled nearest first and padded with masks.
@@ -27,10 +32,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from sncosim.geometry import polyline_arclength
+from sncosim.geometry import polyline_arclength, wrap_angle
 from sncosim.types import AgentKind, Observation
 
 POINT_DIM = 6
+# bump when extract_features computes something else for the same FeatureConfig: the dataset's
+# feature caches are keyed on it (2: ego lateral offset / heading error to the current lane)
+FEATURES_VERSION = 2
 # polyline element types
 ELEMENT_TYPES = ("ego", "agent", "lane", "crosswalk", "stop_line", "route")
 AGENT_KINDS = tuple(k.value for k in AgentKind)  # car bus truck cyclist motorcycle pedestrian
@@ -58,7 +66,11 @@ ATTR_ON_ROUTE = ATTR_KIND + len(AGENT_KINDS)
 ATTR_INTERNAL = ATTR_ON_ROUTE + 1
 ATTR_SIGNAL = ATTR_INTERNAL + 1
 ATTR_DIM = ATTR_SIGNAL + len(SIGNAL_CLASSES)  # 23
-EGO_DIM = 3
+EGO_DIM_LEGACY = 3  # v, a, speed limit (checkpoints written before lane_relative)
+EGO_DIM = 5  # + lateral offset, heading error to the route centre line
+EGO_LATERAL, EGO_HEADING = 3, 4
+LANE_OFFSET_CLIP_M = 4.0  # m: beyond this the ego is not on the route lane any more
+ROUTE_PROJECTION_WINDOW_M = 30.0  # m of route either side of route_progress searched for the foot point
 
 
 @dataclass(frozen=True)
@@ -78,6 +90,7 @@ class FeatureConfig:
     max_stop_lines: int = 4
     route_behind: float = 10.0  # m
     route_ahead: float = 80.0  # m
+    lane_relative: bool = True  # ego lateral offset / heading error inputs (False: checkpoints before them)
 
     def __post_init__(self) -> None:
         if self.points_per_polyline < self.history_steps:
@@ -101,6 +114,10 @@ class FeatureConfig:
             out[name] = slice(i, i + n)
             i += n
         return out
+
+    @property
+    def ego_dim(self) -> int:
+        return EGO_DIM if self.lane_relative else EGO_DIM_LEGACY
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -378,5 +395,48 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
         attrs[k, ATTR_ON_ROUTE] = 1.0
         attrs[k, ATTR_SPEED_LIMIT] = obs.speed_limit
 
-    ego = np.array([e.v, e.a, obs.speed_limit], dtype=np.float32)
-    return Features(pts.astype(np.float32), pmask, attrs, polymask, ego)
+    ego = [e.v, e.a, obs.speed_limit]
+    if cfg.lane_relative:
+        ego += list(lane_offset(obs))
+    return Features(pts.astype(np.float32), pmask, attrs, polymask, np.array(ego, dtype=np.float32))
+
+
+def _signed_offset(line: np.ndarray, x: float, y: float) -> tuple[float, float]:
+    """Signed distance (m, + = left) of (x, y) from the extended line of the polyline segment nearest
+    to it, and that segment's heading (rad). Extending the segment keeps the offset continuous where
+    the point lies before the first or beyond the last vertex (a rear axle still behind the start of
+    the lane SUMO already puts the front bumper on)."""
+    p0, seg = line[:-1], np.diff(line, axis=0)
+    l2 = np.maximum((seg**2).sum(-1), 1e-12)
+    rel = np.array([x, y]) - p0
+    u = np.clip((rel * seg).sum(-1) / l2, 0.0, 1.0)
+    k = int(np.argmin(((rel - u[:, None] * seg) ** 2).sum(-1)))
+    d = (seg[k, 0] * rel[k, 1] - seg[k, 1] * rel[k, 0]) / np.sqrt(l2[k])
+    return float(d), float(np.arctan2(seg[k, 1], seg[k, 0]))
+
+
+def lane_offset(obs: Observation) -> tuple[float, float]:
+    """Signed lateral offset (m, + = left, clipped to +-LANE_OFFSET_CLIP_M) of the ego's rear axle
+    from the centre line of its current lane (``obs.ego_lane_id``) and its heading error to it
+    (rad, wrapped). Falls back to the route centre line near ``route_progress`` when the lane is not
+    among ``obs.lanes``; (0, 0) without either. The current lane, not the route: a car on the
+    route's edge may drive in another lane than the one the route line follows."""
+    e = obs.ego
+    line = None
+    for ln in obs.lanes:
+        if ln.id == obs.ego_lane_id and len(ln.centerline) >= 2:
+            line = np.asarray(ln.centerline, dtype=float)
+            break
+    if line is None:
+        route = np.asarray(obs.route.centerline, dtype=float)
+        if len(route) < 2:
+            return 0.0, 0.0
+        arc = np.asarray(obs.route.arclength, dtype=float)
+        if len(arc) != len(route):
+            arc = polyline_arclength(route)
+        s0 = float(obs.route_progress)
+        lo = max(int(np.searchsorted(arc, s0 - ROUTE_PROJECTION_WINDOW_M)) - 1, 0)
+        hi = min(int(np.searchsorted(arc, s0 + ROUTE_PROJECTION_WINDOW_M)) + 1, len(route) - 1)
+        line = route[lo : max(hi, lo + 1) + 1]
+    d, h = _signed_offset(line, e.x, e.y)
+    return float(np.clip(d, -LANE_OFFSET_CLIP_M, LANE_OFFSET_CLIP_M)), float(wrap_angle(e.theta - h))
