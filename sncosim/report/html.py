@@ -30,7 +30,7 @@ from sncosim.files import atomic_write_text
 from sncosim.metrics.distance import METERS_PER_MILE
 from sncosim.metrics.registry import EVENT_NAMES
 from sncosim.planners.registry import FALLBACK_SUFFIX
-from sncosim.report import plots
+from sncosim.report import plots, stress
 from sncosim.report.fallback_causes import SECTIONS as CAUSE_SECTIONS
 from sncosim.report.fallback_causes import fallback_cause_tables
 from sncosim.report.formatting import fmt, pct, pct_interval, pval
@@ -228,6 +228,96 @@ def checkpoint_section(df: pd.DataFrame, manifest: dict) -> str:
     note = "" if ck.all_sized else ("<p class='muted'>Training-set size not found in the checkpoints' metadata: "
                                     "checkpoints are shown in name order.</p>")
     return note + "<div class='figs'>" + "".join(figs) + "</div>" + ade
+
+
+# ------------------------------------------------------------------ stress: per adversary kind (issue #13)
+
+STRESS_TITLES = {**EVENT_TITLES, "collision_at_fault": "Collisions at fault"}
+
+
+def stress_section(df: pd.DataFrame, pages: dict[str, str]) -> str:
+    """Per adversary kind: events per 1k miles of X and X+fallback with the rate ratio, the
+    fallback's failed checks, the collision-rate sweep against intensity and the worst remaining
+    X+fallback scene (:mod:`sncosim.report.stress`); '' without adversary columns."""
+    if not stress.has_adversaries(df):
+        return ""
+    rows = stress.stress_rows(df)
+    summ = stress.kind_summary(rows)
+    if summ.empty:
+        return "<p class='muted'>No planner with its +fallback variant in the adversary scenes.</p>"
+    cmp = stress.kind_comparisons(rows)
+    cmp = cmp.set_index(["kind", "base", "event"]) if len(cmp) else cmp
+    events = stress.STRESS_EVENTS
+    head = "".join(f"<th>{STRESS_TITLES[e]}</th>" for e in events)
+    body = []
+    for k, g in summ.groupby("kind", sort=False):
+        for t in g.to_dict("records"):
+            tds = "".join(
+                f"<td class='num' data-stress-kind='{esc(k)}' data-planner='{esc(t['planner'])}' data-event='{e}' "
+                f"data-count='{t[e]}' data-rate='{_num(t[e + '_rate'])}' data-ci-low='{_num(t[e + '_ci_low'])}' "
+                f"data-ci-high='{_num(t[e + '_ci_high'])}'><b class='rate'>{fmt(t[e + '_rate'], 0)}</b>"
+                f"<div class='ci'>[{fmt(t[e + '_ci_low'], 0)}, {fmt(t[e + '_ci_high'], 0)}]</div>"
+                f"<div class='cnt'>{t[e]}</div></td>" for e in events)
+            body.append(f"<tr><th class='rowh'>{esc(k)}</th><td>{esc(t['planner'])}</td><td class='num'>{t['scenes']}"
+                        f"</td><td class='num' data-stress-acted='{esc(k)}|{esc(t['planner'])}'>{t['acted']}</td>"
+                        f"<td class='num'>{t['miles']:.2f}</td>{tds}</tr>")
+            if t["planner"] != t["base"] + FALLBACK_SUFFIX or not len(cmp):
+                continue
+            cells = []
+            for e in events:
+                c = cmp.loc[(k, t["base"], e)] if (k, t["base"], e) in cmp.index else None
+                if c is None or c["count_base"] + c["count_other"] == 0:
+                    cells.append("<td class='num'>–</td>")
+                    continue
+                cells.append(f"<td class='num' data-ratio-kind='{esc(k)}' data-ratio-base='{esc(t['base'])}' "
+                             f"data-event='{e}' data-ratio='{_num(c['ratio'])}' "
+                             f"data-ratio-low='{_num(c['ratio_low'])}' "
+                             f"data-ratio-high='{_num(c['ratio_high'])}'>×{fmt(c['ratio'], 2)}<div class='ci'>"
+                             f"[{fmt(c['ratio_low'], 2)}, {fmt(c['ratio_high'], 2)}]</div><div class='cnt'>p "
+                             f"{pval(c['p_value'])}</div></td>")
+            body.append(f"<tr class='changerow'><th class='rowh'></th><td colspan='4'><i>rate ratio</i> <span "
+                        f"class='muted'>{esc(t['planner'])} / {esc(t['base'])}</span></td>{''.join(cells)}</tr>")
+    table = ("<table class='small' id='stress-table'><thead><tr><th>Adversary</th><th>Planner</th><th>Scenes</th>"
+             f"<th>Acted</th><th>Miles</th>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+             "<p class='note'>Events per 1,000 miles [exact Poisson 95% CI] and the number of scenes with the event; "
+             "a scene with several adversaries counts under each, <i>(none)</i> is the scenes without one. Acted: "
+             "scenes in which the adversary actually misbehaved (its log). Rate ratio: with / without the fallback, "
+             "exact conditional 95% interval and two-sided p-value (as Table I).</p>")
+    causes = stress.kind_causes(rows)
+    causes_html = ("<h3>Failed fallback checks per adversary (steps; one step can fail several)</h3>"
+                   + causes.to_html(index=False, border=0, classes="small")) if len(causes) else ""
+    sw = stress.sweep(rows)
+    figs = []
+    for k, g in sw.groupby("kind", sort=True):
+        series = []
+        for base, fb in stress.stress_pairs(g["planner"].unique()):
+            for p, dash in ((base, True), (fb, False)):
+                h = g[g["planner"] == p]
+                series.append((p + (" (w/o fallback)" if dash else ""),
+                               [(float(x), float(y)) for x, y in zip(h["intensity"], h["rate"])], dash))
+        xs = sorted(set(g["intensity"].astype(float)))
+        pts = " ".join(f"{p}@{x:g}={_num(y)}" for p, h in g.groupby("planner")
+                       for x, y in zip(h["intensity"], h["rate"]))
+        figs.append(f"<div class='figure' data-sweep='{esc(k)}' data-points='{esc(pts)}'><h4>{esc(k)}: collisions "
+                    "per 1k miles vs intensity</h4>" + plots.lines(series, xlabel="intensity",
+                                                                    xticks=[(x, f"{x:g}") for x in xs]) + "</div>")
+    one = "" if sw["intensity"].nunique() > 1 else " (one intensity in these results: points only)"
+    sweep_html = (f"<h3>Sweep: collision rate against intensity{one}</h3><div class='figs'>" + "".join(figs)
+                  + "</div>") if figs else ""
+    worst = stress.worst_remaining(rows)
+    items = []
+    for w in worst.to_dict("records"):
+        if not w["cell"]:
+            items.append(f"<li>{esc(w['kind'])} · {esc(w['planner'])}: <span class='muted'>no event</span></li>")
+            continue
+        what = f"{esc(STRESS_TITLES.get(w['event'], w['event']))} <span class='muted'>{esc(w['detail'])}</span>"
+        link = (f"<a data-worst='{esc(w['kind'])}|{esc(w['planner'])}' href='{esc(pages[w['cell']])}'>"
+                f"{esc(w['scene_id'])}</a>" if w["cell"] in pages else
+                f"{esc(w['scene_id'])} <code class='cmd'>sncosim report DIR --scene {esc(w['cell'])}</code>")
+        items.append(f"<li>{esc(w['kind'])} · {esc(w['planner'])}: {link} — {what}</li>")
+    worst_html = ("<h3>Worst remaining scene with the fallback, per adversary</h3><ul>" + "".join(items) + "</ul>"
+                  ) if items else ""
+    return table + causes_html + sweep_html + worst_html
 
 
 # ------------------------------------------------------------------ per scenario / per scene
@@ -438,6 +528,7 @@ def write_report(root: str | Path, scenes: Iterable[str] | None = None, sample_s
     desc = manifest.get("matrix", {}).get("as_written", {}).get("description", "")
     fig3 = checkpoint_section(df, manifest) if len(df) else ""
     pairs_html = comparisons_html(df) if len(df) else ""
+    stress_html = stress_section(df, pages) if len(df) else ""
     body = [
         f"<h1>sncosim report: {esc(name)}</h1>",
         f"<p class='muted'>{esc(desc)}</p>" if desc else "",
@@ -446,6 +537,7 @@ def write_report(root: str | Path, scenes: Iterable[str] | None = None, sample_s
         ("<h2 id='pairs-h'>Change rates between any two planners</h2>" + pairs_html) if pairs_html else "",
         "<h2 id='fallback'>Fallback triggers (Fig. 6) and time on fallback</h2>", fallback_section(df),
         fallback_causes_section(root, df) if len(df) else "",
+        ("<h2 id='stress'>Stress: per adversary</h2>" + stress_html) if stress_html else "",
         ("<h2 id='checkpoints'>Events vs training-set size (Fig. 3)</h2>" + fig3) if fig3 else "",
         "<h2 id='scenarios'>Per scenario</h2>", scenario_section(df) if len(df) else "",
         "<h2 id='scenes'>Per scene</h2>", scenes_section(df, manifest, pages) if len(df) else "",
