@@ -259,7 +259,8 @@ def stress_section(df: pd.DataFrame, pages: dict[str, str]) -> str:
                 f"<div class='ci'>[{fmt(t[e + '_ci_low'], 0)}, {fmt(t[e + '_ci_high'], 0)}]</div>"
                 f"<div class='cnt'>{t[e]}</div></td>" for e in events)
             body.append(f"<tr><th class='rowh'>{esc(k)}</th><td>{esc(t['planner'])}</td><td class='num'>{t['scenes']}"
-                        f"</td><td class='num' data-stress-acted='{esc(k)}|{esc(t['planner'])}'>{t['acted']}</td>"
+                        f"</td><td class='num' data-stress-acted='{esc(k)}|{esc(t['planner'])}' "
+                        f"data-value='{t['acted']}'>{t['acted']}</td>"
                         f"<td class='num'>{t['miles']:.2f}</td>{tds}</tr>")
             if t["planner"] != t["base"] + FALLBACK_SUFFIX or not len(cmp):
                 continue

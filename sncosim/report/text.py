@@ -60,3 +60,28 @@ def fallback_causes_text(root, df: pd.DataFrame) -> str:
 
     tables = fallback_cause_tables(root, df)
     return "\n".join(["Fallback causes", *summary_lines(tables)]) if tables else ""
+
+
+def stress_text(df: pd.DataFrame) -> str:
+    """Per adversary kind, collisions of X and X+fallback (count / scenes, rate per 1,000 miles)
+    and the rate ratio with its exact 95 % interval (:mod:`sncosim.report.stress`); '' without
+    adversary columns."""
+    from sncosim.report import stress
+
+    if not len(df) or not stress.has_adversaries(df):
+        return ""
+    rows = stress.stress_rows(df)
+    summ = stress.kind_summary(rows)
+    if summ.empty:
+        return ""
+    cmp = stress.kind_comparisons(rows)
+    cmp = cmp[cmp["event"] == "collision"].set_index(["kind", "base"]) if len(cmp) else cmp
+    lines = ["Stress - collisions per adversary (count/scenes, per 1,000 miles; ratio with / without fallback)"]
+    for k, g in summ.groupby("kind", sort=False):
+        parts = [f"{t.planner} {t.collision}/{t.scenes} ({fmt(t.collision_rate, 0)})" for t in g.itertuples()]
+        for base in dict.fromkeys(g["base"]):
+            if (k, base) in cmp.index and cmp.loc[(k, base), "count_base"] + cmp.loc[(k, base), "count_other"]:
+                c = cmp.loc[(k, base)]
+                parts.append(f"{base}: x{fmt(c['ratio'], 2)} [{fmt(c['ratio_low'], 2)}, {fmt(c['ratio_high'], 2)}]")
+        lines.append(f"  {k:<24}" + "; ".join(parts))
+    return "\n".join(lines)

@@ -51,12 +51,12 @@ def cmd_matrix(args: argparse.Namespace) -> int:
 
 
 def _print_done(run) -> None:
-    from sncosim.report.text import fallback_causes_text, table_one_text
+    from sncosim.report.text import fallback_causes_text, stress_text, table_one_text
 
     print(table_one_text(run.results))
-    causes = fallback_causes_text(run.out, run.results) if len(run.results) else ""
-    if causes:
-        print(causes)
+    for extra in (fallback_causes_text(run.out, run.results) if len(run.results) else "", stress_text(run.results)):
+        if extra:
+            print(extra)
     errors = run.results[run.results["status"] != "ok"] if len(run.results) else run.results
     if len(errors):
         print(f"{len(errors)} of {len(run.results)} cells failed; first: {errors.iloc[0]['scene_id']} "
@@ -69,7 +69,7 @@ def _print_done(run) -> None:
 def cmd_report(args: argparse.Namespace) -> int:
     from sncosim.config import ConfigError, one_line
     from sncosim.report.html import existing_pages, select_cells, write_report
-    from sncosim.report.text import fallback_causes_text, table_one_text
+    from sncosim.report.text import fallback_causes_text, stress_text, table_one_text
     from sncosim.runner.store import ResultStore
 
     store = ResultStore(args.dir)
@@ -83,8 +83,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     try:
         with store.lock():
             path = write_report(Path(args.dir), scenes=args.scene, all_pages=args.all_pages)
-        text = "" if args.scene else "\n".join(t for t in (table_one_text(df), fallback_causes_text(Path(args.dir), df))
-                                                 if t)
+        text = "" if args.scene else "\n".join(t for t in (table_one_text(df), fallback_causes_text(Path(args.dir), df),
+                                                                stress_text(df)) if t)
     except (KeyError, ValueError, TypeError, AttributeError, IndexError) as e:
         if isinstance(e, ConfigError):
             raise
