@@ -1,6 +1,7 @@
 """The HTML report of a results folder: self-contained files (inline CSS, SVG and JS, no CDN).
 
-    DIR/report.html                  Table I, fallback causes (Fig. 6), checkpoints (Fig. 3),
+    DIR/report.html                  Table I, fallback causes (Fig. 6), stress per adversary kind
+                                     (issue #13; with adversary columns), checkpoints (Fig. 3),
                                      per-scenario and per-scene tables
     DIR/report/scenes/<cell>.html    a page per cell with an event and per cell of a few sampled
                                      scenes (others on demand: `sncosim report DIR --scene ID`):
@@ -251,14 +252,15 @@ def stress_section(df: pd.DataFrame, pages: dict[str, str]) -> str:
     head = "".join(f"<th>{STRESS_TITLES[e]}</th>" for e in events)
     body = []
     for k, g in summ.groupby("kind", sort=False):
-        for t in g.to_dict("records"):
+        for i, t in enumerate(g.to_dict("records")):
             tds = "".join(
                 f"<td class='num' data-stress-kind='{esc(k)}' data-planner='{esc(t['planner'])}' data-event='{e}' "
                 f"data-count='{t[e]}' data-rate='{_num(t[e + '_rate'])}' data-ci-low='{_num(t[e + '_ci_low'])}' "
                 f"data-ci-high='{_num(t[e + '_ci_high'])}'><b class='rate'>{fmt(t[e + '_rate'], 0)}</b>"
                 f"<div class='ci'>[{fmt(t[e + '_ci_low'], 0)}, {fmt(t[e + '_ci_high'], 0)}]</div>"
                 f"<div class='cnt'>{t[e]}</div></td>" for e in events)
-            body.append(f"<tr><th class='rowh'>{esc(k)}</th><td>{esc(t['planner'])}</td><td class='num'>{t['scenes']}"
+            head_k = esc(k) if i == 0 else ""
+            body.append(f"<tr><th class='rowh'>{head_k}</th><td>{esc(t['planner'])}</td><td class='num'>{t['scenes']}"
                         f"</td><td class='num' data-stress-acted='{esc(k)}|{esc(t['planner'])}' "
                         f"data-value='{t['acted']}'>{t['acted']}</td>"
                         f"<td class='num'>{t['miles']:.2f}</td>{tds}</tr>")
