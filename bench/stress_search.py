@@ -18,6 +18,12 @@ with ``turning_truck@1``, seed 3 (idm collided in one of the two turning-truck s
 seed-3 stress run): a kind where idm sometimes, not always, collides. Collisions there happen
 11-15 s after the ego's warm-up (the ego first drives to the junction), so cells need
 ``--duration`` >= ~15 s.
+
+Measured 2026-12-15 (2 cores, local executor, --duration 16, sampler seed 1):
+  turning_truck W (default), budget 200 each: search 115/200 = 0.575 [0.503, 0.644] (random phase
+  6/50, CMA-ES 109/150), uniform 22/200 = 0.110 [0.070, 0.162]: ratio 5.2, Fisher p 6e-24.
+  ``--label "E straight, green: red_light_runner@1"``, budget 100 each: search 10/100 (CMA-ES
+  10/75), uniform 1/100: ratio 10.0, Fisher p 0.005.
 """
 
 from __future__ import annotations
