@@ -104,3 +104,16 @@ def test_needed_and_event_attribution_on_known_frames():
     assert attr.loc["x/001", "on_fallback"] == 0 and bool(attr.loc["x/001", "base_had_it"])
     summary = fc.event_summary(fc.event_attribution(df, dec)).iloc[0]
     assert (summary["events"], summary["after_fallback"], summary["base_had_it"]) == (2, 1, 1)
+
+
+def test_needed_counts_an_event_that_could_not_be_computed_as_absent():
+    # results read back from Parquet hold nullable booleans; an ok base row may carry NA
+    df = pd.DataFrame([
+        {"cell": "b1", "scenario": "x", "scene_id": "x/000", "planner": "ml", "status": "ok",
+         "collision": True, "collision_at_fault": None},
+        {"cell": "f1", "scenario": "x", "scene_id": "x/000", "planner": "ml+fallback", "status": "ok",
+         "collision": False, "collision_at_fault": False},
+    ]).astype({"collision": "boolean", "collision_at_fault": "boolean"})
+    dec = _decisions([("f1", "x", "x/000", "ml+fallback", 0, 0.0, "fallback", "ttc", "comfort_stop")])
+    needed = fc.needed_table(df, dec).set_index("cause")
+    assert needed.loc["ttc", "needed"] == 0 and needed.loc["ttc", "needed_any"] == 1

@@ -96,8 +96,10 @@ def _base_events(df: pd.DataFrame) -> pd.DataFrame:
     ok = df[df["status"] == "ok"]
     cols = [e for e in NEED_EVENTS if e in ok]
     base = ok[ok["planner"].map(_fallback_of).isna()]
-    return base[["scene_id", "planner", *cols]].rename(columns={"planner": "base"}).astype(
-        {c: bool for c in cols}).drop_duplicates(["scene_id", "base"])
+    out = base[["scene_id", "planner", *cols]].rename(columns={"planner": "base"})
+    # an event that could not be computed (NaN, e.g. no reference) did not happen
+    out = out.assign(**{c: out[c].astype("boolean").fillna(False).astype(bool) for c in cols})
+    return out.drop_duplicates(["scene_id", "base"])
 
 
 def needed_table(df: pd.DataFrame, dec: pd.DataFrame) -> pd.DataFrame:
