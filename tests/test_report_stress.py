@@ -4,7 +4,6 @@ with known counts, the HTML section's numbers against them, and one real SUMO ad
 from __future__ import annotations
 
 import math
-from html.parser import HTMLParser
 from pathlib import Path
 
 import pandas as pd
@@ -14,6 +13,7 @@ from sncosim.metrics.rates import rate_ratio
 from sncosim.report import stress
 from sncosim.report.html import write_report
 from sncosim.runner.store import ResultStore
+from tests.test_report import parse as _elements
 
 REPO = Path(__file__).resolve().parent.parent
 NET = REPO / "networks" / "intersection" / "intersection.net.xml"
@@ -109,23 +109,6 @@ def test_causes_sweep_and_worst_scene():
     assert worst.loc[("cut_in", "idm+fallback"), "event"] == "collision"
     assert worst.loc[("jaywalker", "idm+fallback"), "event"] == "close_call"  # the collision of scene 7 is not
     assert worst.loc[(stress.NO_ADVERSARY, "idm+fallback"), "cell"] == ""  # no event there
-
-
-class _Data(HTMLParser):
-    def __init__(self):
-        super().__init__()
-        self.elements: list[dict] = []
-
-    def handle_starttag(self, tag, attrs):
-        d = dict(attrs)
-        if any(k.startswith("data-") for k in d):
-            self.elements.append({"tag": tag, **d})
-
-
-def _elements(html: str) -> list[dict]:
-    p = _Data()
-    p.feed(html)
-    return p.elements
 
 
 def _write(tmp: Path, df: pd.DataFrame) -> Path:
