@@ -117,9 +117,12 @@ def test_kill_9_of_a_worker_is_retried_on_resume(tmp_path, baseline):
     matrix = _matrix(tmp_path)
     out = tmp_path / "out"
     proc = _start(matrix, out)
-    # once the first cell is in, both workers are busy with the next ones (a cell takes ~1 s, the gap ~ms)
+    # once the first cell is in, the workers are busy with the next ones (a cell takes ~1 s, the gap
+    # ~ms); both are killed, so at least one dies with a cell in hand. One caught idle between cells
+    # is replaced and its next cell runs on the new worker.
     _wait_for(lambda: _cells(out) >= 1 and _workers(proc.pid), "the first cell")
-    os.kill(_workers(proc.pid)[0], signal.SIGKILL)
+    for pid in _workers(proc.pid):
+        os.kill(pid, signal.SIGKILL)
     code, err = _finish(proc)
     df = pd.read_parquet(out / "results.parquet")
     died = df[df["error"].str.startswith("worker died")]
@@ -183,3 +186,20 @@ def test_lock_is_exclusive_and_released(tmp_path):
                 pass
     with store.lock():  # released
         pass
+
+
+def test_a_worker_dead_before_its_cell_arrives_refuses_it():
+    """A worker that dies while idle (between cells) makes ``submit`` return False instead of
+    raising BrokenPipeError, so the pool can hand the cell to a fresh worker."""
+    import multiprocessing as mp
+
+    from sncosim.runner.executors.local import _Worker
+
+    worker = _Worker(mp.get_context("spawn"))
+    try:
+        assert worker.conn.poll(WAIT_S) and worker.conn.recv() == "ready"
+        worker.proc.kill()
+        worker.proc.join(WAIT_S)
+        assert worker.submit(object()) is False and worker.task is None
+    finally:
+        worker.stop(kill=True)

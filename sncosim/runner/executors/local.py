@@ -2,7 +2,8 @@
 
 libsumo runs one simulation per process, so every worker runs one cell at a time. Planners and
 models are built in the worker. A worker is replaced after ``max_tasks_per_child`` cells, after
-an error row (libsumo state may be dirty) and when it dies; a cell past ``timeout_s`` (counted
+an error row (libsumo state may be dirty) and when it dies (a worker found dead when it is handed
+a cell is replaced and the cell goes to the new one); a cell past ``timeout_s`` (counted
 from when a ready worker received it) has its worker killed and becomes an error row, and the
 pool goes on.
 """
@@ -65,10 +66,16 @@ class _Worker:
         self.started = 0.0
         self.count = 0
 
-    def submit(self, task: Task) -> None:
+    def submit(self, task: Task) -> bool:
+        """Hand ``task`` to this ready worker; False if it died since it said ready (the pipe is
+        broken), in which case the task never reached it."""
+        try:
+            self.conn.send(task)
+        except OSError:
+            return False
         self.task = task
         self.started = time.monotonic()
-        self.conn.send(task)
+        return True
 
     def stop(self, kill: bool = False) -> None:
         if self.proc.is_alive():
@@ -109,9 +116,13 @@ class LocalExecutor:
         try:
             pool = [_Worker(ctx) for _ in range(min(self.workers, len(tasks)))]
             while True:
-                for w in pool:
+                for i, w in enumerate(pool):
                     if w.ready and w.task is None and pending:
-                        w.submit(pending.popleft())
+                        task = pending.popleft()
+                        if not w.submit(task):  # died while idle: the task goes to a fresh worker
+                            pending.appendleft(task)
+                            w.stop(kill=True)
+                            pool[i] = _Worker(ctx)
                 busy = [w for w in pool if w.task is not None]
                 if progress:
                     progress.set_running(len(busy))
