@@ -2,8 +2,12 @@
 
 The planner's trajectory is a wish; the executed motion comes from this vehicle model, so it is
 physically plausible (no teleport to the planned pose). Reference point: the rear axle.
-- Longitudinal: acceleration command = planned acceleration + speed-error feedback; the
-  actuator follows with a first-order lag (nuPlan: 0.2 s), within the accel/decel limits and
+- Longitudinal: the wanted acceleration at the end of the control step is the plan's
+  acceleration one step ahead plus speed-error feedback; the command is that wish passed through
+  the inverse of the discrete actuator lag (nuPlan: 0.2 s, integrated in SUBSTEPS sub-steps), so
+  the executed acceleration meets the plan's at every step and the executed jerk is the plan's,
+  not 1.2-1.5x it (commanding the plan's acceleration a lag ahead overshot at every replan). The
+  actuator follows within the accel/decel limits and
   the physical jerk bound ``VehicleParams.max_jerk`` (every integration sub-step changes the
   executed acceleration by at most max_jerk * h). Braking towards rest is released so that the
   deceleration reaches 0 as the speed does, within the same jerk bound (no stopping jolt).
@@ -56,13 +60,24 @@ class Command:
     steer: float  # rad
 
 
-def track(state: VehicleState, plan: Trajectory, vehicle: VehicleParams) -> Command:
-    """Acceleration and steering commands that follow ``plan`` from ``state`` (pure)."""
+def lag_response(dt: float, lag: float) -> float:
+    """Fraction of a step change in command (0-1] that the first-order actuator of time constant
+    ``lag`` (s) has executed after one control step of ``dt`` s, integrated as step_vehicle does
+    (SUBSTEPS explicit sub-steps): a_end = a + lag_response * (a_cmd - a). 0.414 at dt 0.1, lag 0.2."""
+    if lag <= 0.0:
+        return 1.0
+    return 1.0 - (1.0 - min(dt / SUBSTEPS / lag, 1.0)) ** SUBSTEPS
+
+
+def track(state: VehicleState, plan: Trajectory, vehicle: VehicleParams, dt: float | None = None) -> Command:
+    """Acceleration and steering commands that follow ``plan`` from ``state`` over the next
+    control step of ``dt`` s (default: the plan's step) (pure)."""
+    dt = plan.dt if dt is None else dt
     s = plan.states
     pts = s[:, :2].tolist()  # plain floats: this runs every step, numpy overhead dominates
     n = len(pts)
     # 1. where on the plan are we (nearest segment among the first few: plans start at the ego)
-    best, seg, along = float("inf"), 0, 0.0
+    best, seg, along, frac = float("inf"), 0, 0.0, 0.0
     for i in range(min(n - 1, PROJECTION_WINDOW)):
         (x0, y0), (x1, y1) = pts[i], pts[i + 1]
         dx, dy = x1 - x0, y1 - y0
@@ -71,11 +86,13 @@ def track(state: VehicleState, plan: Trajectory, vehicle: VehicleParams) -> Comm
         fx, fy = x0 + u * dx - state.x, y0 + u * dy - state.y
         d2 = fx * fx + fy * fy
         if d2 < best:
-            best, seg, along = d2, i, u * math.sqrt(l2)
-    # 2. longitudinal: the plan's speed one step ahead, its acceleration one actuator lag ahead
-    t_ahead = min(seg + 1, n - 1)
-    t_lag = min(seg + 1 + int(round(vehicle.accel_lag / max(plan.dt, 1e-6))), n - 1)
-    accel = float(s[t_lag, 4]) + SPEED_GAIN * (float(s[t_ahead, 3]) - state.v)
+            best, seg, along, frac = d2, i, u * math.sqrt(l2), u
+    # 2. longitudinal: wanted acceleration at the end of the step = the plan's there + feedback on
+    #    the speed error here; the command inverts the actuator lag so the executed one meets it
+    t_here = seg + frac  # plan index of the projection (fractional)
+    v_plan = _interp(s, 3, t_here, n)
+    a_want = _interp(s, 4, t_here + dt / max(plan.dt, 1e-6), n) + SPEED_GAIN * (v_plan - state.v)
+    accel = state.a + (a_want - state.a) / lag_response(dt, vehicle.accel_lag)
     # 3. lateral: pure pursuit on the planned path (rear-axle reference), preview grows with speed
     remaining = max(PREVIEW_MIN_M, PREVIEW_TIME_S * state.v) + along
     tx, ty = pts[-1]
@@ -99,6 +116,17 @@ def track(state: VehicleState, plan: Trajectory, vehicle: VehicleParams) -> Comm
         kappa = 2.0 * lat / dist2
     steer = math.atan(kappa * vehicle.wheelbase)
     return Command(accel=float(accel), steer=float(steer))
+
+
+def _interp(s, column: int, index: float, n: int) -> float:
+    """Plan column ``column`` at fractional row ``index``, linear, held at the ends."""
+    if index <= 0.0:
+        return float(s[0, column])
+    if index >= n - 1:
+        return float(s[n - 1, column])
+    i = int(index)
+    u = index - i
+    return float(s[i, column]) * (1.0 - u) + float(s[i + 1, column]) * u
 
 
 def release_decel(v: float, max_jerk: float, h: float) -> float:

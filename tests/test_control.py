@@ -127,3 +127,35 @@ def test_executed_jerk_never_exceeds_the_bound(v0, a0, accels):
     jerk = np.array([s.jerk for s in states[1:]])
     assert np.all(np.abs(jerk) <= VEH.max_jerk + 1e-9)
     assert all(s.v >= 0.0 for s in states)
+
+
+def braking_plan(state: VehicleState, jerk: float, floor: float) -> Trajectory:
+    """A straight plan from ``state`` whose acceleration ramps at ``jerk`` (m/s^3) down to ``floor``
+    (m/s^2) and holds it until rest: what a comfort-stop candidate asks for."""
+    n, dt = 41, 0.1
+    s = np.zeros((n, 7))
+    x, v, a = state.x, state.v, state.a
+    for k in range(n):
+        s[k, 0], s[k, 3], s[k, 4] = x, v, a if v > 0 else 0.0
+        s[k, 5] = jerk if a > floor and v > 0 else 0.0
+        a_next = max(a + jerk * dt, floor)
+        x += v * dt + 0.5 * a * dt * dt
+        v = max(v + a * dt, 0.0)
+        a = a_next
+    return Trajectory(state.time, dt, s)
+
+
+@pytest.mark.parametrize("jerk", [-2.0, -4.13])
+def test_replanned_braking_executes_the_planned_jerk(jerk):
+    """Replanning a smooth stop from the executed state every step (as the fallback does) executes
+    the plan's jerk, not an overshoot of it: the tracker inverts the actuator lag instead of
+    commanding the acceleration a lag ahead (that executed 1.2-1.5x the planned jerk and turned a
+    4.13 m/s^3 candidate into discomfort braking below -5)."""
+    st = VehicleState(0, 0, 0, 0, 12.0, 0, 0)
+    jerks = []
+    for _ in range(20):
+        st = step_vehicle(st, track(st, braking_plan(st, jerk, -3.0), VEH, 0.1), 0.1, VEH)
+        jerks.append(st.jerk)
+    assert min(jerks) >= 1.05 * jerk  # within 5 % of the plan's jerk
+    assert min(jerks) <= 0.9 * jerk  # and it does brake as planned
+    assert abs(st.a + 3.0) < 0.1  # reaches the planned deceleration

@@ -237,7 +237,7 @@ def _step(
     recorder.plan(out)
     clock.plan += clock.lap()
     # 3. track the plan with the vehicle model
-    vstate = step_vehicle(vstate, track(vstate, out.trajectory, vehicle), scene.step_s, vehicle)
+    vstate = step_vehicle(vstate, track(vstate, out.trajectory, vehicle, scene.step_s), scene.step_s, vehicle)
     # 4. move the ego, let the adversaries act and step SUMO
     ego_mod.move_ego(vstate.x, vstate.y, vstate.theta, vehicle, lane_hint=obs.ego_lane_id)
     clock.control += clock.lap()
