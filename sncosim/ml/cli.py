@@ -92,6 +92,19 @@ def _cmd_train(args: argparse.Namespace) -> int:
     fcfg, ss = _samples(args)
     hours = sum(ss.scene_hours)
     meta = {"data": str(args.data), "data_demo_hours": round(hours, 2)}
+    if args.extra_samples:
+        from sncosim.ml.dataset import concat_samples, load_cache
+
+        extra = []
+        for path in args.extra_samples:
+            if not Path(path).is_file():
+                raise FileNotFoundError(f"{path}: samples file not found (--extra-samples)")
+            extra.append(load_cache(Path(path)))
+            if extra[-1].features.ego.shape[1:] != ss.features.ego.shape[1:]:
+                raise ValueError(f"{path}: ego features {extra[-1].features.ego.shape[1:]} do not match the "
+                                 f"demonstrations' {ss.features.ego.shape[1:]} (--extra-samples: other FeatureConfig)")
+        ss = concat_samples(ss, *extra)
+        meta["extra_samples"] = [f"{p} ({len(e)} samples)" for p, e in zip(args.extra_samples, extra)]
     if args.init:
         meta["init"] = str(args.init)
     metrics = train(ss, args.out, fcfg, ModelConfig(ego_dim=fcfg.ego_dim), _train_config(args), resume=args.resume,
@@ -174,6 +187,8 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, help="checkpoint path (written after every epoch)")
     p.add_argument("--resume", action="store_true", help="continue from --out if it exists")
     p.add_argument("--init", default="", help="warm start from this checkpoint's weights (where shapes agree)")
+    p.add_argument("--extra-samples", action="append", default=[], metavar="NPZ",
+                   help="labelled closed-loop states to add (python -m sncosim.ml.dagger; repeatable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _common_train(p)
     p.set_defaults(func=_guard(_cmd_train))

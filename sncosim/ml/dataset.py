@@ -228,6 +228,19 @@ def load_cache(path: Path) -> SampleSet:
     )
 
 
+def concat_samples(*sets: SampleSet) -> SampleSet:
+    """One SampleSet of several (e.g. demonstrations + closed-loop labelled states); scene indices
+    are offset so every set's scenes stay distinct (and whole in split_by_scene)."""
+    offsets = np.cumsum([0] + [len(s.scene_ids) for s in sets[:-1]])
+    return SampleSet(
+        Features(*(np.concatenate([getattr(s.features, n) for s in sets]) for n in FEATURE_FIELDS)),
+        np.concatenate([s.target for s in sets]),
+        np.concatenate([s.scene.astype(np.int32) + np.int32(o) for s, o in zip(sets, offsets)]),
+        [sid for s in sets for sid in s.scene_ids],
+        [h for s in sets for h in s.scene_hours],
+    )
+
+
 def split_by_scene(ss: SampleSet, val_fraction: float = 0.25, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Sample indices (train, val). Whole scenes go to one side: the scenes are ordered by a seeded
     hash of their id and the first ``round(val_fraction * scenes)`` (at least one) are held out."""
