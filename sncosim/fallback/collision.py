@@ -23,7 +23,7 @@ import numpy as np
 
 from sncosim.fallback.limits import PAPER_CLOSE_CALL_M, PAPER_HEADWAY_S, PAPER_TTC_S, PLAN_RSS, RssParams
 from sncosim.fallback.prediction import AgentForecast
-from sncosim.geometry import boxes_overlap
+from sncosim.geometry import boxes_overlap, wrap_angle
 from sncosim.metrics.footprints import (
     FOLLOW_MAX_HEADING_DIFF_RAD,
     HEADWAY_MIN_SPEED_MPS,
@@ -69,6 +69,20 @@ def rss_safe_distance(v_rear, v_front, params: RssParams, accel_rear=None):
     return np.maximum(d, 0.0)
 
 
+BOX_REACH_PAD_M = 0.01  # m added to a box contact's reach in the mode prefilter (float32 distances below)
+HEADING_PAD_RAD = 1e-6  # rad of slack in the heading prefilter (the checks compare cosines)
+
+
+def _heading_compatible(agent_theta: np.ndarray, ego_theta: np.ndarray) -> np.ndarray:
+    """(M,) True where an agent mode's heading (M, T) comes within 60 deg (SAME_DIRECTION_COS) of the
+    heading of some ego state (N, T) at the same time: by the triangle inequality against candidate 0's
+    heading widened by the candidates' spread at that time, a superset of the exact (N, T, M) test."""
+    ref = ego_theta[0]
+    spread = np.abs(wrap_angle(ego_theta - ref)).max(0)  # (T,)
+    limit = math.acos(SAME_DIRECTION_COS) + spread + HEADING_PAD_RAD
+    return (np.abs(wrap_angle(agent_theta - ref)) < limit).any(1)
+
+
 def _ego_centres(states: np.ndarray, vehicle: VehicleParams):
     off = vehicle.center_from_rear_axle
     th = states[..., THETA]
@@ -103,7 +117,13 @@ def collision_failures(
                    float(rss_safe_distance(v_max, 0.0, config.rss, accel_rear=float(s[..., A].max()))))
     long_range = min(LEADER_RANGE_M, fail_gap + vehicle.length + float(pred.length.max()))
     reach = max(long_range, float(r_e + r_a.max() + config.margin))
-    keep_m = ((bx * bx + by * by) < reach**2).any(1)
+    b2 = bx * bx + by * by
+    keep_m = (b2 < reach**2).any(1)
+    # of those, only the modes that can matter: near enough for a box contact, or a non-pedestrian
+    # heading within 60 deg of some ego state (RSS, TTC and headway read no other); the others' triples
+    # would change no output
+    box_m = (b2 < (r_e + r_a[:, None] + config.margin + BOX_REACH_PAD_M) ** 2).any(1)
+    keep_m &= box_m | (~pred.pedestrian & _heading_compatible(pred.theta[:, :t], eth))
     if not keep_m.any():
         return out, first
     sel = np.flatnonzero(keep_m)

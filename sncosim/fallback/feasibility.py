@@ -41,25 +41,65 @@ def feasibility_failures(
         return _failures(s, dt, ego, limits)
 
 
+def feasibility_failures_by_preset(
+    states: np.ndarray, dt: float, ego: EgoState, presets: tuple[FeasibilityLimits, ...]
+) -> list[dict[str, np.ndarray]]:
+    """:func:`feasibility_failures` for each preset of ``presets`` (the same masks), with the derived
+    quantities (jerk, curvature rate, lateral acceleration, ...) computed once for all of them."""
+    s = np.asarray(states, dtype=float)
+    if s.ndim == 2:
+        s = s[None]
+    with np.errstate(invalid="ignore", over="ignore"):
+        q = _quantities(s, ego, dt)
+        return [_compare(q, limits) for limits in presets]
+
+
 def _failures(s: np.ndarray, dt: float, ego: EgoState, limits: FeasibilityLimits) -> dict[str, np.ndarray]:
+    return _compare(_quantities(s, ego, dt), limits)
+
+
+def _quantities(s: np.ndarray, ego: EgoState, dt: float) -> dict[str, np.ndarray]:
+    """The per-state magnitudes the limits bound: each |.| (N, T) or (N, T-1), and the start errors (N,)."""
     v, a, k = s[..., V], s[..., A], s[..., KAPPA]
     jerk = np.diff(a, axis=1) / dt  # (N, T-1)
     kdot = np.diff(k, axis=1) / dt  # dκ/dt, 1/(m s)
     v_mid = 0.5 * (v[:, 1:] + v[:, :-1])
-    out = {
+    return {
         "non_finite": ~np.isfinite(s).all(axis=(1, 2)),
-        "not_at_ego_state": (
-            (np.hypot(s[:, 0, X] - ego.x, s[:, 0, Y] - ego.y) > limits.start_position_tol)
-            | (np.abs(wrap_angle(s[:, 0, THETA] - ego.theta)) > limits.start_heading_tol)
-            | (np.abs(s[:, 0, V] - ego.v) > limits.start_speed_tol)
-        ),
-        "infeasible_speed": ((v < -EPS) | (v > limits.max_speed + EPS)).any(1),
-        "infeasible_accel": ((a > limits.max_accel + EPS) | (a < -limits.max_decel - EPS)).any(1),
-        "infeasible_jerk": (np.abs(jerk) > limits.max_lon_jerk + EPS).any(1),
-        "infeasible_curvature": (np.abs(k) > limits.max_curvature + EPS).any(1),
-        "infeasible_curvature_rate": (np.abs(kdot) > limits.max_curvature_rate + EPS).any(1),
-        "infeasible_lat_accel": (np.abs(v * v * k) > limits.max_lat_accel + EPS).any(1),
-        "infeasible_steering_jerk": (np.abs(kdot * v_mid) > limits.max_steering_jerk + EPS).any(1),
+        "start_position": np.hypot(s[:, 0, X] - ego.x, s[:, 0, Y] - ego.y),
+        "start_heading": np.abs(wrap_angle(s[:, 0, THETA] - ego.theta)),
+        "start_speed": np.abs(s[:, 0, V] - ego.v),
+        # row maxima ignoring NaN (fmax), as the per-state comparisons they replace (NaN compares False)
+        "v_min": _lo(v), "v_max": _hi(v), "a_max": _hi(a), "a_min": _lo(a),
+        "jerk": _hi(np.abs(jerk)), "k": _hi(np.abs(k)), "kdot": _hi(np.abs(kdot)), "lat": _hi(np.abs(v * v * k)),
+        "steer": _hi(np.abs(kdot * v_mid)),
     }
-    return out
+
+
+def _hi(x: np.ndarray) -> np.ndarray:
+    """Row maxima (N,) of (N, K) ignoring NaN; -inf for an all-NaN or empty row."""
+    return np.fmax.reduce(x, axis=1, initial=-np.inf)
+
+
+def _lo(x: np.ndarray) -> np.ndarray:
+    """Row minima (N,) of (N, K) ignoring NaN; inf for an all-NaN or empty row."""
+    return np.fmin.reduce(x, axis=1, initial=np.inf)
+
+
+def _compare(q: dict[str, np.ndarray], limits: FeasibilityLimits) -> dict[str, np.ndarray]:
+    return {
+        "non_finite": q["non_finite"],
+        "not_at_ego_state": (
+            (q["start_position"] > limits.start_position_tol)
+            | (q["start_heading"] > limits.start_heading_tol)
+            | (q["start_speed"] > limits.start_speed_tol)
+        ),
+        "infeasible_speed": (q["v_min"] < -EPS) | (q["v_max"] > limits.max_speed + EPS),
+        "infeasible_accel": (q["a_max"] > limits.max_accel + EPS) | (q["a_min"] < -limits.max_decel - EPS),
+        "infeasible_jerk": q["jerk"] > limits.max_lon_jerk + EPS,
+        "infeasible_curvature": q["k"] > limits.max_curvature + EPS,
+        "infeasible_curvature_rate": q["kdot"] > limits.max_curvature_rate + EPS,
+        "infeasible_lat_accel": q["lat"] > limits.max_lat_accel + EPS,
+        "infeasible_steering_jerk": q["steer"] > limits.max_steering_jerk + EPS,
+    }
 

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sncosim.fallback.candidates import EMERGENCY_STOP, Candidates
+from sncosim.fallback.candidates import EMERGENCY_STOP, Candidates, _lateral, frenet_to_states
 from sncosim.fallback.checks import any_failure
 from sncosim.fallback.config import FallbackConfig
-from sncosim.fallback.feasibility import feasibility_failures
+from sncosim.fallback.feasibility import feasibility_failures_by_preset
 from sncosim.fallback.legality import CAUSES as LEGALITY_CAUSES
 from sncosim.fallback.legality import footprint_corners, footprint_state_masks, legality_failures
 from sncosim.fallback.legality_map import LegalityMap
@@ -49,15 +49,14 @@ def footprint_states_by_arc(candidates: Candidates, rows: np.ndarray, legality_m
     grid = s0 + ARC_STEP_M * np.arange(int(np.ceil(max(top - s0, 0.0) / ARC_STEP_M)) + 2)
     pos = np.clip((arc - s0) / ARC_STEP_M, 0.0, len(grid) - 1)
     lo, hi = np.floor(pos).astype(int), np.ceil(pos).astype(int)
-    out: dict[str, np.ndarray] = {}
-    for length in np.unique(lengths):
-        path = candidates.path_states(float(length), grid)[None]  # (1, G, 7)
-        masks = footprint_state_masks(path, footprint_corners(path, vehicle), legality_map)
-        sel = lengths == length
-        for cause, bad in masks.items():
-            m = out.setdefault(cause, np.zeros(arc.shape, bool))
-            m[sel] = bad[0, lo[sel]] | bad[0, hi[sel]]
-    return out
+    profiles, which = np.unique(lengths, return_inverse=True)
+    # every lateral profile in one pass over (P, G): one footprint lookup for all of them
+    d, dp, dpp = _lateral(*candidates.lateral_start, profiles[:, None], np.clip(grid - s0, 0.0, None)[None])
+    z = np.zeros_like(d)
+    path = frenet_to_states(candidates.ref, np.broadcast_to(grid, d.shape), z, z, z, d, dp, dpp)  # (P, G, 7)
+    masks = footprint_state_masks(path, footprint_corners(path, vehicle), legality_map)
+    which = which.reshape(-1, 1)
+    return {cause: bad[which, lo] | bad[which, hi] for cause, bad in masks.items()}
 
 
 def screen_candidates(candidates: Candidates, dt: float, observation: Observation, config: FallbackConfig,
@@ -66,8 +65,8 @@ def screen_candidates(candidates: Candidates, dt: float, observation: Observatio
     states = candidates.states
     count = len(states)
     if config.uses("feasibility"):
-        comfort_failures = feasibility_failures(states, dt, observation.ego, config.feasibility)
-        physical_failures = feasibility_failures(states, dt, observation.ego, config.physical)
+        comfort_failures, physical_failures = feasibility_failures_by_preset(
+            states, dt, observation.ego, (config.feasibility, config.physical))
     else:
         comfort_failures = physical_failures = {}
     physical_ok = ~any_failure(physical_failures, count)

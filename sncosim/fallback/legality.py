@@ -83,11 +83,13 @@ def footprint_corners(states: np.ndarray, vehicle) -> np.ndarray:
     return np.stack([x, y], -1)
 
 
-def bumper_travel(states: np.ndarray, vehicle) -> np.ndarray:
-    """Path length (N, T) the front bumper centre has travelled since state 0 (m)."""
+def bumper_travel(states: np.ndarray, vehicle, cos_sin: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Path length (N, T) the front bumper centre has travelled since state 0 (m); ``cos_sin``: the
+    headings' cosines and sines (N, T) when the caller has them."""
     th = states[..., THETA]
-    fx = states[..., X] + vehicle.front_from_rear_axle * np.cos(th)
-    fy = states[..., Y] + vehicle.front_from_rear_axle * np.sin(th)
+    c, sn = (np.cos(th), np.sin(th)) if cos_sin is None else cos_sin
+    fx = states[..., X] + vehicle.front_from_rear_axle * c
+    fy = states[..., Y] + vehicle.front_from_rear_axle * sn
     step = np.hypot(np.diff(fx, axis=1), np.diff(fy, axis=1))
     return np.concatenate([np.zeros((len(states), 1)), np.cumsum(step, axis=1)], axis=1)
 
@@ -230,7 +232,8 @@ def legality_failures(
     n, t = s.shape[:2]
     veh = obs.vehicle
     times = dt * np.arange(t)
-    travel = bumper_travel(s, veh)
+    cos_sin = np.cos(s[..., THETA]), np.sin(s[..., THETA])  # shared by the bumper travel and the crosswalks
+    travel = bumper_travel(s, veh, cos_sin)
     v = s[..., V]
     out = {c: np.zeros(n, bool) for c in CAUSES}
     v0 = obs.ego.v
@@ -275,14 +278,11 @@ def legality_failures(
         out["right_of_way"] |= _yield_violation(
             travel, times, jf.ego_distance, ego_exit, jf.foe_distance, foe_exit, fv, fa, config
         )
-    corners = None
     if any(cw.pedestrians for cw in obs.crosswalks):
-        corners = footprint_corners(s, veh)
-        out["pedestrian_crosswalk"] = _crosswalk_violation(s, corners, obs, dt, config)
+        out["pedestrian_crosswalk"] = _crosswalk_violation(s, obs, dt, config, cos_sin)
     if legality_map is not None:
         if footprint_states is None:
-            footprint_states = footprint_state_masks(s, footprint_corners(s, veh) if corners is None else corners,
-                                                     legality_map)
+            footprint_states = footprint_state_masks(s, footprint_corners(s, veh), legality_map)
         for cause, bad in footprint_states.items():
             out[cause] = _enters_after_clear(bad)
     return out
@@ -336,14 +336,15 @@ def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_
     return enters & (f_in < t_out_e + config.minor_time_gap) & (f_out > t_in_e)
 
 
-def _crosswalk_violation(s, corners, obs: Observation, dt, config) -> np.ndarray:
+def _crosswalk_violation(s, obs: Observation, dt, config, cos_sin) -> np.ndarray:
+    """(N,) the footprint on a crosswalk while one of its pedestrians is near; the footprint's corners
+    are computed only at the states whose box centre is near the crosswalk's bounding box."""
     n, t = s.shape[:2]
     veh = obs.vehicle
     bad = np.zeros(n, bool)
     agents = {a.id: a for a in obs.agents}
     times = dt * np.arange(t)
-    th = s[..., THETA]
-    c, sn = np.cos(th), np.sin(th)
+    c, sn = cos_sin
     cx = s[..., X] + veh.center_from_rear_axle * c
     cy = s[..., Y] + veh.center_from_rear_axle * sn
     half_diag = 0.5 * np.hypot(veh.length, veh.width)
@@ -357,20 +358,20 @@ def _crosswalk_violation(s, corners, obs: Observation, dt, config) -> np.ndarray
         ni, ti = ni[keep], ti[keep]
         if not len(ni):
             continue
-        cor = corners[ni, ti]  # (P, 4, 2)
+        cor = footprint_corners(s[ni, ti], veh)  # (P, 4, 2)
         pts = np.concatenate([cor, 0.5 * (cor + np.roll(cor, -1, axis=1))], axis=1)  # corners + edge midpoints
         on = shapely.contains_xy(shapely.Polygon(cw.polygon), pts[..., 0], pts[..., 1]).any(-1)
         ni, ti = ni[on], ti[on]
         if not len(ni):
             continue
         pc, ps, px0, py0 = c[ni, ti], sn[ni, ti], cx[ni, ti], cy[ni, ti]
-        near = np.zeros(len(ni), bool)
-        for p in peds:
-            px = p.x + p.v * np.cos(p.theta) * times[ti]
-            py = p.y + p.v * np.sin(p.theta) * times[ti]
-            dx, dy = px - px0, py - py0
-            lx = np.abs(dx * pc + dy * ps) - veh.length / 2
-            ly = np.abs(-dx * ps + dy * pc) - veh.width / 2
-            near |= np.hypot(np.maximum(lx, 0), np.maximum(ly, 0)) < config.ped_clearance
+        # every pedestrian (K, 1) against every state (P,) at once
+        p_x, p_y, p_v, p_th = (np.array([[getattr(p, f)] for p in peds], float) for f in ("x", "y", "v", "theta"))
+        px = p_x + p_v * np.cos(p_th) * times[ti]
+        py = p_y + p_v * np.sin(p_th) * times[ti]
+        dx, dy = px - px0, py - py0
+        lx = np.abs(dx * pc + dy * ps) - veh.length / 2
+        ly = np.abs(-dx * ps + dy * pc) - veh.width / 2
+        near = (np.hypot(np.maximum(lx, 0), np.maximum(ly, 0)) < config.ped_clearance).any(0)
         bad[ni[near]] = True
     return bad

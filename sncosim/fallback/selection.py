@@ -23,6 +23,9 @@ from sncosim.fallback.collision import LazyCollisionCheck
 from sncosim.fallback.filters import CandidateScreen
 
 COLLISION_CHUNK = 16  # candidates per collision-check batch while searching for the closest feasible one
+# the first batch is smaller: the closest candidate is usually collision-free, and a collision check
+# costs about 0.3 ms + 0.035 ms per candidate (bench/fallback.py's scenes), so 4 then 16 at a time
+FIRST_COLLISION_CHUNK = 4
 
 
 def l2_distances(candidate_states: np.ndarray, proposal_states: np.ndarray) -> np.ndarray:
@@ -45,8 +48,10 @@ class ClosestFeasibleSelector:
         for feasible in (screen.comfort_ok, screen.physical_ok):
             order = np.flatnonzero(feasible & screen.legal_ok)
             order = order[np.argsort(distance[order], kind="stable")]
-            for start in range(0, len(order), self.chunk_size):
-                chunk = order[start : start + self.chunk_size]
+            start = 0
+            while start < len(order):
+                size = min(FIRST_COLLISION_CHUNK, self.chunk_size) if start == 0 else self.chunk_size
+                chunk, start = order[start : start + size], start + size
                 collisions.check(chunk)
                 collision_free = chunk[~collisions.collides[chunk]]
                 if len(collision_free):
