@@ -90,11 +90,14 @@ def _ego_centres(states: np.ndarray, vehicle: VehicleParams):
 
 
 def collision_failures(
-    states: np.ndarray, vehicle: VehicleParams, pred: AgentForecast, config: CollisionConfig = CollisionConfig()
+    states: np.ndarray, vehicle: VehicleParams, pred: AgentForecast, config: CollisionConfig = CollisionConfig(),
+    *, prefilter: bool = True,
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Masks (N,) for each cause in CAUSES, and the first colliding state index (N,) (T if none).
 
     ``states`` (N, T, 7) ego trajectories; ``pred`` must have at least T states at the same dt.
+    ``prefilter`` False keeps every agent mode within reach (the same answer, slower: the reference
+    tests/test_fallback_fast.py compares against).
     """
     s = states if states.ndim == 3 else states[None]
     n, t = s.shape[:2]
@@ -122,8 +125,9 @@ def collision_failures(
     # of those, only the modes that can matter: near enough for a box contact, or a non-pedestrian
     # heading within 60 deg of some ego state (RSS, TTC and headway read no other); the others' triples
     # would change no output
-    box_m = (b2 < (r_e + r_a[:, None] + config.margin + BOX_REACH_PAD_M) ** 2).any(1)
-    keep_m &= box_m | (~pred.pedestrian & _heading_compatible(pred.theta[:, :t], eth))
+    if prefilter:
+        box_m = (b2 < (r_e + r_a[:, None] + config.margin + BOX_REACH_PAD_M) ** 2).any(1)
+        keep_m &= box_m | (~pred.pedestrian & _heading_compatible(pred.theta[:, :t], eth))
     if not keep_m.any():
         return out, first
     sel = np.flatnonzero(keep_m)
