@@ -4,8 +4,11 @@ Run: ``python bench/fallback.py [--n 300] [--predictor ctrv|lane]``. Threads are
 before numpy / torch load. Scenes are micro-scenes (tests/junction_microscenes.py) with 30
 agents within 60 m (a leader, queued and parked cars, oncoming and crossing traffic,
 pedestrians on a crosswalk) and a red light ahead, so the proposal fails and every candidate is
-generated and checked (the worst case); the feasible-proposal path (green light, the proposal is
-a trajectory the layer accepts) is timed separately.
+generated and screened (feasibility, legality), and collision-checked closest first until one is
+free; the feasible-proposal path (green light, the proposal is a trajectory the layer accepts) is
+timed separately, and so is a blocked lane (the leader stopped 9-13 m ahead: the closest
+candidates collide, so many more are collision-checked before one is chosen). Each line gives
+wall p50 / p95 / p99 / max and process-CPU p50 / p99 (ms); on a shared machine trust the CPU times.
 """
 
 from __future__ import annotations
@@ -31,9 +34,12 @@ from sncosim.types import AgentKind, Observation  # noqa: E402
 from tests import junction_microscenes as ms  # noqa: E402
 
 
-def scene(rng: np.random.Generator, red: bool) -> Observation:
-    """30 agents around the ego at 10-13 m/s on the micro road."""
-    ag = [ms.agent("lead", 35.0 + rng.uniform(0, 10), 0.0, v=8.0 + rng.uniform(0, 2))]
+def scene(rng: np.random.Generator, red: bool, blocked: bool = False) -> Observation:
+    """30 agents around the ego at 10-13 m/s on the micro road; ``blocked``: the leader stands 9-13 m ahead."""
+    if blocked:
+        ag = [ms.agent("lead", 9.0 + rng.uniform(0, 4), 0.0, v=0.0)]
+    else:
+        ag = [ms.agent("lead", 35.0 + rng.uniform(0, 10), 0.0, v=8.0 + rng.uniform(0, 2))]
     for i in range(10):  # oncoming lane
         ag.append(ms.agent(f"on{i}", -40.0 + 10.0 * i + rng.uniform(0, 3), ms.LANE_W, theta=np.pi,
                            v=rng.uniform(8, 13), lane_id="w_0"))
@@ -55,12 +61,13 @@ def scene(rng: np.random.Generator, red: bool) -> Observation:
     return ms.with_stop_line(obs, "r" if red else "G", 48.0)
 
 
-def timings(n: int, red: bool, config: FallbackConfig, rm) -> tuple[np.ndarray, np.ndarray, list[str], int]:
+def timings(n: int, red: bool, config: FallbackConfig, rm, blocked: bool = False
+            ) -> tuple[np.ndarray, np.ndarray, list[str], int]:
     """Wall and process-CPU milliseconds per decision, the labels, and the candidate count."""
     rng = np.random.default_rng(0)
     context = FallbackContext.build(rm, config)
     out, cpu, labels = [], [], []
-    scenes = [scene(rng, red) for _ in range(n)]
+    scenes = [scene(rng, red, blocked) for _ in range(n)]
     decide(scenes[0], ms.constant(scenes[0]), context)  # warm the context's raster tiles
     for obs in scenes:
         prop = ms.constant(obs)
@@ -89,14 +96,16 @@ def main() -> None:
     rm = ms.roadmap()
     config = FallbackConfig(predictor=args.predictor)
     n_agents = len(scene(np.random.default_rng(0), True).agents)
-    for red in (True, False):
-        ms_, cpu, labels, n_cand = timings(args.n, red, config, rm)
+    cases = (("infeasible proposal (red light) -> candidates", True, False),
+             ("feasible proposal (green) -> checks only", False, False),
+             ("blocked lane (red, leader stopped ahead)", True, True))
+    for what, red, blocked in cases:
+        ms_, cpu, labels, n_cand = timings(args.n, red, config, rm, blocked)
         kinds = {k: labels.count(k) for k in sorted(set(labels))}
-        what = "infeasible proposal (red light) -> candidates" if red else "feasible proposal (green) -> checks only"
+        p50, p95, p99 = np.percentile(ms_, (50, 95, 99))
         print(f"{what:50s} predictor={args.predictor} agents={n_agents} candidates={n_cand} horizon=4.0s "
-              f"n={args.n}: p50 {np.percentile(ms_, 50):.2f} ms  p99 {np.percentile(ms_, 99):.2f} ms  "
-              f"max {ms_.max():.2f} ms | cpu p50 {np.percentile(cpu, 50):.2f} p99 {np.percentile(cpu, 99):.2f} ms "
-              f"| labels {kinds}")
+              f"n={args.n}: p50 {p50:.2f} ms  p95 {p95:.2f} ms  p99 {p99:.2f} ms  max {ms_.max():.2f} ms "
+              f"| cpu p50 {np.percentile(cpu, 50):.2f} p99 {np.percentile(cpu, 99):.2f} ms | labels {kinds}")
     ml = ml_plan_ms(args.n)
     if ml is not None:
         print(f"{'ML planner (shipped model) plan() on the same scenes':50s} n={args.n}: "

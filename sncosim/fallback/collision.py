@@ -123,14 +123,16 @@ def collision_failures(
     b2 = bx * bx + by * by
     keep_m = (b2 < reach**2).any(1)
     # of those, only the modes that can matter: near enough for a box contact, or a non-pedestrian
-    # heading within 60 deg of some ego state (RSS, TTC and headway read no other); the others' triples
-    # would change no output
+    # heading within 60 deg of some ego state (RSS, TTC and headway read no other; the corridor below
+    # runs on these only); the others' triples would change no output
     if prefilter:
         box_m = (b2 < (r_e + r_a[:, None] + config.margin + BOX_REACH_PAD_M) ** 2).any(1)
-        keep_m &= box_m | (~pred.pedestrian & _heading_compatible(pred.theta[:, :t], eth))
+        lon_m = ~pred.pedestrian & _heading_compatible(pred.theta[:, :t], eth)
+        keep_m &= box_m | lon_m
     if not keep_m.any():
         return out, first
     sel = np.flatnonzero(keep_m)
+    corridor = np.flatnonzero(lon_m[sel]) if prefilter else np.arange(len(sel))  # into sel
     r_a = r_a[sel]
     ax, ay, ath = px[sel], py[sel], pred.theta[sel, :t]
     p_len, p_wid, p_v = pred.length[sel], pred.width[sel], pred.v[sel, :t]
@@ -143,6 +145,7 @@ def collision_failures(
     d2 = dx * dx + dy * dy
     near = d2 < (r_e + r_a + config.margin) ** 2
     near[:, 0, :] = False
+    near &= (s[..., V] >= MIN_SPEED)[..., None]  # at rest the ego is not at fault (below): no SAT needed
     ni, ti, mi = np.nonzero(near)
     if len(ni):
         hit = boxes_overlap(
@@ -152,8 +155,7 @@ def collision_failures(
         # not at fault (nuPlan's convention): a same-direction agent whose centre is behind the ego's
         # runs into the ego's rear; the ego cannot avoid it by braking, so it does not count
         # (classified at the pair's first contact: CTRV drives such a follower on through the ego);
-        # nor is being hit while at rest (nuPlan's at-fault rule)
-        hit &= s[ni, ti, V] >= MIN_SPEED
+        # nor is being hit while at rest (nuPlan's at-fault rule; those states are out of ``near``)
         ni, ti, mi = ni[hit], ti[hit], mi[hit]
         if len(ni):
             rel_lon = dx[ni, ti, mi] * np.cos(eth[ni, ti]) + dy[ni, ti, mi] * np.sin(eth[ni, ti])
@@ -173,6 +175,9 @@ def collision_failures(
 
     # ---- longitudinal: leader in the ego's (curved) corridor at every state; the corridor test
     # runs on every (candidate, state, agent) triple, the metrics only on the triples inside it
+    if len(corridor) < len(sel):
+        dx, dy, d2 = dx[..., corridor], dy[..., corridor], d2[..., corridor]
+        r_a, ath, p_len, p_wid, p_v, p_ped = (a[corridor] for a in (r_a, ath, p_len, p_wid, p_v, p_ped))
     c, sn = np.cos(eth).astype(f4)[..., None], np.sin(eth).astype(f4)[..., None]
     lon = dx * c + dy * sn
     lat = -dx * sn + dy * c - (0.5 * s[..., KAPPA]).astype(f4)[..., None] * lon * lon

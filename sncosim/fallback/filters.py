@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sncosim.fallback.candidates import EMERGENCY_STOP, Candidates, _lateral, frenet_to_states
+from sncosim.fallback.candidates import EMERGENCY_STOP, Candidates, _lateral
 from sncosim.fallback.checks import any_failure
 from sncosim.fallback.config import FallbackConfig
 from sncosim.fallback.feasibility import feasibility_failures_by_preset
@@ -50,11 +50,12 @@ def footprint_states_by_arc(candidates: Candidates, rows: np.ndarray, legality_m
     pos = np.clip((arc - s0) / ARC_STEP_M, 0.0, len(grid) - 1)
     lo, hi = np.floor(pos).astype(int), np.ceil(pos).astype(int)
     profiles, which = np.unique(lengths, return_inverse=True)
-    # every lateral profile in one pass over (P, G): one footprint lookup for all of them
-    d, dp, dpp = _lateral(*candidates.lateral_start, profiles[:, None], np.clip(grid - s0, 0.0, None)[None])
-    z = np.zeros_like(d)
-    path = frenet_to_states(candidates.ref, np.broadcast_to(grid, d.shape), z, z, z, d, dp, dpp)  # (P, G, 7)
-    masks = footprint_state_masks(path, footprint_corners(path, vehicle), legality_map)
+    # every lateral profile in one pass over (P, G): one footprint lookup for all of them; the poses are
+    # candidates.frenet_to_states' x, y, heading (the same floats), the reference line read once per grid point
+    d, dp, _ = _lateral(*candidates.lateral_start, profiles[:, None], np.clip(grid - s0, 0.0, None)[None])
+    xr, yr, thr, kr = candidates.ref.at(grid)
+    path = np.stack([xr - np.sin(thr) * d, yr + np.cos(thr) * d, thr + np.arctan2(dp, 1.0 - kr * d)], axis=-1)
+    masks = footprint_state_masks(path, footprint_corners(path, vehicle), legality_map)  # path (P, G, 3): x, y, θ
     which = which.reshape(-1, 1)
     return {cause: bad[which, lo] | bad[which, hi] for cause, bad in masks.items()}
 
