@@ -10,6 +10,8 @@ footprint samples, a crosswalk check over every state, and the collision check w
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import shapely
 from hypothesis import HealthCheck, given, settings
@@ -258,3 +260,27 @@ def test_collision_prefilter_keeps_an_angled_leader():
         assert all((fast[c] == full[c]).all() for c in full)
         assert fast["unsafe_distance"].any() and not fast["unsafe_distance"].all()
         assert not fast["collision_agent"].any()
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 8), st.floats(-4.0, 4.0), st.floats(0.0, 1.5), st.booleans()),
+                max_size=12))
+def test_yaw_rates_in_one_pass_equal_the_per_agent_loop(specs):
+    """prediction._yaw_rates (one array pass) gives each agent the yaw rate the per-agent loop gives:
+    heading change over the last YAW_RATE_WINDOW rows, 0 for pedestrians and short histories."""
+    from sncosim.fallback.prediction import MAX_YAW_RATE, YAW_RATE_WINDOW, _yaw_rates
+
+    agents = []
+    for i, (rows, theta, turn, walker) in enumerate(specs):
+        a = ms.agent(f"a{i}", 0.0, 0.0, theta=theta, v=5.0,
+                     kind=AgentKind.PEDESTRIAN if walker else AgentKind.CAR)
+        hist = a.history[-rows:].copy() if rows else a.history[:0]
+        hist[:, 2] += turn * np.arange(len(hist)) * DT
+        agents.append(dataclasses.replace(a, history=hist))
+    expected = np.zeros(len(agents))
+    for i, a in enumerate(agents):
+        h = a.history
+        if a.kind != AgentKind.PEDESTRIAN and len(h) >= 2:
+            k = min(len(h), YAW_RATE_WINDOW)
+            expected[i] = np.clip(wrap_angle(h[-1, 2] - h[-k, 2]) / ((k - 1) * DT), -MAX_YAW_RATE, MAX_YAW_RATE)
+    assert np.array_equal(_yaw_rates(tuple(agents), DT), expected)

@@ -69,13 +69,15 @@ class Predictor(Protocol):
 
 
 def _yaw_rates(agents: tuple[AgentTrack, ...], dt: float) -> np.ndarray:
+    """Yaw rate (rad/s) of each agent over its last YAW_RATE_WINDOW history rows (0 for pedestrians
+    and agents with fewer than 2 rows), clipped to MAX_YAW_RATE; one array pass over all agents."""
     w = np.zeros(len(agents))
-    for i, ag in enumerate(agents):
-        h = ag.history
-        if ag.kind == AgentKind.PEDESTRIAN or h is None or len(h) < 2:
-            continue
-        k = min(len(h), YAW_RATE_WINDOW)
-        w[i] = wrap_angle(h[-1, 2] - h[-k, 2]) / ((k - 1) * dt)
+    rows = [(i, h[-1, 2], h[-min(len(h), YAW_RATE_WINDOW), 2], min(len(h), YAW_RATE_WINDOW))
+            for i, ag in enumerate(agents)
+            if ag.kind != AgentKind.PEDESTRIAN and (h := ag.history) is not None and len(h) >= 2]
+    if rows:
+        idx, last, first, k = (np.array(c) for c in zip(*rows))
+        w[idx] = wrap_angle(last - first) / ((k - 1) * dt)
     return np.clip(w, -MAX_YAW_RATE, MAX_YAW_RATE)
 
 
