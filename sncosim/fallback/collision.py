@@ -164,9 +164,11 @@ def collision_failures(
             order = np.lexsort((ti, pair))
             first_of_pair = np.ones(len(order), bool)
             first_of_pair[1:] = pair[order][1:] != pair[order][:-1]
-            rear_pair = set(pair[order][first_of_pair & rear[order]].tolist())
-            if rear_pair:
-                keep = ~np.isin(pair, list(rear_pair))
+            rear_pair = pair[order][first_of_pair & rear[order]]
+            if len(rear_pair):
+                is_rear = np.zeros(n * len(sel), bool)  # by pair id
+                is_rear[rear_pair] = True
+                keep = ~is_rear[pair]
                 ni, ti, mi = ni[keep], ti[keep], mi[keep]
         st = p_static[mi]
         out["collision_static"][ni[st]] = True
