@@ -1,12 +1,12 @@
 """Stage 5 of the fallback layer: the paper's eq. 6, the feasible candidate closest to the proposal.
 
 Distance is L2 over x, y of all states (the common prefix when lengths differ). Candidates that
-pass the cheap checks (filters.py) are walked in order of distance and collision-checked lazily,
-``chunk_size`` at a time, until one is collision-free: the result equals the full argmin, only the
-collision checks of farther candidates are skipped. Comfort-feasible candidates are tried first,
-then physically feasible ones. Within a tier, when every candidate fails a collision-likelihood
-cause, the closest whose boxes stay clear and that keeps the RSS safe distance (only the
-close-call metrics TTC and headway fail) is taken before the next tier: a comfortable stop whose
+pass the cheap checks (filters.py) are walked in order of distance and collision-checked lazily
+(FIRST_COLLISION_CHUNK, then ``chunk_size`` at a time) until one is collision-free: the result equals
+the full argmin, only the collision checks of farther candidates are skipped. Comfort-feasible
+candidates are tried first, then physically feasible ones. Within a tier, when every candidate fails
+a collision-likelihood cause, the closest whose boxes stay clear and that keeps the RSS safe distance
+(only the close-call metrics TTC and headway fail) is taken before the next tier: a comfortable stop whose
 TTC dips below 1.5 s while it brakes beats a jerk-limited maximum-braking stop that avoids the dip
 (that is what made the layer emergency-brake at 2.5 m/s with 4 m to a queue). Emergency stops
 are kept for real emergencies: every candidate would collide, break a rule or exceed the physical
