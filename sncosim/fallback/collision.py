@@ -23,7 +23,7 @@ import numpy as np
 
 from sncosim.fallback.limits import PAPER_CLOSE_CALL_M, PAPER_HEADWAY_S, PAPER_TTC_S, PLAN_RSS, RssParams
 from sncosim.fallback.prediction import AgentForecast
-from sncosim.geometry import boxes_overlap
+from sncosim.geometry import boxes_overlap, wrap_angle
 from sncosim.metrics.footprints import (
     FOLLOW_MAX_HEADING_DIFF_RAD,
     HEADWAY_MIN_SPEED_MPS,
@@ -69,6 +69,20 @@ def rss_safe_distance(v_rear, v_front, params: RssParams, accel_rear=None):
     return np.maximum(d, 0.0)
 
 
+BOX_REACH_PAD_M = 0.01  # m added to a box contact's reach in the mode prefilter (float32 distances below)
+HEADING_PAD_RAD = 1e-6  # rad of slack in the heading prefilter (the checks compare cosines)
+
+
+def _heading_compatible(agent_theta: np.ndarray, ego_theta: np.ndarray) -> np.ndarray:
+    """(M,) True where an agent mode's heading (M, T) comes within 60 deg (SAME_DIRECTION_COS) of the
+    heading of some ego state (N, T) at the same time: by the triangle inequality against candidate 0's
+    heading widened by the candidates' spread at that time, a superset of the exact (N, T, M) test."""
+    ref = ego_theta[0]
+    spread = np.abs(wrap_angle(ego_theta - ref)).max(0)  # (T,)
+    limit = math.acos(SAME_DIRECTION_COS) + spread + HEADING_PAD_RAD
+    return (np.abs(wrap_angle(agent_theta - ref)) < limit).any(1)
+
+
 def _ego_centres(states: np.ndarray, vehicle: VehicleParams):
     off = vehicle.center_from_rear_axle
     th = states[..., THETA]
@@ -76,11 +90,14 @@ def _ego_centres(states: np.ndarray, vehicle: VehicleParams):
 
 
 def collision_failures(
-    states: np.ndarray, vehicle: VehicleParams, pred: AgentForecast, config: CollisionConfig = CollisionConfig()
+    states: np.ndarray, vehicle: VehicleParams, pred: AgentForecast, config: CollisionConfig = CollisionConfig(),
+    *, prefilter: bool = True,
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Masks (N,) for each cause in CAUSES, and the first colliding state index (N,) (T if none).
 
     ``states`` (N, T, 7) ego trajectories; ``pred`` must have at least T states at the same dt.
+    ``prefilter`` False keeps every agent mode within reach (the same answer, slower: the reference
+    tests/test_fallback_fast.py compares against).
     """
     s = states if states.ndim == 3 else states[None]
     n, t = s.shape[:2]
@@ -103,10 +120,19 @@ def collision_failures(
                    float(rss_safe_distance(v_max, 0.0, config.rss, accel_rear=float(s[..., A].max()))))
     long_range = min(LEADER_RANGE_M, fail_gap + vehicle.length + float(pred.length.max()))
     reach = max(long_range, float(r_e + r_a.max() + config.margin))
-    keep_m = ((bx * bx + by * by) < reach**2).any(1)
+    b2 = bx * bx + by * by
+    keep_m = (b2 < reach**2).any(1)
+    # of those, only the modes that can matter: near enough for a box contact, or a non-pedestrian
+    # heading within 60 deg of some ego state (RSS, TTC and headway read no other; the corridor below
+    # runs on these only); the others' triples would change no output
+    if prefilter:
+        box_m = (b2 < (r_e + r_a[:, None] + config.margin + BOX_REACH_PAD_M) ** 2).any(1)
+        lon_m = ~pred.pedestrian & _heading_compatible(pred.theta[:, :t], eth)
+        keep_m &= box_m | lon_m
     if not keep_m.any():
         return out, first
     sel = np.flatnonzero(keep_m)
+    corridor = np.flatnonzero(lon_m[sel]) if prefilter else np.arange(len(sel))  # into sel
     r_a = r_a[sel]
     ax, ay, ath = px[sel], py[sel], pred.theta[sel, :t]
     p_len, p_wid, p_v = pred.length[sel], pred.width[sel], pred.v[sel, :t]
@@ -119,6 +145,7 @@ def collision_failures(
     d2 = dx * dx + dy * dy
     near = d2 < (r_e + r_a + config.margin) ** 2
     near[:, 0, :] = False
+    near &= (s[..., V] >= MIN_SPEED)[..., None]  # at rest the ego is not at fault (below): no SAT needed
     ni, ti, mi = np.nonzero(near)
     if len(ni):
         hit = boxes_overlap(
@@ -128,8 +155,7 @@ def collision_failures(
         # not at fault (nuPlan's convention): a same-direction agent whose centre is behind the ego's
         # runs into the ego's rear; the ego cannot avoid it by braking, so it does not count
         # (classified at the pair's first contact: CTRV drives such a follower on through the ego);
-        # nor is being hit while at rest (nuPlan's at-fault rule)
-        hit &= s[ni, ti, V] >= MIN_SPEED
+        # nor is being hit while at rest (nuPlan's at-fault rule; those states are out of ``near``)
         ni, ti, mi = ni[hit], ti[hit], mi[hit]
         if len(ni):
             rel_lon = dx[ni, ti, mi] * np.cos(eth[ni, ti]) + dy[ni, ti, mi] * np.sin(eth[ni, ti])
@@ -138,9 +164,11 @@ def collision_failures(
             order = np.lexsort((ti, pair))
             first_of_pair = np.ones(len(order), bool)
             first_of_pair[1:] = pair[order][1:] != pair[order][:-1]
-            rear_pair = set(pair[order][first_of_pair & rear[order]].tolist())
-            if rear_pair:
-                keep = ~np.isin(pair, list(rear_pair))
+            rear_pair = pair[order][first_of_pair & rear[order]]
+            if len(rear_pair):
+                is_rear = np.zeros(n * len(sel), bool)  # by pair id
+                is_rear[rear_pair] = True
+                keep = ~is_rear[pair]
                 ni, ti, mi = ni[keep], ti[keep], mi[keep]
         st = p_static[mi]
         out["collision_static"][ni[st]] = True
@@ -149,6 +177,9 @@ def collision_failures(
 
     # ---- longitudinal: leader in the ego's (curved) corridor at every state; the corridor test
     # runs on every (candidate, state, agent) triple, the metrics only on the triples inside it
+    if len(corridor) < len(sel):
+        dx, dy, d2 = dx[..., corridor], dy[..., corridor], d2[..., corridor]
+        r_a, ath, p_len, p_wid, p_v, p_ped = (a[corridor] for a in (r_a, ath, p_len, p_wid, p_v, p_ped))
     c, sn = np.cos(eth).astype(f4)[..., None], np.sin(eth).astype(f4)[..., None]
     lon = dx * c + dy * sn
     lat = -dx * sn + dy * c - (0.5 * s[..., KAPPA]).astype(f4)[..., None] * lon * lon

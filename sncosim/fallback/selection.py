@@ -1,12 +1,12 @@
 """Stage 5 of the fallback layer: the paper's eq. 6, the feasible candidate closest to the proposal.
 
 Distance is L2 over x, y of all states (the common prefix when lengths differ). Candidates that
-pass the cheap checks (filters.py) are walked in order of distance and collision-checked lazily,
-``chunk_size`` at a time, until one is collision-free: the result equals the full argmin, only the
-collision checks of farther candidates are skipped. Comfort-feasible candidates are tried first,
-then physically feasible ones. Within a tier, when every candidate fails a collision-likelihood
-cause, the closest whose boxes stay clear and that keeps the RSS safe distance (only the
-close-call metrics TTC and headway fail) is taken before the next tier: a comfortable stop whose
+pass the cheap checks (filters.py) are walked in order of distance and collision-checked lazily
+(FIRST_COLLISION_CHUNK, then ``chunk_size`` at a time) until one is collision-free: the result equals
+the full argmin, only the collision checks of farther candidates are skipped. Comfort-feasible
+candidates are tried first, then physically feasible ones. Within a tier, when every candidate fails
+a collision-likelihood cause, the closest whose boxes stay clear and that keeps the RSS safe distance
+(only the close-call metrics TTC and headway fail) is taken before the next tier: a comfortable stop whose
 TTC dips below 1.5 s while it brakes beats a jerk-limited maximum-braking stop that avoids the dip
 (that is what made the layer emergency-brake at 2.5 m/s with 4 m to a queue). Emergency stops
 are kept for real emergencies: every candidate would collide, break a rule or exceed the physical
@@ -23,6 +23,9 @@ from sncosim.fallback.collision import LazyCollisionCheck
 from sncosim.fallback.filters import CandidateScreen
 
 COLLISION_CHUNK = 16  # candidates per collision-check batch while searching for the closest feasible one
+# the first batch is smaller: the closest candidate is usually collision-free, and a collision check
+# costs about 0.3 ms + 0.035 ms per candidate (bench/fallback.py's scenes), so 4 then 16 at a time
+FIRST_COLLISION_CHUNK = 4
 
 
 def l2_distances(candidate_states: np.ndarray, proposal_states: np.ndarray) -> np.ndarray:
@@ -45,8 +48,10 @@ class ClosestFeasibleSelector:
         for feasible in (screen.comfort_ok, screen.physical_ok):
             order = np.flatnonzero(feasible & screen.legal_ok)
             order = order[np.argsort(distance[order], kind="stable")]
-            for start in range(0, len(order), self.chunk_size):
-                chunk = order[start : start + self.chunk_size]
+            start = 0
+            while start < len(order):
+                size = min(FIRST_COLLISION_CHUNK, self.chunk_size) if start == 0 else self.chunk_size
+                chunk, start = order[start : start + size], start + size
                 collisions.check(chunk)
                 collision_free = chunk[~collisions.collides[chunk]]
                 if len(collision_free):
