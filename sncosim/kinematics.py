@@ -56,24 +56,38 @@ def rollout(
     out = np.zeros((n + 1, 7))
     x, y, th, v, a = start.x, start.y, start.theta, start.v, start.a
     out[0] = [x, y, th, v, a, np.clip(start.kappa, -limits.max_curvature, limits.max_curvature), start.jerk]
+    if n == 0:
+        return Trajectory(t0=start.time, dt=dt, states=out)
     kc, jc = limits.max_curvature, limits.max_jerk
-    lo_a, hi_a = -limits.max_decel, limits.max_accel
-    kappa_l, jerk_l = kappa.tolist(), jerk.tolist()  # python floats: min/max = np.clip, ~10x cheaper per call
-    for t in range(n):
-        k = min(max(kappa_l[t], -kc), kc)
-        j = min(max(jerk_l[t], -jc), jc)
-        x_n = x + v * np.cos(th) * dt
-        y_n = y + v * np.sin(th) * dt
-        th_n = th + k * v * dt
+    lo_a, hi_a, v_max = -limits.max_decel, limits.max_accel, limits.max_speed
+    # the speed / acceleration recursion (clips, no reversing, speed cap) is sequential: python
+    # floats (min/max = np.clip, ~10x cheaper per call than numpy scalars)
+    vs, acc, j_eff = [v], [a], []
+    for jt in jerk.tolist():
+        j = min(max(jt, -jc), jc)
         v_n = v + a * dt
         a_n = min(max(a + j * dt, lo_a), hi_a)
         if v_n <= 0.0:  # no reversing: come to rest and hold
             v_n, a_n = 0.0, max(a_n, 0.0)
-        elif v_n >= limits.max_speed:
-            v_n, a_n = limits.max_speed, min(a_n, 0.0)
-        j_eff = (a_n - a) / dt
-        out[t, 5], out[t, 6] = k, j_eff
-        x, y, th, v, a = x_n, y_n, th_n, v_n, a_n
-        out[t + 1, :5] = [x, y, th, v, a]
-    out[n, 5:] = out[n - 1, 5:] if n else out[0, 5:]
+        elif v_n >= v_max:
+            v_n, a_n = v_max, min(a_n, 0.0)
+        j_eff.append((a_n - a) / dt)
+        v, a = v_n, a_n
+        vs.append(v)
+        acc.append(a)
+    # the pose given the speeds: Euler sums as running sums (np.cumsum adds in order, so every
+    # value is the one the step-by-step loop computes)
+    v_arr = np.array(vs)
+    k = np.minimum(np.maximum(kappa, -kc), kc)
+    out[1:, 2] = k * v_arr[:-1] * dt
+    out[:, 2] = np.cumsum(out[:, 2])
+    out[1:, 0] = v_arr[:-1] * np.cos(out[:-1, 2]) * dt
+    out[1:, 1] = v_arr[:-1] * np.sin(out[:-1, 2]) * dt
+    out[:, 0] = np.cumsum(out[:, 0])
+    out[:, 1] = np.cumsum(out[:, 1])
+    out[:, 3] = v_arr
+    out[:, 4] = acc
+    out[:-1, 5] = k
+    out[:-1, 6] = j_eff
+    out[n, 5:] = out[n - 1, 5:]
     return Trajectory(t0=start.time, dt=dt, states=out)

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import NamedTuple
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -179,3 +180,215 @@ class SafetyNetModel(nn.Module):
 
 def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
+
+
+# --- fast inference (one sample, numpy) -------------------------------------------------------------
+
+FAST_DTYPE = np.float32  # the torch model's dtype (float64 is no closer to it: ~1.4e-6 vs ~1.9e-6)
+LAYER_NORM_EPS = 1e-5  # torch nn.LayerNorm / TransformerEncoderLayer default (layer_norm_eps)
+
+
+def _np(t: torch.Tensor) -> np.ndarray:
+    return np.ascontiguousarray(t.detach().cpu().numpy().astype(FAST_DTYPE))
+
+
+def _layer_norm(x: np.ndarray, w: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """LayerNorm over the last axis of (R, W) rows (biased variance, eps 1e-5), as torch computes it.
+    The row means are a matrix-vector product: numpy's reductions along a short last axis cost
+    ~10 us a call, the product ~1.5 us."""
+    avg = np.full((x.shape[-1], 1), 1.0 / x.shape[-1], dtype=np.float32)
+    d = x - x @ avg
+    return d * (1.0 / np.sqrt((d * d) @ avg + np.float32(LAYER_NORM_EPS))) * w + b
+
+
+def _layer_norm_cols(x: np.ndarray, w_col: np.ndarray, b_col: np.ndarray) -> np.ndarray:
+    """LayerNorm over axis 0 of a feature-major (W, R) array (each column one vector), in place of
+    a fresh array; ``w_col``, ``b_col`` (W, 1). Broadcasting per-column statistics along rows is
+    what numpy does fast."""
+    avg = np.full((1, x.shape[0]), 1.0 / x.shape[0], dtype=np.float32)
+    d = x - avg @ x
+    d *= 1.0 / np.sqrt(avg @ (d * d) + np.float32(LAYER_NORM_EPS))
+    d *= w_col
+    d += b_col
+    return d
+
+
+@dataclass(frozen=True)
+class _EncoderLayerWeights:
+    ln1_w: np.ndarray
+    ln1_b: np.ndarray
+    in_w_t: np.ndarray  # (D, 3D): q, k, v projections, transposed; q's scaled by 1 / sqrt(head dim)
+    in_b: np.ndarray
+    out_w_t: np.ndarray
+    out_b: np.ndarray
+    ln2_w: np.ndarray
+    ln2_b: np.ndarray
+    ff1_w_t: np.ndarray
+    ff1_b: np.ndarray
+    ff2_w_t: np.ndarray
+    ff2_b: np.ndarray
+
+
+@dataclass(frozen=True)
+class FastControls:
+    """The network's ``controls`` for one sample in float32 numpy, from a :class:`SafetyNetModel`'s
+    weights (inference only; training keeps the torch model). ~5x cheaper than the torch call at
+    batch size 1, where torch's per-op dispatch dominates; equal to it within float32 rounding
+    (``tests/test_ml_fast.py``).
+
+    Two exact shortcuts: padded polylines are dropped before the global graph (the key padding mask
+    gives them zero attention weight, and only the ego token's output is used), and the last
+    encoder layer computes the query, attention and feed-forward of the ego token only.
+    """
+
+    point_scale: np.ndarray
+    attr_scale: np.ndarray
+    ego_scale: np.ndarray
+    # the local subgraph runs feature-major (W, points): weights (out, in), biases / norms (out, 1)
+    sub_point_w: np.ndarray
+    sub_point_b: np.ndarray
+    sub_attr_w: np.ndarray
+    sub_first_ln: tuple[np.ndarray, np.ndarray]
+    sub_layers: tuple[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], ...]  # W_h, W_pool, b, ln
+    project_w_t: np.ndarray
+    project_b: np.ndarray
+    encoder: tuple[_EncoderLayerWeights, ...]
+    num_heads: int
+    ego_w_t: np.ndarray
+    ego_b: np.ndarray
+    head: tuple[tuple[np.ndarray, np.ndarray], ...]  # (out, in) weights, bias
+    horizon: int
+    jerk_scale: float
+    kappa_scale: float
+
+    @staticmethod
+    def from_model(model: SafetyNetModel) -> FastControls:
+        sg = model.subgraph
+        enc = []
+        for layer in model.global_graph.layers:
+            sa = layer.self_attn
+            d = sa.embed_dim
+            q_scale = torch.ones(3 * d)
+            q_scale[:d] = 1.0 / (d // sa.num_heads) ** 0.5
+            enc.append(
+                _EncoderLayerWeights(
+                    _np(layer.norm1.weight),
+                    _np(layer.norm1.bias),
+                    _np((sa.in_proj_weight * q_scale[:, None]).T),
+                    _np(sa.in_proj_bias * q_scale),
+                    _np(sa.out_proj.weight.T),
+                    _np(sa.out_proj.bias),
+                    _np(layer.norm2.weight),
+                    _np(layer.norm2.bias),
+                    _np(layer.linear1.weight.T),
+                    _np(layer.linear1.bias),
+                    _np(layer.linear2.weight.T),
+                    _np(layer.linear2.bias),
+                )
+            )
+        return FastControls(
+            point_scale=_np(model.point_scale),
+            attr_scale=_np(model.attr_scale),
+            ego_scale=_np(model.ego_scale),
+            sub_point_w=_np(sg.point_in.weight),
+            sub_point_b=_np(sg.point_in.bias[:, None]),
+            sub_attr_w=_np(sg.attr_in.weight),
+            sub_first_ln=(_np(sg.first[0].weight[:, None]), _np(sg.first[0].bias[:, None])),
+            sub_layers=tuple(
+                (
+                    _np(seq[0].weight[:, : sg.width]),
+                    _np(seq[0].weight[:, sg.width :]),
+                    _np(seq[0].bias[:, None]),
+                    _np(seq[1].weight[:, None]),
+                    _np(seq[1].bias[:, None]),
+                )
+                for seq in sg.layers
+            ),
+            project_w_t=_np(model.project.weight.T),
+            project_b=_np(model.project.bias),
+            encoder=tuple(enc),
+            num_heads=model.cfg.num_heads,
+            ego_w_t=_np(model.ego_embed[0].weight.T),
+            ego_b=_np(model.ego_embed[0].bias),
+            head=tuple((_np(m.weight), _np(m.bias)) for m in model.head if isinstance(m, nn.Linear)),
+            horizon=model.cfg.horizon,
+            jerk_scale=float(model.cfg.jerk_scale),
+            kappa_scale=float(model.cfg.kappa_scale),
+        )
+
+    def _attention(self, w: _EncoderLayerWeights, x: np.ndarray, ego_only: bool) -> np.ndarray:
+        """Pre-norm self-attention block of (L, D) tokens (all real): x + SA(LN1(x)); row 0 only
+        when ``ego_only``. Scores are laid out (head, key, query) so that the softmax reduces over
+        a middle axis (fast in numpy)."""
+        L, D = x.shape
+        H = self.num_heads
+        hd = D // H
+        y = _layer_norm(x, w.ln1_w, w.ln1_b)
+        if ego_only:
+            kv = y @ w.in_w_t[:, D:] + w.in_b[D:]  # (L, 2D)
+            q = y[:1] @ w.in_w_t[:, :D] + w.in_b[:D]  # (1, D), pre-scaled
+        else:
+            qkv = y @ w.in_w_t + w.in_b
+            q, kv = qkv[:, :D], qkv[:, D:]
+        qh = q.T.reshape(H, hd, -1)  # (H, hd, Q)
+        kh = kv[:, :D].reshape(L, H, hd).transpose(1, 0, 2)  # (H, L, hd)
+        vh = kv[:, D:].T.reshape(H, hd, L)  # (H, hd, L)
+        s = kh @ qh  # (H, L, Q)
+        s = np.exp(s - np.maximum.reduce(s, axis=1, keepdims=True))
+        s = s / np.add.reduce(s, axis=1, keepdims=True)
+        att = (vh @ s).reshape(D, -1).T  # (Q, D)
+        res = x[:1] if ego_only else x
+        return res + (att @ w.out_w_t + w.out_b)
+
+    def _feed_forward(self, w: _EncoderLayerWeights, x: np.ndarray) -> np.ndarray:
+        y = _layer_norm(x, w.ln2_w, w.ln2_b)
+        return x + (np.maximum(y @ w.ff1_w_t + w.ff1_b, np.float32(0.0)) @ w.ff2_w_t + w.ff2_b)
+
+    def __call__(
+        self,
+        points: np.ndarray,
+        point_mask: np.ndarray,
+        attrs: np.ndarray,
+        poly_mask: np.ndarray,
+        ego: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One sample's features (unbatched, as :func:`extract_features` returns them) -> raw jerk,
+        kappa (T,) each, float32."""
+        idx = np.flatnonzero(poly_mask)
+        m, n = len(idx), points.shape[1]
+        # feature-major, point-major columns (W, N, M): per-point statistics broadcast along rows
+        # and the max over a polyline's points is a reduction over a middle axis, both fast in numpy
+        pts = (points[idx] * self.point_scale).transpose(2, 1, 0).reshape(-1, n * m)  # (6, N M)
+        att = (attrs[idx] * self.attr_scale).T  # (23, M)
+        keep = point_mask[idx].T.reshape(1, n * m).astype(np.float32)  # (1, N M)
+        relu0 = np.float32(0.0)
+
+        def pooled(h: np.ndarray) -> np.ndarray:
+            """Masked max over each polyline's points (W, N M) -> (W, M). The inputs are ReLU
+            outputs (>= 0), so zeroing the padded points leaves the max of the real ones, and a
+            polyline without any real point gets 0 (the torch model's rule)."""
+            return np.maximum.reduce((h * keep).reshape(h.shape[0], n, m), axis=1)
+
+        w0 = self.sub_point_w.shape[0]
+        h = self.sub_point_w @ pts + self.sub_point_b  # (W, N M)
+        h = (h.reshape(w0, n, m) + (self.sub_attr_w @ att)[:, None, :]).reshape(w0, n * m)
+        h = np.maximum(_layer_norm_cols(h, *self.sub_first_ln), relu0, out=None)
+        for w_h, w_pool, b, ln_w, ln_b in self.sub_layers:
+            # Linear(cat[h, pooled]) split in its per-point and per-polyline halves
+            z = (w_h @ h).reshape(-1, n, m) + (w_pool @ pooled(h) + b)[:, None, :]
+            h = _layer_norm_cols(z.reshape(-1, n * m), ln_w, ln_b)
+            np.maximum(h, relu0, out=h)
+        emb = pooled(h).T  # (M, W)
+        x = emb @ self.project_w_t + self.project_b  # (M, D); row 0 is the ego (slot 0 is always real)
+        last = len(self.encoder) - 1
+        for i, w in enumerate(self.encoder):
+            x = self._attention(w, x, ego_only=i == last)
+            x = self._feed_forward(w, x)
+        e = np.maximum((ego * self.ego_scale) @ self.ego_w_t + self.ego_b, np.float32(0.0))
+        z = np.concatenate([x[0], e])
+        for j, (w, b) in enumerate(self.head):
+            z = w @ z + b
+            if j < len(self.head) - 1:
+                z = np.maximum(z, np.float32(0.0))
+        t = self.horizon
+        return z[:t] * np.float32(self.jerk_scale), z[t:] * np.float32(self.kappa_scale)

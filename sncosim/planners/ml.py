@@ -4,6 +4,10 @@ Each step: ``extract_features`` on the live Observation (the same function train
 the network's jerk / curvature for T = 40 steps → the numpy kinematic rollout
 (:func:`sncosim.kinematics.rollout`, the model the network's decoder mirrors) from the ego's
 current state in the world frame, clipped by the ego's own limits.
+
+The network runs as :class:`sncosim.ml.model.FastControls` (float32 numpy from the checkpoint's
+weights, ~2.5x cheaper than the torch call at batch size 1; equal to it within float32 rounding,
+``tests/test_ml_fast.py``). ``MLPlanner(..., fast=False)`` runs the torch model instead.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import torch
 from sncosim.kinematics import KinematicLimits, rollout
 from sncosim.ml.checkpoint import load_model
 from sncosim.ml.features import FEATURE_FIELDS, extract_features
+from sncosim.ml.model import FastControls, SafetyNetModel
 from sncosim.planners.base import PLAN_DT_S, PlannerInit, PlannerOutput
 from sncosim.types import Observation, VehicleParams
 
@@ -32,6 +37,12 @@ def _cached_model(path: str, mtime_ns: int, size: int):
     return load_model(path)
 
 
+@functools.lru_cache(maxsize=MODEL_CACHE_SIZE)
+def _fast_controls(model: SafetyNetModel) -> FastControls:
+    """The numpy inference path of a (cached, read-only) model, built once per model."""
+    return FastControls.from_model(model)
+
+
 def shared_model(path: Path):
     """(model, feature config, meta) of the checkpoint at ``path``, loaded once per process
     (reloaded when the file changes; a missing file raises CheckpointError as load_model does)."""
@@ -43,7 +54,8 @@ def shared_model(path: Path):
 
 
 class MLPlanner:
-    """``MLPlanner(checkpoint_path=None)``: the shipped model in ``models/`` unless a path is given.
+    """``MLPlanner(checkpoint_path=None, fast=True)``: the shipped model in ``models/`` unless a path
+    is given; ``fast=False`` runs the network in torch (the reference the fast path is tested against).
 
     Raises :class:`sncosim.ml.checkpoint.CheckpointError` (a ValueError, one line naming the file)
     when the checkpoint is missing, corrupt or does not fit.
@@ -51,9 +63,10 @@ class MLPlanner:
 
     name = "ml"
 
-    def __init__(self, checkpoint_path: str | Path | None = None) -> None:
+    def __init__(self, checkpoint_path: str | Path | None = None, fast: bool = True) -> None:
         self.checkpoint_path = Path(checkpoint_path) if checkpoint_path else DEFAULT_CHECKPOINT
         self.model, self.feature_cfg, self.meta = shared_model(self.checkpoint_path)
+        self.fast = _fast_controls(self.model) if fast else None
         self.limits = KinematicLimits.from_vehicle(VehicleParams())
         self.dt = self.model.cfg.dt
 
@@ -63,8 +76,11 @@ class MLPlanner:
             raise ValueError(f"{self.checkpoint_path}: model step {self.model.cfg.dt} s, planner step {PLAN_DT_S} s")
 
     def controls(self, observation: Observation) -> tuple[np.ndarray, np.ndarray]:
-        """The network's raw jerk (T,) and curvature (T,) for one observation."""
+        """The network's raw jerk (T,) and curvature (T,) for one observation (float64)."""
         f = extract_features(observation, self.feature_cfg)
+        if self.fast is not None:
+            jerk, kappa = self.fast(f.points, f.point_mask, f.attrs, f.poly_mask, f.ego)
+            return jerk.astype(float), kappa.astype(float)
         with torch.inference_mode():
             args = [torch.from_numpy(np.ascontiguousarray(getattr(f, n)))[None] for n in FEATURE_FIELDS]
             jerk, kappa = self.model.controls(*args)
