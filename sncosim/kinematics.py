@@ -60,24 +60,32 @@ def rollout(
         return Trajectory(t0=start.time, dt=dt, states=out)
     kc, jc = limits.max_curvature, limits.max_jerk
     lo_a, hi_a, v_max = -limits.max_decel, limits.max_accel, limits.max_speed
-    # the speed / acceleration recursion (clips, no reversing, speed cap) is sequential: python
-    # floats (min/max = np.clip, ~10x cheaper per call than numpy scalars)
-    vs, acc, j_eff = [v], [a], []
-    for jt in jerk.tolist():
-        j = min(max(jt, -jc), jc)
-        v_n = v + a * dt
-        a_n = min(max(a + j * dt, lo_a), hi_a)
-        if v_n <= 0.0:  # no reversing: come to rest and hold
-            v_n, a_n = 0.0, max(a_n, 0.0)
-        elif v_n >= v_max:
-            v_n, a_n = v_max, min(a_n, 0.0)
-        j_eff.append((a_n - a) / dt)
-        v, a = v_n, a_n
-        vs.append(v)
-        acc.append(a)
+    j = np.minimum(np.maximum(jerk, -jc), jc)
+    # speeds and accelerations: where no clip acts (the usual plan) they are running sums, which
+    # np.cumsum adds in the loop's order; otherwise the sequential recursion in python floats
+    acc_arr = np.cumsum(np.concatenate([[a], j * dt]))
+    v_arr = np.cumsum(np.concatenate([[v], acc_arr[:-1] * dt]))
+    a_next, v_next = acc_arr[1:], v_arr[1:]
+    if (
+        np.all(a_next >= lo_a) and np.all(a_next <= hi_a) and np.all(v_next > 0.0) and np.all(v_next < v_max)
+    ):
+        acc, j_eff = acc_arr, np.diff(acc_arr) / dt
+    else:
+        vs, acc, j_eff = [v], [a], []
+        for jt in j.tolist():
+            v_n = v + a * dt
+            a_n = min(max(a + jt * dt, lo_a), hi_a)
+            if v_n <= 0.0:  # no reversing: come to rest and hold
+                v_n, a_n = 0.0, max(a_n, 0.0)
+            elif v_n >= v_max:
+                v_n, a_n = v_max, min(a_n, 0.0)
+            j_eff.append((a_n - a) / dt)
+            v, a = v_n, a_n
+            vs.append(v)
+            acc.append(a)
+        v_arr = np.array(vs)
     # the pose given the speeds: Euler sums as running sums (np.cumsum adds in order, so every
     # value is the one the step-by-step loop computes)
-    v_arr = np.array(vs)
     k = np.minimum(np.maximum(kappa, -kc), kc)
     out[1:, 2] = k * v_arr[:-1] * dt
     out[:, 2] = np.cumsum(out[:, 2])

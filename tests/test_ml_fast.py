@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -180,6 +180,8 @@ def _rollout_step_loop(start: EgoState, jerk, kappa, dt: float, limits: Kinemati
     seed=st.integers(0, 2**32 - 1),
     jerk_scale=st.sampled_from([0.1, 2.0, 20.0]),
 )
+@example(n=40, state=(10.0, -5.0, 0.3, 9.0, 0.2, 0.0, 0.0), seed=1, jerk_scale=0.1)  # no clip acts
+@example(n=40, state=(10.0, -5.0, 0.3, 0.5, -2.0, 0.0, 0.0), seed=1, jerk_scale=0.1)  # comes to rest
 def test_rollout_is_the_step_loop_bit_for_bit(n, state, seed, jerk_scale):
     rng = np.random.default_rng(seed)
     start = EgoState(3.0, state[0], state[1], state[2], state[3], a=state[4], kappa=state[5], jerk=state[6])

@@ -289,29 +289,25 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
             hists.append(ah if len(ah) else np.array([[a.x, a.y, a.theta, a.v]]))
         if hists:
             allh = np.concatenate(hists)
-            allxy = fr.xy(allh[:, 0:2])
+            lens = np.array([len(h) for h in hists])
+            # (slot, point) of every history point: agent j's n points fill points 0..n-1 of slot base + j
+            ks = base + np.repeat(np.arange(len(hists)), lens)
+            ps = np.arange(len(allh)) - np.repeat(np.cumsum(lens) - lens, lens)
             allth = allh[:, 2] - fr.theta
-            cos_all, sin_all = np.cos(allth), np.sin(allth)
-            start = 0
-            for j, i in enumerate(order):
-                a = obs.agents[i]
-                n = len(hists[j])
-                k = base + j
-                sl = slice(start, start + n)
-                row = pts[k]
-                row[:n, 0:2] = allxy[sl]
-                row[:n, 2] = cos_all[sl]
-                row[:n, 3] = sin_all[sl]
-                row[:n, 4] = allh[sl, 3]
-                row[:n, 5] = t_hist[H - n :]
-                pmask[k, :n] = True
-                start += n
-                polymask[k] = True
-                attrs[k, ATTR_LENGTH] = a.length
-                attrs[k, ATTR_WIDTH] = a.width
-                attrs[k, ATTR_TYPE + 1] = 1.0
-                kind = a.kind.value if isinstance(a.kind, AgentKind) else str(a.kind)
-                attrs[k, ATTR_KIND + (AGENT_KINDS.index(kind) if kind in AGENT_KINDS else 0)] = 1.0
+            pts[ks, ps, 0:2] = fr.xy(allh[:, 0:2])
+            pts[ks, ps, 2] = np.cos(allth)
+            pts[ks, ps, 3] = np.sin(allth)
+            pts[ks, ps, 4] = allh[:, 3]
+            pts[ks, ps, 5] = t_hist[H - np.repeat(lens, lens) + ps]
+            pmask[ks, ps] = True
+            slot = base + np.arange(len(hists))
+            polymask[slot] = True
+            agents = [obs.agents[i] for i in order]
+            kinds = [a.kind.value if isinstance(a.kind, AgentKind) else str(a.kind) for a in agents]
+            attrs[slot, ATTR_LENGTH] = [a.length for a in agents]
+            attrs[slot, ATTR_WIDTH] = [a.width for a in agents]
+            attrs[slot, ATTR_TYPE + 1] = 1.0
+            attrs[slot, [ATTR_KIND + (AGENT_KINDS.index(k) if k in AGENT_KINDS else 0) for k in kinds]] = 1.0
 
     # signal class per lane from the links ahead (from lane and internal via lane)
     lane_signal: dict[str, int] = {}
@@ -337,15 +333,13 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
             pts[k, :, 3] = np.sin(h)
             pmask[k] = True
             polymask[k] = True
-            for j, li in enumerate(sel):
-                lane = lanes[li]
-                kk = base + j
-                attrs[kk, ATTR_WIDTH] = lane.width
-                attrs[kk, ATTR_SPEED_LIMIT] = lane.speed_limit
-                attrs[kk, ATTR_TYPE + 2] = 1.0
-                attrs[kk, ATTR_ON_ROUTE] = float(obs.route.covers(lane))
-                attrs[kk, ATTR_INTERNAL] = float(lane.is_internal)
-                attrs[kk, ATTR_SIGNAL + lane_signal.get(lane.id, 0)] = 1.0
+            sel_lanes = [lanes[li] for li in sel]
+            attrs[k, ATTR_WIDTH] = [lane.width for lane in sel_lanes]
+            attrs[k, ATTR_SPEED_LIMIT] = [lane.speed_limit for lane in sel_lanes]
+            attrs[k, ATTR_TYPE + 2] = 1.0
+            attrs[k, ATTR_ON_ROUTE] = [float(obs.route.covers(lane)) for lane in sel_lanes]
+            attrs[k, ATTR_INTERNAL] = [float(lane.is_internal) for lane in sel_lanes]
+            attrs[k, [ATTR_SIGNAL + lane_signal.get(lane.id, 0) for lane in sel_lanes]] = 1.0
 
     # crosswalks: outline, nearest first
     if obs.crosswalks and cfg.max_crosswalks:
