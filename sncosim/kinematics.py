@@ -66,9 +66,7 @@ def rollout(
     acc_arr = np.cumsum(np.concatenate([[a], j * dt]))
     v_arr = np.cumsum(np.concatenate([[v], acc_arr[:-1] * dt]))
     a_next, v_next = acc_arr[1:], v_arr[1:]
-    if (
-        np.all(a_next >= lo_a) and np.all(a_next <= hi_a) and np.all(v_next > 0.0) and np.all(v_next < v_max)
-    ):
+    if np.all(a_next >= lo_a) and np.all(a_next <= hi_a) and np.all(v_next > 0.0) and np.all(v_next < v_max):
         acc, j_eff = acc_arr, np.diff(acc_arr) / dt
     else:
         vs, acc, j_eff = [v], [a], []
