@@ -28,6 +28,7 @@ caps of :class:`FeatureConfig`; each group is filled nearest first and padded wi
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -202,8 +203,8 @@ def _fill_path(dst: np.ndarray, mask: np.ndarray, xy: np.ndarray) -> None:
     mask[:n] = True
 
 
-def _lane_windows(lanes, ex: float, ey: float, cfg: FeatureConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest lanes (indices, nearest first, within ``lane_radius``) and their windows (L, N, 2).
+def _lane_windows(lanes, ex: float, ey: float, cfg: FeatureConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest lanes (indices, nearest first, within ``lane_radius``) and their windows' x and y (L, N).
 
     All lanes are projected at once: their vertices are concatenated with arc lengths offset so
     that lanes never interpolate into each other.
@@ -223,14 +224,15 @@ def _lane_windows(lanes, ex: float, ey: float, cfg: FeatureConfig) -> tuple[np.n
     cum = np.concatenate([[0.0], np.cumsum(seg_len_v + np.where(valid, 0.0, gap))])
     rel = np.array([ex, ey]) - allp[:-1]
     l2 = np.maximum(seg_len**2, 1e-12)
-    u = np.clip((rel * seg_d).sum(-1) / l2, 0.0, 1.0)
+    # x + y of two columns = .sum(-1) over them (same additions), without a short-axis reduction
+    # np.minimum(np.maximum()) is np.clip's definition, minus its python wrapper
+    u = np.minimum(np.maximum((rel[:, 0] * seg_d[:, 0] + rel[:, 1] * seg_d[:, 1]) / l2, 0.0), 1.0)
     foot = allp[:-1] + u[:, None] * seg_d
-    dist2 = ((foot - np.array([ex, ey])) ** 2).sum(-1)
-    dist2 = np.where(valid, dist2, np.inf)
+    off2 = (foot - np.array([ex, ey])) ** 2
+    dist2 = np.where(valid, off2[:, 0] + off2[:, 1], np.inf)
     lane_of_seg = np.repeat(np.arange(len(lines)), counts)[:-1]
-    # per-lane best segment
-    best = np.full(len(lines), np.inf)
-    np.minimum.at(best, lane_of_seg, dist2)
+    # per-lane best segment (a lane's segments are contiguous, the bridge after it is inf)
+    best = np.minimum.reduceat(dist2, first)
     is_best = dist2 == best[lane_of_seg]
     seg_idx = np.full(len(lines), -1)
     cand = np.nonzero(is_best & valid)[0]
@@ -239,16 +241,23 @@ def _lane_windows(lanes, ex: float, ey: float, cfg: FeatureConfig) -> tuple[np.n
     order = np.argsort(dist, kind="stable")
     order = order[(dist[order] <= cfg.lane_radius) & (seg_idx[order] >= 0)][: cfg.max_lanes]
     if len(order) == 0:
-        return order, np.zeros((0, n_pts, 2))
+        return order, np.zeros((0, n_pts)), np.zeros((0, n_pts))
     si = seg_idx[order]
     s0 = cum[si] + u[si] * seg_len[si]
     lo = cum[first[order]]
     hi = cum[last[order]]
-    s_from = np.clip(s0 - cfg.lane_behind, lo, hi)
-    s_to = np.clip(s0 + cfg.lane_ahead, lo, hi)
-    s = s_from[:, None] + (s_to - s_from)[:, None] * np.linspace(0.0, 1.0, n_pts)[None]
-    win = np.stack([np.interp(s, cum, allp[:, 0]), np.interp(s, cum, allp[:, 1])], axis=-1)
-    return order, win
+    s_from = np.minimum(np.maximum(s0 - cfg.lane_behind, lo), hi)
+    s_to = np.minimum(np.maximum(s0 + cfg.lane_ahead, lo), hi)
+    s = s_from[:, None] + (s_to - s_from)[:, None] * _unit_steps(n_pts)[None]
+    return order, np.interp(s, cum, allp[:, 0]), np.interp(s, cum, allp[:, 1])
+
+
+@functools.lru_cache(maxsize=8)
+def _unit_steps(n: int) -> np.ndarray:
+    """np.linspace(0, 1, n), made once (read-only)."""
+    out = np.linspace(0.0, 1.0, n)
+    out.flags.writeable = False
+    return out
 
 
 def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
@@ -320,19 +329,20 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
     # lanes: window around the ego's projection, nearest first (vectorised over lanes)
     lanes = [ln for ln in obs.lanes if len(ln.centerline) >= 2]
     if lanes and cfg.max_lanes:
-        sel, win = _lane_windows(lanes, e.x, e.y, cfg)
+        sel, win_x, win_y = _lane_windows(lanes, e.x, e.y, cfg)
         base = slots["lanes"].start
         if len(sel):
             k = base + np.arange(len(sel))
-            wxy = fr.xy(win)  # (L, N, 2)
-            d = np.diff(wxy, axis=1)
-            h = np.arctan2(d[..., 1], d[..., 0])
-            h = np.concatenate([h, h[:, -1:]], axis=1)
-            pts[k, :, 0:2] = wxy
-            pts[k, :, 2] = np.cos(h)
-            pts[k, :, 3] = np.sin(h)
-            pmask[k] = True
-            polymask[k] = True
+            rows = pts[base : base + len(sel)]  # (L, N, 6) view
+            dx, dy = win_x - fr.x, win_y - fr.y  # _Frame.xy, written in place
+            rows[..., 0] = fr.c * dx + fr.s * dy
+            rows[..., 1] = -fr.s * dx + fr.c * dy
+            h = np.arctan2(np.diff(rows[..., 1], axis=1), np.diff(rows[..., 0], axis=1))  # (L, N - 1)
+            rows[:, :-1, 2] = np.cos(h)
+            rows[:, :-1, 3] = np.sin(h)
+            rows[:, -1, 2:4] = rows[:, -2, 2:4]  # the last point takes the last segment's heading
+            pmask[base : base + len(sel)] = True
+            polymask[base : base + len(sel)] = True
             sel_lanes = [lanes[li] for li in sel]
             attrs[k, ATTR_WIDTH] = [lane.width for lane in sel_lanes]
             attrs[k, ATTR_SPEED_LIMIT] = [lane.speed_limit for lane in sel_lanes]

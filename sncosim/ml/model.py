@@ -192,20 +192,15 @@ def _np(t: torch.Tensor) -> np.ndarray:
     return np.ascontiguousarray(t.detach().cpu().numpy().astype(FAST_DTYPE))
 
 
-def _layer_norm(x: np.ndarray, w: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """LayerNorm over the last axis of (R, W) rows (biased variance, eps 1e-5), as torch computes it.
-    The row means are a matrix-vector product: numpy's reductions along a short last axis cost
-    ~10 us a call, the product ~1.5 us."""
-    avg = np.full((x.shape[-1], 1), 1.0 / x.shape[-1], dtype=np.float32)
-    d = x - x @ avg
-    return d * (1.0 / np.sqrt((d * d) @ avg + np.float32(LAYER_NORM_EPS))) * w + b
+def _col(t: torch.Tensor) -> np.ndarray:
+    """A bias / norm vector as a (W, 1) column, to broadcast over feature-major (W, R) arrays."""
+    return _np(t.reshape(-1, 1))
 
 
-def _layer_norm_cols(x: np.ndarray, w_col: np.ndarray, b_col: np.ndarray) -> np.ndarray:
-    """LayerNorm over axis 0 of a feature-major (W, R) array (each column one vector), in place of
-    a fresh array; ``w_col``, ``b_col`` (W, 1). Broadcasting per-column statistics along rows is
-    what numpy does fast."""
-    avg = np.full((1, x.shape[0]), 1.0 / x.shape[0], dtype=np.float32)
+def _layer_norm_cols(x: np.ndarray, avg: np.ndarray, w_col: np.ndarray, b_col: np.ndarray) -> np.ndarray:
+    """LayerNorm (biased variance, eps 1e-5, as torch) of every column of a feature-major (W, R) array;
+    ``avg`` is the (1, W) row of 1 / W: the column means are a product (numpy's reductions along a
+    short axis cost ~10 us a call), and per-column statistics broadcast along rows (fast)."""
     d = x - avg @ x
     d *= 1.0 / np.sqrt(avg @ (d * d) + np.float32(LAYER_NORM_EPS))
     d *= w_col
@@ -215,48 +210,71 @@ def _layer_norm_cols(x: np.ndarray, w_col: np.ndarray, b_col: np.ndarray) -> np.
 
 @dataclass(frozen=True)
 class _EncoderLayerWeights:
+    """One pre-norm Transformer encoder layer, feature-major: weights (out, in), vectors (out, 1)."""
+
     ln1_w: np.ndarray
     ln1_b: np.ndarray
-    in_w_t: np.ndarray  # (D, 3D): q, k, v projections, transposed; q's scaled by 1 / sqrt(head dim)
+    in_w: np.ndarray  # (3D, D): q, k, v projections; q's rows scaled by 1 / sqrt(head dim)
     in_b: np.ndarray
-    out_w_t: np.ndarray
+    out_w: np.ndarray
     out_b: np.ndarray
     ln2_w: np.ndarray
     ln2_b: np.ndarray
-    ff1_w_t: np.ndarray
+    ff1_w: np.ndarray
     ff1_b: np.ndarray
-    ff2_w_t: np.ndarray
+    ff2_w: np.ndarray
     ff2_b: np.ndarray
+
+    @staticmethod
+    def from_layer(layer: nn.TransformerEncoderLayer) -> _EncoderLayerWeights:
+        sa = layer.self_attn
+        d = sa.embed_dim
+        q_scale = torch.ones(3 * d)
+        q_scale[:d] = 1.0 / (d // sa.num_heads) ** 0.5
+        return _EncoderLayerWeights(
+            _col(layer.norm1.weight),
+            _col(layer.norm1.bias),
+            _np(sa.in_proj_weight * q_scale[:, None]),
+            _col(sa.in_proj_bias * q_scale),
+            _np(sa.out_proj.weight),
+            _col(sa.out_proj.bias),
+            _col(layer.norm2.weight),
+            _col(layer.norm2.bias),
+            _np(layer.linear1.weight),
+            _col(layer.linear1.bias),
+            _np(layer.linear2.weight),
+            _col(layer.linear2.bias),
+        )
 
 
 @dataclass(frozen=True)
 class FastControls:
     """The network's ``controls`` for one sample in float32 numpy, from a :class:`SafetyNetModel`'s
-    weights (inference only; training keeps the torch model). ~5x cheaper than the torch call at
+    weights (inference only; training keeps the torch model). ~2.5x cheaper than the torch call at
     batch size 1, where torch's per-op dispatch dominates; equal to it within float32 rounding
     (``tests/test_ml_fast.py``).
 
-    Two exact shortcuts: padded polylines are dropped before the global graph (the key padding mask
-    gives them zero attention weight, and only the ego token's output is used), and the last
-    encoder layer computes the query, attention and feed-forward of the ego token only.
+    Everything runs feature-major ((features, points or tokens) arrays), so that normalisation
+    statistics and the max over a polyline's points broadcast / reduce along the fast axes. The
+    fixed input scales are folded into the first weights. Exact shortcuts: padded points of a real
+    polyline are replaced by copies of its first real point (the subgraph is per point, so a copy
+    changes no max); padded polylines are dropped before the global graph (the key padding mask
+    gives them zero attention weight, and only the ego token's output is used); the last encoder
+    layer computes the query, attention and feed-forward of the ego token only.
     """
 
-    point_scale: np.ndarray
-    attr_scale: np.ndarray
-    ego_scale: np.ndarray
-    # the local subgraph runs feature-major (W, points): weights (out, in), biases / norms (out, 1)
-    sub_point_w: np.ndarray
-    sub_point_b: np.ndarray
-    sub_attr_w: np.ndarray
+    sub_point_w: np.ndarray  # (W, 6), point scale folded in
+    sub_point_b: np.ndarray  # (W, 1)
+    sub_attr_w: np.ndarray  # (W, 23), attribute scale folded in
     sub_first_ln: tuple[np.ndarray, np.ndarray]
     sub_layers: tuple[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], ...]  # W_h, W_pool, b, ln
-    project_w_t: np.ndarray
+    project_w: np.ndarray
     project_b: np.ndarray
     encoder: tuple[_EncoderLayerWeights, ...]
     num_heads: int
-    ego_w_t: np.ndarray
+    ego_w: np.ndarray  # (D, ego_dim), ego scale folded in
     ego_b: np.ndarray
-    head: tuple[tuple[np.ndarray, np.ndarray], ...]  # (out, in) weights, bias
+    head: tuple[tuple[np.ndarray, np.ndarray], ...]  # (out, in) weights, (out,) bias
     horizon: int
     jerk_scale: float
     kappa_scale: float
@@ -264,85 +282,59 @@ class FastControls:
     @staticmethod
     def from_model(model: SafetyNetModel) -> FastControls:
         sg = model.subgraph
-        enc = []
-        for layer in model.global_graph.layers:
-            sa = layer.self_attn
-            d = sa.embed_dim
-            q_scale = torch.ones(3 * d)
-            q_scale[:d] = 1.0 / (d // sa.num_heads) ** 0.5
-            enc.append(
-                _EncoderLayerWeights(
-                    _np(layer.norm1.weight),
-                    _np(layer.norm1.bias),
-                    _np((sa.in_proj_weight * q_scale[:, None]).T),
-                    _np(sa.in_proj_bias * q_scale),
-                    _np(sa.out_proj.weight.T),
-                    _np(sa.out_proj.bias),
-                    _np(layer.norm2.weight),
-                    _np(layer.norm2.bias),
-                    _np(layer.linear1.weight.T),
-                    _np(layer.linear1.bias),
-                    _np(layer.linear2.weight.T),
-                    _np(layer.linear2.bias),
-                )
+        w = sg.width
+        with torch.no_grad():
+            return FastControls(
+                sub_point_w=_np(sg.point_in.weight * model.point_scale[None]),
+                sub_point_b=_col(sg.point_in.bias),
+                sub_attr_w=_np(sg.attr_in.weight * model.attr_scale[None]),
+                sub_first_ln=(_col(sg.first[0].weight), _col(sg.first[0].bias)),
+                sub_layers=tuple(
+                    (
+                        _np(seq[0].weight[:, :w]),
+                        _np(seq[0].weight[:, w:]),
+                        _col(seq[0].bias),
+                        _col(seq[1].weight),
+                        _col(seq[1].bias),
+                    )
+                    for seq in sg.layers
+                ),
+                project_w=_np(model.project.weight),
+                project_b=_col(model.project.bias),
+                encoder=tuple(_EncoderLayerWeights.from_layer(layer) for layer in model.global_graph.layers),
+                num_heads=model.cfg.num_heads,
+                ego_w=_np(model.ego_embed[0].weight * model.ego_scale[None]),
+                ego_b=_np(model.ego_embed[0].bias),
+                head=tuple((_np(m.weight), _np(m.bias)) for m in model.head if isinstance(m, nn.Linear)),
+                horizon=model.cfg.horizon,
+                jerk_scale=float(model.cfg.jerk_scale),
+                kappa_scale=float(model.cfg.kappa_scale),
             )
-        return FastControls(
-            point_scale=_np(model.point_scale),
-            attr_scale=_np(model.attr_scale),
-            ego_scale=_np(model.ego_scale),
-            sub_point_w=_np(sg.point_in.weight),
-            sub_point_b=_np(sg.point_in.bias[:, None]),
-            sub_attr_w=_np(sg.attr_in.weight),
-            sub_first_ln=(_np(sg.first[0].weight[:, None]), _np(sg.first[0].bias[:, None])),
-            sub_layers=tuple(
-                (
-                    _np(seq[0].weight[:, : sg.width]),
-                    _np(seq[0].weight[:, sg.width :]),
-                    _np(seq[0].bias[:, None]),
-                    _np(seq[1].weight[:, None]),
-                    _np(seq[1].bias[:, None]),
-                )
-                for seq in sg.layers
-            ),
-            project_w_t=_np(model.project.weight.T),
-            project_b=_np(model.project.bias),
-            encoder=tuple(enc),
-            num_heads=model.cfg.num_heads,
-            ego_w_t=_np(model.ego_embed[0].weight.T),
-            ego_b=_np(model.ego_embed[0].bias),
-            head=tuple((_np(m.weight), _np(m.bias)) for m in model.head if isinstance(m, nn.Linear)),
-            horizon=model.cfg.horizon,
-            jerk_scale=float(model.cfg.jerk_scale),
-            kappa_scale=float(model.cfg.kappa_scale),
-        )
 
-    def _attention(self, w: _EncoderLayerWeights, x: np.ndarray, ego_only: bool) -> np.ndarray:
-        """Pre-norm self-attention block of (L, D) tokens (all real): x + SA(LN1(x)); row 0 only
-        when ``ego_only``. Scores are laid out (head, key, query) so that the softmax reduces over
-        a middle axis (fast in numpy)."""
-        L, D = x.shape
-        H = self.num_heads
-        hd = D // H
-        y = _layer_norm(x, w.ln1_w, w.ln1_b)
+    def _layer(self, w: _EncoderLayerWeights, x: np.ndarray, ego_only: bool) -> np.ndarray:
+        """One encoder layer on (D, L) tokens (all real): x + SA(LN1(x)), then + FF(LN2(.)); only
+        column 0 (the ego) when ``ego_only``. Scores are (head, key, query): the softmax reduces
+        over the middle axis."""
+        d, n_tok = x.shape
+        heads = self.num_heads
+        hd = d // heads
+        avg = np.full((1, d), 1.0 / d, dtype=np.float32)
+        y = _layer_norm_cols(x, avg, w.ln1_w, w.ln1_b)
         if ego_only:
-            kv = y @ w.in_w_t[:, D:] + w.in_b[D:]  # (L, 2D)
-            q = y[:1] @ w.in_w_t[:, :D] + w.in_b[:D]  # (1, D), pre-scaled
+            kv = w.in_w[d:] @ y + w.in_b[d:]  # (2D, L)
+            q = w.in_w[:d] @ y[:, :1] + w.in_b[:d]  # (D, 1), pre-scaled
+            x = x[:, :1]
         else:
-            qkv = y @ w.in_w_t + w.in_b
-            q, kv = qkv[:, :D], qkv[:, D:]
-        qh = q.T.reshape(H, hd, -1)  # (H, hd, Q)
-        kh = kv[:, :D].reshape(L, H, hd).transpose(1, 0, 2)  # (H, L, hd)
-        vh = kv[:, D:].T.reshape(H, hd, L)  # (H, hd, L)
-        s = kh @ qh  # (H, L, Q)
+            qkv = w.in_w @ y + w.in_b  # (3D, L)
+            q, kv = qkv[:d], qkv[d:]
+        kh = kv[:d].reshape(heads, hd, n_tok).transpose(0, 2, 1)  # (H, L, hd)
+        s = kh @ q.reshape(heads, hd, -1)  # (H, L, Q)
         s = np.exp(s - np.maximum.reduce(s, axis=1, keepdims=True))
-        s = s / np.add.reduce(s, axis=1, keepdims=True)
-        att = (vh @ s).reshape(D, -1).T  # (Q, D)
-        res = x[:1] if ego_only else x
-        return res + (att @ w.out_w_t + w.out_b)
-
-    def _feed_forward(self, w: _EncoderLayerWeights, x: np.ndarray) -> np.ndarray:
-        y = _layer_norm(x, w.ln2_w, w.ln2_b)
-        return x + (np.maximum(y @ w.ff1_w_t + w.ff1_b, np.float32(0.0)) @ w.ff2_w_t + w.ff2_b)
+        s /= np.add.reduce(s, axis=1, keepdims=True)
+        att = (kv[d:].reshape(heads, hd, n_tok) @ s).reshape(d, -1)  # (D, Q)
+        x = x + (w.out_w @ att + w.out_b)
+        y = _layer_norm_cols(x, avg, w.ln2_w, w.ln2_b)
+        return x + (w.ff2_w @ np.maximum(w.ff1_w @ y + w.ff1_b, np.float32(0.0)) + w.ff2_b)
 
     def __call__(
         self,
@@ -356,36 +348,34 @@ class FastControls:
         kappa (T,) each, float32."""
         idx = np.flatnonzero(poly_mask)
         m, n = len(idx), points.shape[1]
-        # feature-major, point-major columns (W, N, M): per-point statistics broadcast along rows
-        # and the max over a polyline's points is a reduction over a middle axis, both fast in numpy
-        pts = (points[idx] * self.point_scale).transpose(2, 1, 0).reshape(-1, n * m)  # (6, N M)
-        att = (attrs[idx] * self.attr_scale).T  # (23, M)
-        keep = point_mask[idx].T.reshape(1, n * m).astype(np.float32)  # (1, N M)
-        relu0 = np.float32(0.0)
-
-        def pooled(h: np.ndarray) -> np.ndarray:
-            """Masked max over each polyline's points (W, N M) -> (W, M). The inputs are ReLU
-            outputs (>= 0), so zeroing the padded points leaves the max of the real ones, and a
-            polyline without any real point gets 0 (the torch model's rule)."""
-            return np.maximum.reduce((h * keep).reshape(h.shape[0], n, m), axis=1)
-
-        w0 = self.sub_point_w.shape[0]
-        h = self.sub_point_w @ pts + self.sub_point_b  # (W, N M)
-        h = (h.reshape(w0, n, m) + (self.sub_attr_w @ att)[:, None, :]).reshape(w0, n * m)
-        h = np.maximum(_layer_norm_cols(h, *self.sub_first_ln), relu0, out=None)
+        pm = point_mask[idx]  # (M, N)
+        # every point of the real polylines, point-major (N, M); a padded point reads the
+        # polyline's first real point (point 0 where it has none: its output is zeroed below)
+        src = np.where(pm, np.arange(n), np.argmax(pm, axis=1)[:, None]) + (idx * n)[:, None]
+        pts = points.reshape(-1, points.shape[-1])[src.T.ravel()]  # (N M, 6)
+        width = self.sub_point_w.shape[0]
+        avg = np.full((1, width), 1.0 / width, dtype=np.float32)
+        h = (self.sub_point_w @ pts.T + self.sub_point_b).reshape(width, n, m)
+        h += (self.sub_attr_w @ attrs[idx].T)[:, None, :]
+        h = _layer_norm_cols(h.reshape(width, n * m), avg, *self.sub_first_ln)
+        np.maximum(h, np.float32(0.0), out=h)
         for w_h, w_pool, b, ln_w, ln_b in self.sub_layers:
+            pooled = np.maximum.reduce(h.reshape(width, n, m), axis=1)  # (W, M)
             # Linear(cat[h, pooled]) split in its per-point and per-polyline halves
-            z = (w_h @ h).reshape(-1, n, m) + (w_pool @ pooled(h) + b)[:, None, :]
-            h = _layer_norm_cols(z.reshape(-1, n * m), ln_w, ln_b)
-            np.maximum(h, relu0, out=h)
-        emb = pooled(h).T  # (M, W)
-        x = emb @ self.project_w_t + self.project_b  # (M, D); row 0 is the ego (slot 0 is always real)
+            z = (w_h @ h).reshape(width, n, m)
+            z += (w_pool @ pooled + b)[:, None, :]
+            h = _layer_norm_cols(z.reshape(width, n * m), avg, ln_w, ln_b)
+            np.maximum(h, np.float32(0.0), out=h)
+        emb = np.maximum.reduce(h.reshape(width, n, m), axis=1)  # (W, M)
+        empty = ~pm.any(axis=1)
+        if empty.any():  # a polyline without a real point embeds as 0 (the torch model's rule)
+            emb[:, empty] = 0.0
+        x = self.project_w @ emb + self.project_b  # (D, M); column 0 is the ego (slot 0 is always real)
         last = len(self.encoder) - 1
         for i, w in enumerate(self.encoder):
-            x = self._attention(w, x, ego_only=i == last)
-            x = self._feed_forward(w, x)
-        e = np.maximum((ego * self.ego_scale) @ self.ego_w_t + self.ego_b, np.float32(0.0))
-        z = np.concatenate([x[0], e])
+            x = self._layer(w, x, ego_only=i == last)
+        e = np.maximum(self.ego_w @ ego + self.ego_b, np.float32(0.0))
+        z = np.concatenate([x[:, 0], e])
         for j, (w, b) in enumerate(self.head):
             z = w @ z + b
             if j < len(self.head) - 1:
