@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 
 from sncosim.kinematics import KinematicLimits, rollout
 from sncosim.ml.checkpoint import load_model
@@ -28,6 +29,10 @@ from sncosim.types import Observation, VehicleParams
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent.parent / "models" / "ml_planner.pt"
 MODEL_CACHE_SIZE = 4  # checkpoints kept loaded per process (a dataset-size study has a few)
+# BLAS threads for the numpy network: its products are small, and a second OpenBLAS thread on a
+# busy core stalls a plan for milliseconds (bench/ml_plan.py, 2 busy cores: p95 17 ms with the
+# default 2 threads, 5 ms with 1); a worker process runs one cell per core anyway
+BLAS_THREADS = 1
 
 
 @functools.lru_cache(maxsize=MODEL_CACHE_SIZE)
@@ -39,7 +44,9 @@ def _cached_model(path: str, mtime_ns: int, size: int):
 
 @functools.lru_cache(maxsize=MODEL_CACHE_SIZE)
 def _fast_controls(model: SafetyNetModel) -> FastControls:
-    """The numpy inference path of a (cached, read-only) model, built once per model."""
+    """The numpy inference path of a (cached, read-only) model, built once per model; limits the
+    process's BLAS to BLAS_THREADS (a process-wide setting, kept)."""
+    threadpool_limits(limits=BLAS_THREADS, user_api="blas")
     return FastControls.from_model(model)
 
 
