@@ -62,12 +62,20 @@ def rollout(
     lo_a, hi_a, v_max = -limits.max_decel, limits.max_accel, limits.max_speed
     j = np.minimum(np.maximum(jerk, -jc), jc)
     # speeds and accelerations: where no clip acts (the usual plan) they are running sums, which
-    # np.cumsum adds in the loop's order; otherwise the sequential recursion in python floats
-    acc_arr = np.cumsum(np.concatenate([[a], j * dt]))
-    v_arr = np.cumsum(np.concatenate([[v], acc_arr[:-1] * dt]))
+    # cumsum adds in the loop's order; otherwise the sequential recursion in python floats.
+    # (ndarray methods, not np.* wrappers: this runs every plan)
+    acc_arr = np.empty(n + 1)
+    acc_arr[0] = a
+    np.multiply(j, dt, out=acc_arr[1:])
+    acc_arr.cumsum(out=acc_arr)
+    v_arr = np.empty(n + 1)
+    v_arr[0] = v
+    np.multiply(acc_arr[:-1], dt, out=v_arr[1:])
+    v_arr.cumsum(out=v_arr)
     a_next, v_next = acc_arr[1:], v_arr[1:]
-    if np.all(a_next >= lo_a) and np.all(a_next <= hi_a) and np.all(v_next > 0.0) and np.all(v_next < v_max):
-        acc, j_eff = acc_arr, np.diff(acc_arr) / dt
+    # (a NaN fails every comparison and takes the loop, like a clip would)
+    if a_next.min() >= lo_a and a_next.max() <= hi_a and v_next.min() > 0.0 and v_next.max() < v_max:
+        acc, j_eff = acc_arr, (a_next - acc_arr[:-1]) / dt
     else:
         vs, acc, j_eff = [v], [a], []
         for jt in j.tolist():
@@ -82,15 +90,17 @@ def rollout(
             vs.append(v)
             acc.append(a)
         v_arr = np.array(vs)
-    # the pose given the speeds: Euler sums as running sums (np.cumsum adds in order, so every
-    # value is the one the step-by-step loop computes)
+    # the pose given the speeds: Euler sums as running sums (cumsum adds in order, so every value
+    # is the one the step-by-step loop computes)
     k = np.minimum(np.maximum(kappa, -kc), kc)
-    out[1:, 2] = k * v_arr[:-1] * dt
-    out[:, 2] = np.cumsum(out[:, 2])
-    out[1:, 0] = v_arr[:-1] * np.cos(out[:-1, 2]) * dt
-    out[1:, 1] = v_arr[:-1] * np.sin(out[:-1, 2]) * dt
-    out[:, 0] = np.cumsum(out[:, 0])
-    out[:, 1] = np.cumsum(out[:, 1])
+    v_dt = v_arr[:-1]
+    th = out[:, 2]
+    th[1:] = k * v_dt * dt
+    th.cumsum(out=th)
+    out[1:, 0] = v_dt * np.cos(th[:-1]) * dt
+    out[1:, 1] = v_dt * np.sin(th[:-1]) * dt
+    out[:, 0].cumsum(out=out[:, 0])
+    out[:, 1].cumsum(out=out[:, 1])
     out[:, 3] = v_arr
     out[:, 4] = acc
     out[:-1, 5] = k
