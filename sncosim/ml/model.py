@@ -189,7 +189,10 @@ LAYER_NORM_EPS = 1e-5  # torch nn.LayerNorm / TransformerEncoderLayer default (l
 
 
 def _np(t: torch.Tensor) -> np.ndarray:
-    return np.ascontiguousarray(t.detach().cpu().numpy().astype(FAST_DTYPE))
+    """A read-only float32 copy (the arrays are shared by every planner of the process)."""
+    out = np.ascontiguousarray(t.detach().cpu().numpy().astype(FAST_DTYPE))
+    out.flags.writeable = False
+    return out
 
 
 def _col(t: torch.Tensor) -> np.ndarray:
@@ -227,6 +230,9 @@ class _EncoderLayerWeights:
 
     @staticmethod
     def from_layer(layer: nn.TransformerEncoderLayer) -> _EncoderLayerWeights:
+        norms_eps = (layer.norm1.eps, layer.norm2.eps)
+        if not layer.norm_first or layer.activation_relu_or_gelu != 1 or norms_eps != (LAYER_NORM_EPS,) * 2:
+            raise ValueError("FastControls: the encoder layer is not SafetyNetModel's (pre-norm, ReLU, eps 1e-5)")
         sa = layer.self_attn
         d = sa.embed_dim
         q_scale = torch.ones(3 * d)
@@ -282,6 +288,9 @@ class FastControls:
     @staticmethod
     def from_model(model: SafetyNetModel) -> FastControls:
         sg = model.subgraph
+        sub_eps = {sg.first[0].eps, *(seq[1].eps for seq in sg.layers)}
+        if model.global_graph.norm is not None or sub_eps != {LAYER_NORM_EPS}:
+            raise ValueError("FastControls: not SafetyNetModel's layout (no final encoder norm, LayerNorm eps 1e-5)")
         w = sg.width
         with torch.no_grad():
             return FastControls(
