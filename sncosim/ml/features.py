@@ -157,7 +157,10 @@ class _Frame:
     def xy(self, pts: np.ndarray) -> np.ndarray:
         dx = pts[..., 0] - self.x
         dy = pts[..., 1] - self.y
-        return np.stack([self.c * dx + self.s * dy, -self.s * dx + self.c * dy], axis=-1)
+        out = np.empty((*dx.shape, 2))
+        out[..., 0] = self.c * dx + self.s * dy
+        out[..., 1] = -self.s * dx + self.c * dy
+        return out
 
     def heading(self, theta: np.ndarray) -> np.ndarray:
         return np.asarray(theta) - self.theta
@@ -167,9 +170,10 @@ def _polyline_heading(p: np.ndarray) -> np.ndarray:
     """Direction (N,) at each vertex of a (N, 2) polyline (last segment's for the end)."""
     if len(p) < 2:
         return np.zeros(len(p))
-    d = np.diff(p, axis=0)
-    h = np.arctan2(d[:, 1], d[:, 0])
-    return np.concatenate([h, h[-1:]])
+    h = np.empty(len(p))
+    h[:-1] = np.arctan2(p[1:, 1] - p[:-1, 1], p[1:, 0] - p[:-1, 0])  # the segments' directions
+    h[-1] = h[-2]
+    return h
 
 
 def _window(line: np.ndarray, s_from: float, s_to: float, n: int, arc: np.ndarray | None = None) -> np.ndarray:
@@ -288,7 +292,8 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
     if obs.agents and cfg.max_agents:
         axy = np.array([[a.x, a.y] for a in obs.agents])
         dist = np.hypot(axy[:, 0] - e.x, axy[:, 1] - e.y)
-        order = [i for i in np.argsort(dist, kind="stable") if dist[i] <= cfg.agent_radius][: cfg.max_agents]
+        near = np.argsort(dist, kind="stable")
+        order = near[dist[near] <= cfg.agent_radius][: cfg.max_agents].tolist()
         t_hist = -cfg.history_dt * np.arange(H - 1, -1, -1)
         base = slots["agents"].start
         hists = []
