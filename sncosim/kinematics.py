@@ -56,24 +56,54 @@ def rollout(
     out = np.zeros((n + 1, 7))
     x, y, th, v, a = start.x, start.y, start.theta, start.v, start.a
     out[0] = [x, y, th, v, a, np.clip(start.kappa, -limits.max_curvature, limits.max_curvature), start.jerk]
+    if n == 0:
+        return Trajectory(t0=start.time, dt=dt, states=out)
     kc, jc = limits.max_curvature, limits.max_jerk
-    lo_a, hi_a = -limits.max_decel, limits.max_accel
-    kappa_l, jerk_l = kappa.tolist(), jerk.tolist()  # python floats: min/max = np.clip, ~10x cheaper per call
-    for t in range(n):
-        k = min(max(kappa_l[t], -kc), kc)
-        j = min(max(jerk_l[t], -jc), jc)
-        x_n = x + v * np.cos(th) * dt
-        y_n = y + v * np.sin(th) * dt
-        th_n = th + k * v * dt
-        v_n = v + a * dt
-        a_n = min(max(a + j * dt, lo_a), hi_a)
-        if v_n <= 0.0:  # no reversing: come to rest and hold
-            v_n, a_n = 0.0, max(a_n, 0.0)
-        elif v_n >= limits.max_speed:
-            v_n, a_n = limits.max_speed, min(a_n, 0.0)
-        j_eff = (a_n - a) / dt
-        out[t, 5], out[t, 6] = k, j_eff
-        x, y, th, v, a = x_n, y_n, th_n, v_n, a_n
-        out[t + 1, :5] = [x, y, th, v, a]
-    out[n, 5:] = out[n - 1, 5:] if n else out[0, 5:]
+    lo_a, hi_a, v_max = -limits.max_decel, limits.max_accel, limits.max_speed
+    j = np.minimum(np.maximum(jerk, -jc), jc)
+    # speeds and accelerations: where no clip acts (the usual plan) they are running sums, which
+    # cumsum adds in the loop's order; otherwise the sequential recursion in python floats.
+    # (ndarray methods, not np.* wrappers: this runs every plan)
+    acc_arr = np.empty(n + 1)
+    acc_arr[0] = a
+    np.multiply(j, dt, out=acc_arr[1:])
+    acc_arr.cumsum(out=acc_arr)
+    v_arr = np.empty(n + 1)
+    v_arr[0] = v
+    np.multiply(acc_arr[:-1], dt, out=v_arr[1:])
+    v_arr.cumsum(out=v_arr)
+    a_next, v_next = acc_arr[1:], v_arr[1:]
+    # (a NaN fails every comparison and takes the loop, like a clip would)
+    if a_next.min() >= lo_a and a_next.max() <= hi_a and v_next.min() > 0.0 and v_next.max() < v_max:
+        acc, j_eff = acc_arr, (a_next - acc_arr[:-1]) / dt
+    else:
+        vs, acc, j_eff = [v], [a], []
+        for jt in j.tolist():
+            v_n = v + a * dt
+            a_n = min(max(a + jt * dt, lo_a), hi_a)
+            if v_n <= 0.0:  # no reversing: come to rest and hold
+                v_n, a_n = 0.0, max(a_n, 0.0)
+            elif v_n >= v_max:
+                v_n, a_n = v_max, min(a_n, 0.0)
+            j_eff.append((a_n - a) / dt)
+            v, a = v_n, a_n
+            vs.append(v)
+            acc.append(a)
+        v_arr = np.array(vs)
+    # the pose given the speeds: Euler sums as running sums (cumsum adds in order, so every value
+    # is the one the step-by-step loop computes)
+    k = np.minimum(np.maximum(kappa, -kc), kc)
+    v_dt = v_arr[:-1]
+    th = out[:, 2]
+    th[1:] = k * v_dt * dt
+    th.cumsum(out=th)
+    out[1:, 0] = v_dt * np.cos(th[:-1]) * dt
+    out[1:, 1] = v_dt * np.sin(th[:-1]) * dt
+    out[:, 0].cumsum(out=out[:, 0])
+    out[:, 1].cumsum(out=out[:, 1])
+    out[:, 3] = v_arr
+    out[:, 4] = acc
+    out[:-1, 5] = k
+    out[:-1, 6] = j_eff
+    out[n, 5:] = out[n - 1, 5:]
     return Trajectory(t0=start.time, dt=dt, states=out)

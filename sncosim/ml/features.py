@@ -28,6 +28,7 @@ caps of :class:`FeatureConfig`; each group is filled nearest first and padded wi
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -156,7 +157,10 @@ class _Frame:
     def xy(self, pts: np.ndarray) -> np.ndarray:
         dx = pts[..., 0] - self.x
         dy = pts[..., 1] - self.y
-        return np.stack([self.c * dx + self.s * dy, -self.s * dx + self.c * dy], axis=-1)
+        out = np.empty((*dx.shape, 2))
+        out[..., 0] = self.c * dx + self.s * dy
+        out[..., 1] = -self.s * dx + self.c * dy
+        return out
 
     def heading(self, theta: np.ndarray) -> np.ndarray:
         return np.asarray(theta) - self.theta
@@ -166,9 +170,10 @@ def _polyline_heading(p: np.ndarray) -> np.ndarray:
     """Direction (N,) at each vertex of a (N, 2) polyline (last segment's for the end)."""
     if len(p) < 2:
         return np.zeros(len(p))
-    d = np.diff(p, axis=0)
-    h = np.arctan2(d[:, 1], d[:, 0])
-    return np.concatenate([h, h[-1:]])
+    h = np.empty(len(p))
+    h[:-1] = np.arctan2(p[1:, 1] - p[:-1, 1], p[1:, 0] - p[:-1, 0])  # the segments' directions
+    h[-1] = h[-2]
+    return h
 
 
 def _window(line: np.ndarray, s_from: float, s_to: float, n: int, arc: np.ndarray | None = None) -> np.ndarray:
@@ -202,8 +207,8 @@ def _fill_path(dst: np.ndarray, mask: np.ndarray, xy: np.ndarray) -> None:
     mask[:n] = True
 
 
-def _lane_windows(lanes, ex: float, ey: float, cfg: FeatureConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest lanes (indices, nearest first, within ``lane_radius``) and their windows (L, N, 2).
+def _lane_windows(lanes, ex: float, ey: float, cfg: FeatureConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest lanes (indices, nearest first, within ``lane_radius``) and their windows' x and y (L, N).
 
     All lanes are projected at once: their vertices are concatenated with arc lengths offset so
     that lanes never interpolate into each other.
@@ -223,14 +228,15 @@ def _lane_windows(lanes, ex: float, ey: float, cfg: FeatureConfig) -> tuple[np.n
     cum = np.concatenate([[0.0], np.cumsum(seg_len_v + np.where(valid, 0.0, gap))])
     rel = np.array([ex, ey]) - allp[:-1]
     l2 = np.maximum(seg_len**2, 1e-12)
-    u = np.clip((rel * seg_d).sum(-1) / l2, 0.0, 1.0)
+    # x + y of two columns = .sum(-1) over them (same additions), without a short-axis reduction
+    # np.minimum(np.maximum()) is np.clip's definition, minus its python wrapper
+    u = np.minimum(np.maximum((rel[:, 0] * seg_d[:, 0] + rel[:, 1] * seg_d[:, 1]) / l2, 0.0), 1.0)
     foot = allp[:-1] + u[:, None] * seg_d
-    dist2 = ((foot - np.array([ex, ey])) ** 2).sum(-1)
-    dist2 = np.where(valid, dist2, np.inf)
+    off2 = (foot - np.array([ex, ey])) ** 2
+    dist2 = np.where(valid, off2[:, 0] + off2[:, 1], np.inf)
     lane_of_seg = np.repeat(np.arange(len(lines)), counts)[:-1]
-    # per-lane best segment
-    best = np.full(len(lines), np.inf)
-    np.minimum.at(best, lane_of_seg, dist2)
+    # per-lane best segment (a lane's segments are contiguous, the bridge after it is inf)
+    best = np.minimum.reduceat(dist2, first)
     is_best = dist2 == best[lane_of_seg]
     seg_idx = np.full(len(lines), -1)
     cand = np.nonzero(is_best & valid)[0]
@@ -239,16 +245,23 @@ def _lane_windows(lanes, ex: float, ey: float, cfg: FeatureConfig) -> tuple[np.n
     order = np.argsort(dist, kind="stable")
     order = order[(dist[order] <= cfg.lane_radius) & (seg_idx[order] >= 0)][: cfg.max_lanes]
     if len(order) == 0:
-        return order, np.zeros((0, n_pts, 2))
+        return order, np.zeros((0, n_pts)), np.zeros((0, n_pts))
     si = seg_idx[order]
     s0 = cum[si] + u[si] * seg_len[si]
     lo = cum[first[order]]
     hi = cum[last[order]]
-    s_from = np.clip(s0 - cfg.lane_behind, lo, hi)
-    s_to = np.clip(s0 + cfg.lane_ahead, lo, hi)
-    s = s_from[:, None] + (s_to - s_from)[:, None] * np.linspace(0.0, 1.0, n_pts)[None]
-    win = np.stack([np.interp(s, cum, allp[:, 0]), np.interp(s, cum, allp[:, 1])], axis=-1)
-    return order, win
+    s_from = np.minimum(np.maximum(s0 - cfg.lane_behind, lo), hi)
+    s_to = np.minimum(np.maximum(s0 + cfg.lane_ahead, lo), hi)
+    s = s_from[:, None] + (s_to - s_from)[:, None] * _unit_steps(n_pts)[None]
+    return order, np.interp(s, cum, allp[:, 0]), np.interp(s, cum, allp[:, 1])
+
+
+@functools.lru_cache(maxsize=8)
+def _unit_steps(n: int) -> np.ndarray:
+    """np.linspace(0, 1, n), made once (read-only)."""
+    out = np.linspace(0.0, 1.0, n)
+    out.flags.writeable = False
+    return out
 
 
 def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
@@ -279,7 +292,8 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
     if obs.agents and cfg.max_agents:
         axy = np.array([[a.x, a.y] for a in obs.agents])
         dist = np.hypot(axy[:, 0] - e.x, axy[:, 1] - e.y)
-        order = [i for i in np.argsort(dist, kind="stable") if dist[i] <= cfg.agent_radius][: cfg.max_agents]
+        near = np.argsort(dist, kind="stable")
+        order = near[dist[near] <= cfg.agent_radius][: cfg.max_agents].tolist()
         t_hist = -cfg.history_dt * np.arange(H - 1, -1, -1)
         base = slots["agents"].start
         hists = []
@@ -289,29 +303,25 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
             hists.append(ah if len(ah) else np.array([[a.x, a.y, a.theta, a.v]]))
         if hists:
             allh = np.concatenate(hists)
-            allxy = fr.xy(allh[:, 0:2])
+            lens = np.array([len(h) for h in hists])
+            # (slot, point) of every history point: agent j's n points fill points 0..n-1 of slot base + j
+            ks = base + np.repeat(np.arange(len(hists)), lens)
+            ps = np.arange(len(allh)) - np.repeat(np.cumsum(lens) - lens, lens)
             allth = allh[:, 2] - fr.theta
-            cos_all, sin_all = np.cos(allth), np.sin(allth)
-            start = 0
-            for j, i in enumerate(order):
-                a = obs.agents[i]
-                n = len(hists[j])
-                k = base + j
-                sl = slice(start, start + n)
-                row = pts[k]
-                row[:n, 0:2] = allxy[sl]
-                row[:n, 2] = cos_all[sl]
-                row[:n, 3] = sin_all[sl]
-                row[:n, 4] = allh[sl, 3]
-                row[:n, 5] = t_hist[H - n :]
-                pmask[k, :n] = True
-                start += n
-                polymask[k] = True
-                attrs[k, ATTR_LENGTH] = a.length
-                attrs[k, ATTR_WIDTH] = a.width
-                attrs[k, ATTR_TYPE + 1] = 1.0
-                kind = a.kind.value if isinstance(a.kind, AgentKind) else str(a.kind)
-                attrs[k, ATTR_KIND + (AGENT_KINDS.index(kind) if kind in AGENT_KINDS else 0)] = 1.0
+            pts[ks, ps, 0:2] = fr.xy(allh[:, 0:2])
+            pts[ks, ps, 2] = np.cos(allth)
+            pts[ks, ps, 3] = np.sin(allth)
+            pts[ks, ps, 4] = allh[:, 3]
+            pts[ks, ps, 5] = t_hist[H - np.repeat(lens, lens) + ps]
+            pmask[ks, ps] = True
+            slot = base + np.arange(len(hists))
+            polymask[slot] = True
+            agents = [obs.agents[i] for i in order]
+            kinds = [a.kind.value if isinstance(a.kind, AgentKind) else str(a.kind) for a in agents]
+            attrs[slot, ATTR_LENGTH] = [a.length for a in agents]
+            attrs[slot, ATTR_WIDTH] = [a.width for a in agents]
+            attrs[slot, ATTR_TYPE + 1] = 1.0
+            attrs[slot, [ATTR_KIND + (AGENT_KINDS.index(k) if k in AGENT_KINDS else 0) for k in kinds]] = 1.0
 
     # signal class per lane from the links ahead (from lane and internal via lane)
     lane_signal: dict[str, int] = {}
@@ -324,28 +334,27 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
     # lanes: window around the ego's projection, nearest first (vectorised over lanes)
     lanes = [ln for ln in obs.lanes if len(ln.centerline) >= 2]
     if lanes and cfg.max_lanes:
-        sel, win = _lane_windows(lanes, e.x, e.y, cfg)
+        sel, win_x, win_y = _lane_windows(lanes, e.x, e.y, cfg)
         base = slots["lanes"].start
         if len(sel):
             k = base + np.arange(len(sel))
-            wxy = fr.xy(win)  # (L, N, 2)
-            d = np.diff(wxy, axis=1)
-            h = np.arctan2(d[..., 1], d[..., 0])
-            h = np.concatenate([h, h[:, -1:]], axis=1)
-            pts[k, :, 0:2] = wxy
-            pts[k, :, 2] = np.cos(h)
-            pts[k, :, 3] = np.sin(h)
-            pmask[k] = True
-            polymask[k] = True
-            for j, li in enumerate(sel):
-                lane = lanes[li]
-                kk = base + j
-                attrs[kk, ATTR_WIDTH] = lane.width
-                attrs[kk, ATTR_SPEED_LIMIT] = lane.speed_limit
-                attrs[kk, ATTR_TYPE + 2] = 1.0
-                attrs[kk, ATTR_ON_ROUTE] = float(obs.route.covers(lane))
-                attrs[kk, ATTR_INTERNAL] = float(lane.is_internal)
-                attrs[kk, ATTR_SIGNAL + lane_signal.get(lane.id, 0)] = 1.0
+            rows = pts[base : base + len(sel)]  # (L, N, 6) view
+            dx, dy = win_x - fr.x, win_y - fr.y  # _Frame.xy, written in place
+            rows[..., 0] = fr.c * dx + fr.s * dy
+            rows[..., 1] = -fr.s * dx + fr.c * dy
+            h = np.arctan2(np.diff(rows[..., 1], axis=1), np.diff(rows[..., 0], axis=1))  # (L, N - 1)
+            rows[:, :-1, 2] = np.cos(h)
+            rows[:, :-1, 3] = np.sin(h)
+            rows[:, -1, 2:4] = rows[:, -2, 2:4]  # the last point takes the last segment's heading
+            pmask[base : base + len(sel)] = True
+            polymask[base : base + len(sel)] = True
+            sel_lanes = [lanes[li] for li in sel]
+            attrs[k, ATTR_WIDTH] = [lane.width for lane in sel_lanes]
+            attrs[k, ATTR_SPEED_LIMIT] = [lane.speed_limit for lane in sel_lanes]
+            attrs[k, ATTR_TYPE + 2] = 1.0
+            attrs[k, ATTR_ON_ROUTE] = [float(obs.route.covers(lane)) for lane in sel_lanes]
+            attrs[k, ATTR_INTERNAL] = [float(lane.is_internal) for lane in sel_lanes]
+            attrs[k, [ATTR_SIGNAL + lane_signal.get(lane.id, 0) for lane in sel_lanes]] = 1.0
 
     # crosswalks: outline, nearest first
     if obs.crosswalks and cfg.max_crosswalks:
