@@ -51,9 +51,8 @@ class Rate:
 def _straight_offsets(out: Path, rows, scenes: dict) -> np.ndarray:
     """|lateral offset| (m) on straight route parts, every step of every scene of ``rows``
     (``scenes``: :func:`scenes_of` the matrix)."""
-    import pandas as pd
-
     from sncosim.sumo.network import load_roadmap
+    from sncosim.tracefile import read_trace
 
     vals = []
     for _, r in rows.iterrows():
@@ -62,7 +61,7 @@ def _straight_offsets(out: Path, rows, scenes: dict) -> np.ndarray:
         sc = scenes.get(str(r["scenario"]), {}).get(int(r["scene"]))
         if sc is None:
             continue
-        tr = pd.read_parquet(out / r["trace"], columns=["kind", "rear_x", "rear_y", "heading"])
+        tr = read_trace(out / r["trace"], columns=["kind", "rear_x", "rear_y", "heading"])  # absolute positions
         ego = tr[tr["kind"] == "ego"][["rear_x", "rear_y", "heading"]].to_numpy(float)
         rm = load_roadmap(str(sc.network))
         line = rm.route(sc.ego_route).centerline
