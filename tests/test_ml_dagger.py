@@ -1,4 +1,4 @@
-"""Closed-loop labelled states (sncosim.ml.dagger): the learner drives a real SUMO scene, the idm
+"""Closed-loop labelled states (sncosim.dagger): the learner drives a real SUMO scene, the idm
 expert's plan from the same observation is the target, in the demonstrations' ego-frame layout."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sncosim.ml.dagger import expert_target, jobs_for, label_scene
+from sncosim.dagger import expert_target, jobs_for, label_scene
 from sncosim.ml.dataset import SampleSet, concat_samples, load_cache, save_cache, split_by_scene
 from sncosim.ml.features import FEATURE_FIELDS, Features
 from sncosim.types import EgoState

@@ -6,7 +6,9 @@ the front bumper now). Rules (SUMO link letters, docs/sumo.md):
 
 - red_light: crossing a link in state 'r' / 'u', or 'y' / 'Y' while a comfortable stop was still
   possible (distance > v²/(2 b_comfort)); a plan that ends still moving with less than
-  v_end²/(2 b_comfort) left to the line counts as crossing (it can no longer stop comfortably).
+  v_end²/(2 b_comfort) left to the line counts as crossing (it can no longer stop comfortably);
+  an ego at rest (< 0.1 m/s) within STOP_ZONE_M of a red line that rolls on by more than 5 cm
+  counts as crossing too (no creeping up to the line on red).
 - stop_sign: crossing a 's' / 'w' link without a full stop (v < 0.1 m/s) with the bumper within
   STOP_ZONE_M of the line (now, in the plan before the crossing, or remembered by the caller).
 - right_of_way: at a minor link ('g' 'm' '=' 's' 'w' 'o') or for any JunctionFoe SUMO says the
@@ -70,6 +72,10 @@ class LegalityConfig:
     stop_zone: float = STOP_ZONE_M
     minor_time_gap: float = MINOR_TIME_GAP_S
     ped_clearance: float = PED_CLEARANCE_M
+    # m an ego at rest within stop_zone of a red line may still roll forward: without this the
+    # closest legal candidate to a red-running proposal crept up to the line at ~0.05 m/s,
+    # replanned every step (each plan ending at rest just short of it), until the bumper was over
+    creep_tol: float = 0.05
 
 
 def footprint_corners(states: np.ndarray, vehicle) -> np.ndarray:
@@ -244,6 +250,8 @@ def legality_failures(
         crosses = travel[:, -1] > lk.distance
         # a plan still moving at its end must leave room for a comfortable stop before the line
         overrun = crosses | (lk.distance - travel[:, -1] < v[:, -1] ** 2 / (2 * config.comfort_decel))
+        if lk.state in RED_STATES and v0 < FULL_STOP_SPEED and lk.distance <= config.stop_zone:
+            overrun = overrun | (travel[:, -1] > config.creep_tol)  # stopped at a red line: stay stopped
         if not overrun.any():
             continue
         st = lk.state

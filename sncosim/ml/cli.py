@@ -188,7 +188,7 @@ def register(subparsers) -> None:
     p.add_argument("--resume", action="store_true", help="continue from --out if it exists")
     p.add_argument("--init", default="", help="warm start from this checkpoint's weights (where shapes agree)")
     p.add_argument("--extra-samples", action="append", default=[], metavar="NPZ",
-                   help="labelled closed-loop states to add (python -m sncosim.ml.dagger; repeatable)")
+                   help="labelled closed-loop states to add (python -m sncosim.dagger; repeatable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _common_train(p)
     p.set_defaults(func=_guard(_cmd_train))

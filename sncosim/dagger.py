@@ -15,7 +15,7 @@ model has never seen what to do there. One round here:
 4. stack the samples as a :class:`~sncosim.ml.dataset.SampleSet` file that ``sncosim train
    --extra-samples`` adds to the demonstrations (a labelled scene = one 'scene' of the split).
 
-    python -m sncosim.ml.dagger SCENARIO.toml ... --checkpoint M.pt --seeds 1,2 --out dagger.npz
+    python -m sncosim.dagger SCENARIO.toml ... --checkpoint M.pt --seeds 1,2 --out dagger.npz
 """
 
 from __future__ import annotations
@@ -148,7 +148,7 @@ def jobs_for(scenarios: list[str], seeds: tuple[int, ...], checkpoint: str,
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sncosim.ml.dagger", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m sncosim.dagger", description=__doc__.split("\n\n")[0])
     ap.add_argument("scenarios", nargs="+", help="training scenario TOML files (never evaluation ones)")
     ap.add_argument("--checkpoint", required=True, help="the learner that drives")
     ap.add_argument("--seeds", required=True, help="comma-separated seeds (training seeds only)")
