@@ -156,8 +156,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stride", type=int, default=STRIDE_STEPS, help="steps between labelled states")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
-    seeds = tuple(int(s) for s in args.seeds.split(","))
-    jobs = jobs_for(args.scenarios, seeds, args.checkpoint, args.stride)
+    try:
+        seeds = tuple(int(s) for s in args.seeds.split(","))
+    except ValueError:
+        ap.error(f"--seeds: comma-separated integers, got {args.seeds!r}")  # exit 2
+    if not Path(args.checkpoint).is_file():
+        ap.error(f"--checkpoint: {args.checkpoint}: file not found")
+    try:
+        jobs = jobs_for(args.scenarios, seeds, args.checkpoint, args.stride)
+    except (ValueError, OSError) as e:  # ConfigError names the file and the field
+        print(f"sncosim.dagger: error: {e}", file=sys.stderr)
+        return 2
     print(f"labelling {len(jobs)} scenes driven by {args.checkpoint} ...", file=sys.stderr)
     ss, errors = label_round(jobs, args.workers,
                              progress=lambda i, n: print(f"\r{i}/{n} scenes", end="", file=sys.stderr))

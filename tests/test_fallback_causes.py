@@ -11,8 +11,6 @@ import pytest
 from sncosim.report import fallback_causes as fc
 
 REPO = Path(__file__).resolve().parent.parent
-NET = REPO / "networks" / "intersection" / "intersection.net.xml"
-ROU = REPO / "networks" / "intersection" / "intersection.rou.xml"
 
 
 @pytest.fixture(scope="module")
@@ -23,9 +21,9 @@ def results_dir(tmp_path_factory) -> Path:
     from sncosim.runner.spec import parse_matrix
 
     tmp = tmp_path_factory.mktemp("causes")
-    (tmp / "s.toml").write_text(
-        f'name = "s"\nnetwork = "{NET}"\nroute_files = ["{ROU}"]\nseeds = [1]\nwarmup_s = 5.0\nduration_s = 6.0\n'
-        '[[ego]]\nroute = ["W_in", "E_out"]\n[[ego]]\nroute = ["S_in", "W_out"]\n')
+    from tests.test_matrix import scenario_file
+
+    scenario_file(tmp, "s", duration_s=6.0, warmup_s=5.0, egos=2)
     spec = parse_matrix({"name": "c", "scenarios": ["s.toml"],
                          "planners": ["idm", "idm+fallback", "idm+fallback[no-collision]"]}, "c", tmp)
     run = run_matrix(spec, tmp / "out", executor="sequential", progress=False, report=True)

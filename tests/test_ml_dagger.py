@@ -87,3 +87,16 @@ def test_concat_keeps_every_scene_whole_and_distinct(tmp_path):
     save_cache(tmp_path / "x.npz", both)
     back = load_cache(tmp_path / "x.npz")
     assert back.scene_ids == both.scene_ids and (back.scene == both.scene).all()
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    from sncosim.dagger import main
+
+    assert main([str(tmp_path / "missing.toml"), "--checkpoint", "models/ml_planner.pt", "--seeds", "1",
+                 "--out", str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing.toml" in err[0]
+    with pytest.raises(SystemExit) as e:
+        main([str(tmp_path / "missing.toml"), "--checkpoint", "models/ml_planner.pt", "--seeds", "1,x",
+              "--out", str(tmp_path / "x.npz")])
+    assert e.value.code == 2 and not (tmp_path / "x.npz").exists()

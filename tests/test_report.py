@@ -20,8 +20,6 @@ from sncosim.report.text import table_one_text
 from sncosim.runner.store import ResultStore
 
 REPO = Path(__file__).resolve().parent.parent
-NET = REPO / "networks" / "intersection" / "intersection.net.xml"
-ROU = REPO / "networks" / "intersection" / "intersection.rou.xml"
 CHROMIUM = next((shutil.which(b) for b in ("chromium", "chromium-browser", "google-chrome") if shutil.which(b)), None)
 needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="no chromium binary on PATH (apt-get install chromium)")
 
@@ -60,9 +58,9 @@ def results_dir(tmp_path_factory) -> Path:
     from sncosim.runner.spec import parse_matrix
 
     tmp = tmp_path_factory.mktemp("rep")
-    (tmp / "s.toml").write_text(
-        f'name = "s"\nnetwork = "{NET}"\nroute_files = ["{ROU}"]\nseeds = [1]\nwarmup_s = 5.0\nduration_s = 4.0\n'
-        '[[ego]]\nroute = ["W_in", "E_out"]\n[[ego]]\nroute = ["S_in", "W_out"]\n')
+    from tests.test_matrix import scenario_file
+
+    scenario_file(tmp, "s", duration_s=4.0, warmup_s=5.0, egos=2)
     spec = parse_matrix({"name": "rep", "scenarios": ["s.toml"], "planners": ["idm", "expert"]}, "rep", tmp)
     run = run_matrix(spec, tmp / "out", executor="sequential", progress=False, report=True)
     assert run.failed == 0 and run.report is not None
