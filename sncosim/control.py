@@ -11,9 +11,13 @@ physically plausible (no teleport to the planned pose). Reference point: the rea
   the physical jerk bound ``VehicleParams.max_jerk`` (every integration sub-step changes the
   executed acceleration by at most max_jerk * h). Braking towards rest is released so that the
   deceleration reaches 0 as the speed does, within the same jerk bound (no stopping jolt).
-- Lateral: pure pursuit on the planned path (preview distance grows with speed); steering
-  angle = atan(kappa * wheelbase), with
-  a first-order lag (nuPlan: 0.05 s) and the steering limit.
+- Lateral: the plan's own curvature as feedforward (read half a step plus the steering lag
+  ahead) with rear-wheel feedback on the lateral and heading errors to the planned path
+  (Samson's path-following law for a rear-axle reference); steering angle =
+  atan(kappa * wheelbase), with a first-order lag (nuPlan: 0.05 s) and the steering limit. Pure
+  pursuit, used before, aims at a point 4-9 m ahead and so cuts every corner: in SUMO's tight
+  right turns the executed path left the plan by 0.3 m within 1 s and the ego's inner side hit
+  the kerb corner whatever the planner planned.
 """
 
 from __future__ import annotations
@@ -25,8 +29,11 @@ from sncosim.geometry import wrap_angle
 from sncosim.types import EgoState, Trajectory, VehicleParams
 
 SPEED_GAIN = 1.0  # 1/s: acceleration per m/s of speed error
-PREVIEW_MIN_M = 4.0  # m, shortest preview distance of the lateral controller
-PREVIEW_TIME_S = 0.8  # s, preview distance grows with speed
+# Lateral feedback: the path errors obey e'' + 2 zeta w e' + w^2 e = 0 in arc length, w (1/m) the
+# smaller of LATERAL_WN_M and LATERAL_WN_S / v (a time-domain bound keeps it calm at speed).
+LATERAL_WN_M = 0.5  # 1/m
+LATERAL_WN_S = 2.0  # rad/s
+LATERAL_ZETA = 1.0  # critically damped
 SUBSTEPS = 4  # integration sub-steps per control step
 PROJECTION_WINDOW = 10  # plan segments searched for the vehicle's position
 
@@ -93,29 +100,31 @@ def track(state: VehicleState, plan: Trajectory, vehicle: VehicleParams, dt: flo
     v_plan = _interp(s, 3, t_here, n)
     a_want = _interp(s, 4, t_here + dt / max(plan.dt, 1e-6), n) + SPEED_GAIN * (v_plan - state.v)
     accel = state.a + (a_want - state.a) / lag_response(dt, vehicle.accel_lag)
-    # 3. lateral: pure pursuit on the planned path (rear-axle reference), preview grows with speed
-    remaining = max(PREVIEW_MIN_M, PREVIEW_TIME_S * state.v) + along
-    tx, ty = pts[-1]
-    moved = False
-    for i in range(seg, n - 1):
-        (x0, y0), (x1, y1) = pts[i], pts[i + 1]
-        seg_len = math.hypot(x1 - x0, y1 - y0)
-        if seg_len > 1e-9:
-            moved = True
-        if seg_len >= remaining:
-            u = remaining / seg_len
-            tx, ty = x0 + u * (x1 - x0), y0 + u * (y1 - y0)
-            break
-        remaining -= seg_len
-    if not moved:  # standing plan: hold the wheel straight
-        kappa = 0.0
+    # 3. lateral: the plan's curvature ahead (mid-step + steering lag) as feedforward, rear-wheel
+    #    feedback on the signed lateral error e (m, left +) and heading error to the planned path
+    if all(abs(x - pts[0][0]) + abs(y - pts[0][1]) < 1e-9 for x, y in pts):
+        kappa = 0.0  # standing plan: hold the wheel straight
     else:
-        dx, dy = tx - state.x, ty - state.y
-        dist2 = max(dx * dx + dy * dy, 1e-6)
-        lat = -math.sin(state.theta) * dx + math.cos(state.theta) * dy
-        kappa = 2.0 * lat / dist2
+        (x0, y0), (x1, y1) = pts[seg], pts[seg + 1]
+        dx, dy = x1 - x0, y1 - y0
+        norm = math.hypot(dx, dy)
+        e = 0.0 if norm < 1e-9 else (dx * (state.y - y0) - dy * (state.x - x0)) / norm
+        theta_path = float(s[seg, 2]) + frac * _wrap(float(s[seg + 1, 2]) - float(s[seg, 2]))
+        e_theta = _wrap(state.theta - theta_path)
+        lead = (0.5 * dt + vehicle.steer_lag) / max(plan.dt, 1e-6)
+        kappa_ff = _interp(s, 5, t_here + lead, n)
+        wn = min(LATERAL_WN_M, LATERAL_WN_S / max(state.v, 0.5))
+        k_theta, k_e = 2.0 * LATERAL_ZETA * wn, wn * wn
+        sinc = 1.0 if abs(e_theta) < 1e-6 else math.sin(e_theta) / e_theta
+        denom = max(1.0 - kappa_ff * e, 0.2)  # the path's centre of curvature is far from the ego
+        kappa = kappa_ff * math.cos(e_theta) / denom - k_theta * e_theta - k_e * e * sinc
     steer = math.atan(kappa * vehicle.wheelbase)
     return Command(accel=float(accel), steer=float(steer))
+
+
+def _wrap(angle: float) -> float:
+    """``angle`` (rad) wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _interp(s, column: int, index: float, n: int) -> float:

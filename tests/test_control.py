@@ -16,25 +16,60 @@ from sncosim.types import EgoState, Trajectory, VehicleParams
 VEH = VehicleParams()
 
 
-def straight_plan(state: VehicleState, v: float, y_target: float = 0.0) -> Trajectory:
+def straight_plan(state: VehicleState, v: float, y_line: float = 0.0) -> Trajectory:
+    """Along the line y = ``y_line`` at ``v`` m/s, from the ego's x (heading 0, curvature 0)."""
     n = 41
-    t = np.arange(n) * 0.1
-    w = np.clip(t / 2.0, 0, 1)
-    blend = 1 - (10 * w**3 - 15 * w**4 + 6 * w**5)
     s = np.zeros((n, 7))
-    s[:, 0] = state.x + v * t
-    s[:, 1] = y_target + (state.y - y_target) * blend
+    s[:, 0] = state.x + v * np.arange(n) * 0.1
+    s[:, 1] = y_line
     s[:, 3] = v
     return Trajectory(state.time, 0.1, s)
 
 
+def right_turn_plan(v: float, radius: float, t0: float = 0.0) -> Trajectory:
+    """20 m straight north, then a quarter circle of ``radius`` m to the east, then straight,
+    driven at ``v`` m/s from (0, 0); the plan starts ``t0`` s into it (exact heading, curvature)."""
+    quarter = 0.5 * np.pi * radius
+    s = np.zeros((41, 7))
+    for i, arc in enumerate(v * (t0 + np.arange(41) * 0.1)):
+        if arc <= 20.0:
+            s[i, :3] = (0.0, arc, np.pi / 2)
+        elif arc <= 20.0 + quarter:
+            phi = (arc - 20.0) / radius
+            s[i, :3] = (radius - radius * np.cos(phi), 20.0 + radius * np.sin(phi), np.pi / 2 - phi)
+            s[i, 5] = -1.0 / radius
+        else:
+            s[i, :3] = (radius + arc - 20.0 - quarter, 20.0 + radius, 0.0)
+    s[:, 3] = v
+    return Trajectory(t0, 0.1, s)
+
+
 def test_lateral_offset_converges_without_overshoot():
+    """The ego 1 m beside a plan along a lane converges onto it (the feedback alone)."""
     st = VehicleState(0, 0, 1.0, 0, 12, 0, 0)
     ys = []
     for _ in range(100):
         st = step_vehicle(st, track(st, straight_plan(st, 12.0), VEH), 0.1, VEH)
         ys.append(st.y)
     assert abs(ys[-1]) < 0.05 and min(ys) > -0.05
+
+
+def test_a_tight_turn_is_followed_without_cutting_the_corner():
+    """The ego replans along a 7 m right turn at 7 m/s (a SUMO right turn at an urban junction):
+    the executed rear axle stays within 8 cm of the planned path (the plan's curvature steps from
+    0 to 1/7 m at the arc's start, which the steering lag cannot follow at once). Pure pursuit
+    with a 5.6 m preview cut the corner by 0.30 m here and the ego's inner side hit the kerb."""
+    v, radius = 7.0, 7.0
+    plan = right_turn_plan(v, radius)
+    st = VehicleState(0, 0.0, 0.0, math.pi / 2, v, 0, 0)
+    worst = 0.0
+    for k in range(70):
+        plan = right_turn_plan(v, radius, t0=0.1 * k)
+        st = step_vehicle(st, track(st, plan, VEH), 0.1, VEH)
+        s = v * 0.1 * (k + 1)
+        if 20.0 < s < 20.0 + 0.5 * np.pi * radius:  # on the arc: distance to the circle's centre
+            worst = max(worst, abs(math.hypot(st.x - radius, st.y - 20.0) - radius))
+    assert worst < 0.08
 
 
 def test_speed_tracking_and_acceleration_lag():
