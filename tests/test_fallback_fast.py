@@ -21,7 +21,7 @@ from sncosim.fallback import FallbackConfig, FallbackContext, decide
 from sncosim.fallback.candidates import EMERGENCY_STOP, generate_candidates
 from sncosim.fallback.checks import any_failure
 from sncosim.fallback.collision import LazyCollisionCheck, collision_failures
-from sncosim.fallback.decide import finite_reference
+from sncosim.fallback.decide import PATH_CAUSES, candidate_set, finite_reference
 from sncosim.fallback.feasibility import CAUSES as FEASIBILITY_CAUSES
 from sncosim.fallback.feasibility import feasibility_failures, feasibility_failures_by_preset
 from sncosim.fallback.filters import ARC_STEP_M, footprint_states_by_arc, screen_candidates
@@ -218,7 +218,7 @@ def test_decision_equals_full_argmin(scene, jerk):
     decision = decide(obs, proposal, context)
     if decision.label == "feasible":
         return
-    cands, _ = generate_candidates(obs, STEPS, DT, off=context.config.off)
+    cands = candidate_set(obs, proposal, context.config, path_ok=not set(decision.failed_checks) & PATH_CAUSES)
     screen = screen_candidates(cands, DT, obs, context.config, context.legality_map)
     forecast = context.predictor.predict(obs.agents, STEPS, DT)
     masks, _ = collision_failures(cands.states, obs.vehicle, forecast, context.config.collision, prefilter=False)

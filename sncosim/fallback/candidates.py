@@ -15,6 +15,13 @@ rest does not move sideways); off the lane (|d| > OFF_LANE_M) a longer return, s
 quintic's curvature stays within the comfort bounds, is added.
 Everything is vectorised: (N, T) arrays, converted to Trajectory rows with the reference line's
 heading and curvature.
+
+One family is not Werling's: ``proposal_path`` keeps the proposal's own path and only slows down
+along it (comfortable stops and gentle speed reductions, never past the proposal's last point).
+A proposal that fails for its speed (a close call, RSS, its jerk) while its path is fine then has
+a candidate a few centimetres from it, instead of only lane-centre ones: a turn already entered
+on the planner's (rate-limited) path cannot be re-entered on the centre line at the same speed
+without breaking the curvature-rate bound, which left only the physical tier's hard stops.
 """
 
 from __future__ import annotations
@@ -59,6 +66,11 @@ COMFORT_STOP_DECELS = (1.5, 2.5, 3.6)
 # actuator lag, so at a braking onset the executed jerk reaches about 1.5x the plan's; the paper's
 # discomfort threshold 5 m/s³ / 1.5, with a 10 % margin
 COMFORT_STOP_JERK = 3.0
+PROPOSAL_PATH = "proposal_path"  # family of the slower candidates on the proposal's own path
+PROPOSAL_SLOWDOWN_DV = (1.0, 2.0, 4.0)  # m/s below the ego's speed: proposal_path speed targets
+PROPOSAL_SLOWDOWN_FRACTIONS = (0.5, 0.0)  # of the ego's speed: proposal_path speed targets
+PROPOSAL_SLOWDOWN_T_S = (2.0, 3.0, 4.0)  # s to reach them
+PROPOSAL_MIN_PATH_M = 0.5  # m: a proposal that moves less than this has no path to slow down on
 
 
 @dataclass(frozen=True)
@@ -342,6 +354,54 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
                       lateral_start=(d0, float(dp0), float(dpp0))), ref
 
 
+def proposal_path_candidates(proposal: np.ndarray, obs: Observation, dt: float) -> Candidates | None:
+    """Family PROPOSAL_PATH: the proposal's path (T, 7) driven slower, from the ego's speed and
+    acceleration: comfortable stops (COMFORT_STOP_DECELS at COMFORT_STOP_JERK) and quartic speed
+    reductions (PROPOSAL_SLOWDOWN_*); a profile that would run past the proposal's last point is
+    dropped (the path is not extrapolated). x, y, heading and curvature are the proposal's at the
+    same arc length; None when the proposal is not finite or moves less than PROPOSAL_MIN_PATH_M."""
+    states = np.asarray(proposal, dtype=float)
+    if not np.isfinite(states[:, :6]).all():
+        return None
+    seg = np.hypot(np.diff(states[:, 0]), np.diff(states[:, 1]))
+    path_s = np.concatenate([[0.0], np.cumsum(seg)])
+    if path_s[-1] < PROPOSAL_MIN_PATH_M:
+        return None
+    ego = obs.ego
+    t = dt * np.arange(len(states))
+    v0, a0 = max(float(ego.v), 0.0), float(ego.a)
+    profiles = [smooth_stops(0.0, v0, a0, t, COMFORT_STOP_JERK, COMFORT_STOP_DECELS)]
+    v1 = np.unique(np.clip([*(v0 - np.array(PROPOSAL_SLOWDOWN_DV)), *(v0 * np.array(PROPOSAL_SLOWDOWN_FRACTIONS))],
+                           0.0, None))
+    V1, TT = np.meshgrid(v1, PROPOSAL_SLOWDOWN_T_S, indexing="ij")
+    profiles.append(quartic_speed(0.0, v0, a0, V1.ravel(), TT.ravel(), t))
+    S, SD, SDD, SDDD = (np.concatenate(x) for x in zip(*profiles))
+    keep = (S[:, -1] <= path_s[-1] + 1e-6) & (SD >= -1e-9).all(axis=1)
+    if not keep.any():
+        return None
+    S, SD, SDD, SDDD = S[keep], SD[keep], SDD[keep], SDDD[keep]
+    theta = np.unwrap(states[:, 2])
+    # where the proposal stands still (zero-length segments) np.interp takes the first of equal arc lengths
+    out = np.stack([np.interp(S, path_s, states[:, 0]), np.interp(S, path_s, states[:, 1]),
+                    np.interp(S, path_s, theta), SD, SDD, np.interp(S, path_s, states[:, 5]), SDDD], axis=-1)
+    n = len(out)
+    return Candidates(states=out, family=np.full(n, PROPOSAL_PATH, dtype=object), s_end=S[:, -1], s0=0.0,
+                      lateral_length=np.full(n, np.nan), arc=None, ref=None)
+
+
+def with_proposal_path(werling: Candidates, extra: Candidates | None) -> Candidates:
+    """``werling`` followed by the proposal_path candidates ``extra`` (if any). Rows of ``extra`` carry
+    NaN in ``arc`` and ``lateral_length``: their footprint is not a function of the reference line."""
+    if extra is None:
+        return werling
+    arc = None if werling.arc is None else np.concatenate([werling.arc, np.full(extra.states.shape[:2], np.nan)])
+    return Candidates(states=np.concatenate([werling.states, extra.states]),
+                      family=np.concatenate([werling.family, extra.family]),
+                      s_end=np.concatenate([werling.s_end, np.full(len(extra.states), np.nan)]), s0=werling.s0,
+                      lateral_length=np.concatenate([werling.lateral_length, extra.lateral_length]),
+                      arc=arc, ref=werling.ref, lateral_start=werling.lateral_start)
+
+
 def _lateral(d0, dp0, dpp0, L, sig):
     """Quintic d(σ) from (d0, d0', d0'') to (0, 0, 0) over σ in [0, L]; zero beyond. (N, T) each."""
     h = -d0 - dp0 * L - 0.5 * dpp0 * L**2
@@ -375,5 +435,5 @@ def frenet_to_states(ref: ReferenceLine, s, sd, sdd, sddd, d, dp, dpp) -> np.nda
     return np.stack([x, y, thr + dth, sd * g, sdd * g, kappa, sddd * g], axis=-1)
 
 
-__all__ = ["Candidates", "ReferenceLine", "generate_candidates", "reference_line", "quintic", "quartic_speed",
+__all__ = ["Candidates", "ReferenceLine", "generate_candidates", "proposal_path_candidates", "with_proposal_path", "reference_line", "quintic", "quartic_speed",
            "emergency_profile", "frenet_to_states", "polyline_arclength"]

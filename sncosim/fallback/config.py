@@ -10,9 +10,10 @@ from sncosim.fallback.limits import COMFORT, PHYSICAL, FeasibilityLimits
 
 CHECK_FAMILIES = ("feasibility", "legality", "collision")  # the paper's three checks
 CANDIDATE_FAMILIES = ("speed_keeping", "distance_keeping", "stopping", "comfort_stop", "curve_speed",
-                      "off_lane_return")
+                      "off_lane_return", "proposal_path")
 # curve_speed / off_lane_return: the speed-keeping targets at the curve speed and the off-lane lateral
-# returns (candidates.py); the emergency stop (stage 6) cannot be switched off.
+# returns; proposal_path: slower candidates on the proposal's own path (candidates.py); the emergency
+# stop (stage 6) cannot be switched off.
 ABLATIONS = CHECK_FAMILIES + CANDIDATE_FAMILIES
 
 

@@ -14,12 +14,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from sncosim.fallback.candidates import EMERGENCY_STOP, generate_candidates
+from sncosim.fallback.candidates import (EMERGENCY_STOP, PROPOSAL_PATH, Candidates, generate_candidates,
+                                         proposal_path_candidates, with_proposal_path)
 from sncosim.fallback.checks import ALL_CAUSES, failed_checks
 from sncosim.fallback.collision import LazyCollisionCheck
 from sncosim.fallback.context import FallbackContext
 from sncosim.fallback.filters import screen_candidates
 from sncosim.types import Decision, Observation, Trajectory
+
+# a proposal failing these has a bad path, not a bad speed: slowing down along it only stops short of
+# the kerb or in the oncoming lane, so the proposal_path family is not generated
+PATH_CAUSES = frozenset({"off_drivable", "wrong_way"})
 
 
 def decide(
@@ -46,7 +51,7 @@ def decide(
         return Decision(label="feasible", failed_checks=(), executed=proposal, proposal=proposal)
 
     # 3 generate candidates
-    candidates, _ = generate_candidates(observation, steps, dt, off=config.off)
+    candidates = candidate_set(observation, proposal, config, path_ok=not set(failed) & PATH_CAUSES)
 
     # 4 cheap filters
     screen = screen_candidates(candidates, dt, observation, config, legality_map, stopped_at)
@@ -62,6 +67,16 @@ def decide(
     # 6 emergency
     chosen = context.emergency.choose(candidates, screen, collisions)
     return Decision("emergency", failed, _executed(proposal, candidates.states[chosen]), proposal, EMERGENCY_STOP)
+
+
+def candidate_set(observation: Observation, proposal: Trajectory, config, path_ok: bool = True) -> Candidates:
+    """Stage 3: Werling's candidates on the route, then (``path_ok``: the proposal failed no
+    PATH_CAUSES) slower ones on the proposal's own path."""
+    steps = max(len(proposal) - 1, 1)
+    candidates, _ = generate_candidates(observation, steps, proposal.dt, off=config.off)
+    if path_ok and config.uses(PROPOSAL_PATH):
+        candidates = with_proposal_path(candidates, proposal_path_candidates(proposal.states, observation, proposal.dt))
+    return candidates
 
 
 def finite_reference(proposal: Trajectory, observation: Observation) -> np.ndarray:

@@ -60,6 +60,24 @@ def footprint_states_by_arc(candidates: Candidates, rows: np.ndarray, legality_m
     return {cause: bad[which, lo] | bad[which, hi] for cause, bad in masks.items()}
 
 
+def _legality_of(candidates: Candidates, rows: np.ndarray, dt: float, observation: Observation,
+                 config: FallbackConfig, legality_map: LegalityMap | None, stopped_at: frozenset[str]):
+    """Legality causes -> (len(rows),) masks: rows on the reference line (finite lateral_length) with
+    their footprints by arc length, the others (proposal_path) state by state."""
+    out = {cause: np.zeros(len(rows), bool) for cause in LEGALITY_CAUSES}
+    on_ref = np.isfinite(candidates.lateral_length[rows])
+    for part, by_arc in ((on_ref, True), (~on_ref, False)):
+        if not part.any():
+            continue
+        per_state = (footprint_states_by_arc(candidates, rows[part], legality_map, observation.vehicle)
+                     if by_arc and legality_map is not None else None)
+        got = legality_failures(candidates.states[rows[part]], dt, observation, legality_map, config.legality,
+                                stopped_at, footprint_states=per_state)
+        for cause, mask in got.items():
+            out.setdefault(cause, np.zeros(len(rows), bool))[part] = mask
+    return out
+
+
 def screen_candidates(candidates: Candidates, dt: float, observation: Observation, config: FallbackConfig,
                       legality_map: LegalityMap | None, stopped_at: frozenset[str] = frozenset()) -> CandidateScreen:
     """Comfort, physical feasibility and legality of every candidate (see the module docstring)."""
@@ -74,10 +92,7 @@ def screen_candidates(candidates: Candidates, dt: float, observation: Observatio
     checked = np.flatnonzero(physical_ok | (candidates.family == EMERGENCY_STOP))
     legality_masks = {cause: np.ones(count, bool) for cause in LEGALITY_CAUSES}
     if config.uses("legality"):
-        per_state = None if legality_map is None else footprint_states_by_arc(candidates, checked, legality_map,
-                                                                               observation.vehicle)
-        found = legality_failures(states[checked], dt, observation, legality_map, config.legality, stopped_at,
-                                  footprint_states=per_state)
+        found = _legality_of(candidates, checked, dt, observation, config, legality_map, stopped_at)
     else:
         found = {cause: np.zeros(len(checked), bool) for cause in LEGALITY_CAUSES}
     for cause, mask in found.items():
