@@ -266,3 +266,39 @@ def test_off_drivable_reads_the_collision_metrics_kerb():
     obs, _ = shifted(-0.62)
     back = ms.constant(obs, kappa=0.004)
     assert not legality_failures(back.states, back.dt, obs, lmap)["off_drivable"][0]
+
+
+def test_a_kerb_corner_poking_into_the_box_side_is_off_drivable():
+    """s18: the check tested the box's corners and long-side midpoints only; a sharp kerb corner
+    could reach into the box side between them (ml+fallback at arterial J1: the metric's clearance
+    0.039 m, a kerb collision, while all six points were on the road). The exact test (corners plus
+    the boundary's reflex vertices inside the box) agrees with shapely on random boxes around an
+    L-shaped kerb corner."""
+    import shapely
+
+    from sncosim.fallback.legality_map import DrivableRaster
+
+    road = shapely.union(shapely.box(-50, -5, 50, 0), shapely.box(0, -50, 5, 0))  # a T: kerb corners at x 0, 5
+    ras = DrivableRaster(road, -0.05)
+    shrunk = road.buffer(-0.05)
+    rng = np.random.default_rng(7)
+    n = 3000
+    cx, cy = rng.uniform(-6, 11, n), rng.uniform(-9, 1, n)
+    th = rng.uniform(-np.pi, np.pi, n)
+    local = np.array([[3.8, 0.95], [-1.0, 0.95], [-1.0, -0.95], [3.8, -0.95]])
+    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+    corners = np.stack([cx[:, None] + local[:, 0] * c - local[:, 1] * s,
+                        cy[:, None] + local[:, 0] * s + local[:, 1] * c], -1)
+    truth = shapely.within(shapely.polygons(corners), shrunk)
+    got = ras.boxes_inside(corners)
+    assert (got == truth).all(), int((got != truth).sum())
+    assert truth.sum() > 100 and (~truth).sum() > 100
+    # the case the old six points missed: a 45 deg box whose long side passes 2 cm beyond the kerb
+    # corner (0, -5), the corner 1 m from the side's midpoint; corners and midpoints all on the road
+    u, nrm = np.array([1.0, -1.0]) / np.sqrt(2), np.array([1.0, 1.0]) / np.sqrt(2)
+    p = np.array([0.0, -5.0]) - 0.02 * nrm + 1.0 * u  # the long side's midpoint
+    box = np.array([[p + 2.4 * u + 1.9 * nrm, p - 2.4 * u + 1.9 * nrm, p - 2.4 * u, p + 2.4 * u]])
+    six = np.concatenate([box[0], 0.5 * (box[0, [0, 2]] + box[0, [1, 3]])])
+    assert ras.contains(six[:, 0], six[:, 1]).all()  # the old check: on the road
+    assert not shapely.within(shapely.polygons(box), shrunk)[0]  # the metric: within 5 cm of the kerb
+    assert not ras.boxes_inside(box)[0]

@@ -23,9 +23,10 @@ the front bumper now). Rules (SUMO link letters, docs/sumo.md):
   already inside the junction on an internal lane (its link is then no longer ahead).
 - pedestrian_crosswalk: the ego's footprint on a crosswalk while one of its pedestrians
   (constant velocity) is within PED_CLEARANCE_M of the footprint.
-- off_drivable: a footprint corner or edge midpoint within the paper's 5 cm of the collision metric's
-  kerb (outside roadmap.road_surface shrunk by COLLISION_DISTANCE_M; without a road surface: further
-  than OFF_DRIVABLE_TOL_M outside roadmap.drivable_area). As for wrong_way, a plan that starts there
+- off_drivable: any part of the footprint within the paper's 5 cm of the collision metric's kerb
+  (the box not inside roadmap.road_surface shrunk by COLLISION_DISTANCE_M, tested exactly: corners
+  plus the boundary's reflex vertices, see DrivableRaster.boxes_inside; without a road surface:
+  further than OFF_DRIVABLE_TOL_M outside roadmap.drivable_area). As for wrong_way, a plan that starts there
   fails only if it does not get clear, or comes back after it has.
 - wrong_way: a footprint corner more than OFF_DRIVABLE_TOL_M inside a normal lane whose direction
   differs from the ego's heading by more than WRONG_WAY_ANGLE_RAD (an oncoming lane). A plan that
@@ -301,21 +302,12 @@ def footprint_state_masks(s: np.ndarray, corners: np.ndarray, legality_map: Lega
     and a corner in an oncoming lane ('wrong_way'); only the causes the map can check."""
     out = {}
     if legality_map.drivable is not None:
-        pts = footprint_outline(corners)
-        out["off_drivable"] = ~legality_map.drivable.contains(pts[..., 0], pts[..., 1]).all(-1)
+        out["off_drivable"] = ~legality_map.drivable.boxes_inside(corners)
     if legality_map.directions is not None:
         heading = legality_map.directions.heading(corners[..., 0], corners[..., 1])  # (N, T, 4)
         off = np.abs(wrap_angle(s[..., THETA][..., None] - heading))
         out["wrong_way"] = (np.isfinite(heading) & (off > WRONG_WAY_ANGLE_RAD)).any(-1)
     return out
-
-
-def footprint_outline(corners: np.ndarray) -> np.ndarray:
-    """(N, T, 6, 2): the box corners (N, T, 4, 2, ordered front-left, rear-left, rear-right,
-    front-right) and the midpoints of the long sides, so a side cutting a kerb corner between two
-    corners that stay on the road is caught too."""
-    mid = 0.5 * (corners[..., [0, 2], :] + corners[..., [1, 3], :])
-    return np.concatenate([corners, mid], axis=-2)
 
 
 def _enters_after_clear(bad: np.ndarray) -> np.ndarray:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from scipy.spatial import cKDTree
 from shapely.geometry import LineString
 
 from sncosim.paper import COLLISION_DISTANCE_M
@@ -42,6 +43,7 @@ class DrivableRaster:
         self.area, self.tol, self.cell, self.tile = area, tol, cell, tile
         self.cache = TileCache(self._tile, tile, np.int8)
         self.exact: list = []  # per tile slot (in build order): the tile's buffered geometry, prepared
+        self.reflex: list = []  # per tile slot: (K, 2) reflex boundary vertices inside the tile's square
 
     def _tile(self, ix: int, iy: int) -> np.ndarray:
         size = self.cell * self.tile
@@ -51,10 +53,12 @@ class DrivableRaster:
         local = shapely.clip_by_rect(self.area, x0 - pad, y0 - pad, x0 + size + pad, y0 + size + pad)
         if local.is_empty:
             self.exact.append(None)
+            self.reflex.append(np.zeros((0, 2)))
             return np.zeros((self.tile, self.tile), np.int8)
         exact = local.buffer(self.tol)
         shapely.prepare(exact)
         self.exact.append(exact)
+        self.reflex.append(_reflex_vertices(exact, x0, y0, size))
         sure, maybe = local.buffer(self.tol - half), local.buffer(self.tol + half)
         shapely.prepare(sure)
         shapely.prepare(maybe)
@@ -75,6 +79,70 @@ class DrivableRaster:
                 m = slots == k
                 flat[edge[m]] = shapely.contains_xy(self.exact[k], xs[m], ys[m])
         return out
+
+
+    def boxes_inside(self, corners: np.ndarray) -> np.ndarray:
+        """Boolean (...,) for convex boxes ``corners`` (..., 4, 2) in order (m): the whole box lies in
+        the buffered area. Exact: every corner is inside and no reflex vertex of the area's boundary
+        (where the outside pokes in, e.g. a kerb corner) lies inside the box; a straight boundary
+        segment cannot cross a convex box without leaving one of its corners outside."""
+        shape = corners.shape[:-2]
+        flat = corners.reshape(-1, 4, 2)
+        out = self.contains(flat[..., 0], flat[..., 1]).all(-1)
+        if out.any():
+            out[out] = ~self._vertex_inside(flat[out])
+        return out.reshape(shape)
+
+    def _vertex_inside(self, boxes: np.ndarray) -> np.ndarray:
+        """(N,) some reflex boundary vertex lies strictly inside box (N, 4, 2)."""
+        size = self.cell * self.tile
+        lo, hi = boxes.reshape(-1, 2).min(0), boxes.reshape(-1, 2).max(0)
+        tiles = [(ix, iy) for ix in range(int(np.floor(lo[0] / size)), int(np.floor(hi[0] / size)) + 1)
+                 for iy in range(int(np.floor(lo[1] / size)), int(np.floor(hi[1] / size)) + 1)]
+        verts = [self.reflex[self.cache.slot(ix, iy)] for ix, iy in tiles]
+        verts = np.concatenate(verts) if verts else np.zeros((0, 2))
+        hit = np.zeros(len(boxes), bool)
+        if not len(verts):
+            return hit
+        centre = boxes.mean(axis=1)
+        radius = float(np.hypot(*(boxes - centre[:, None]).transpose(2, 0, 1)).max())
+        near = cKDTree(verts).query_ball_point(centre, radius + 1e-9)
+        counts = np.fromiter((len(n) for n in near), int, len(near))
+        if not counts.any():
+            return hit
+        box_of = np.repeat(np.arange(len(boxes)), counts)
+        pts = verts[np.concatenate([n for n in near if n])]
+        b = boxes[box_of]
+        inside = np.ones(len(box_of), bool)
+        for k in range(4):  # left of every edge of a counter-clockwise box, right of every edge of a clockwise one
+            a, c = b[:, k], b[:, (k + 1) % 4]
+            cross = (c[:, 0] - a[:, 0]) * (pts[:, 1] - a[:, 1]) - (c[:, 1] - a[:, 1]) * (pts[:, 0] - a[:, 0])
+            inside &= cross * _orientation(b) > 1e-9
+        np.logical_or.at(hit, box_of, inside)
+        return hit
+
+
+def _orientation(boxes: np.ndarray) -> np.ndarray:
+    """+1 for counter-clockwise boxes (N, 4, 2), -1 for clockwise ones."""
+    e1, e2 = boxes[:, 1] - boxes[:, 0], boxes[:, 2] - boxes[:, 1]
+    return np.sign(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+
+def _reflex_vertices(area, x0: float, y0: float, size: float) -> np.ndarray:
+    """(K, 2) vertices of ``area``'s rings where the boundary turns away from the area (the outside
+    pokes in), within the square [x0, x0 + size) x [y0, y0 + size)."""
+    oriented = shapely.orient_polygons(area, exterior_cw=False)  # area on the left of every ring
+    out = []
+    for ring in shapely.get_rings(shapely.get_parts(oriented)):
+        xy = shapely.get_coordinates(ring)[:-1]
+        if len(xy) < 3:
+            continue
+        prev, nxt = np.roll(xy, 1, axis=0), np.roll(xy, -1, axis=0)
+        turn = (xy[:, 0] - prev[:, 0]) * (nxt[:, 1] - xy[:, 1]) - (xy[:, 1] - prev[:, 1]) * (nxt[:, 0] - xy[:, 0])
+        out.append(xy[turn < 0])
+    v = np.concatenate(out) if out else np.zeros((0, 2))
+    own = (v[:, 0] >= x0) & (v[:, 0] < x0 + size) & (v[:, 1] >= y0) & (v[:, 1] < y0 + size)
+    return v[own]
 
 
 INSIDE, BOUNDARY, OUTSIDE = 1, 2, 0  # DrivableRaster cell codes
