@@ -5,7 +5,7 @@ import pytest
 
 from sncosim.fallback.legality import OFF_DRIVABLE_TOL_M, legality_failures
 from sncosim.fallback.legality_map import LegalityMap
-from sncosim.types import AgentKind, Observation
+from sncosim.types import AgentKind, Observation, Trajectory
 from tests import junction_microscenes as ms
 
 RM = ms.roadmap()
@@ -77,6 +77,28 @@ def test_stop_sign_stop_inside_the_plan():
     obs = ms.with_stop_line(ms.observation(v=5.0), "s", 2.0 + ms.observation().vehicle.front_from_rear_axle + 6.5)
     # brake to rest within the stop zone (5²/(2·2) = 6.25 m), then the plan ends
     assert fails(obs, braking(obs, 2.0)) == set()
+
+
+def test_stop_sign_a_speed_dip_is_not_a_stop():
+    """A plan that dips below 0.1 m/s for one state and drives on is not a full stop (executed and
+    replanned every step, such dips crept over the line at 0.11 m/s); one that stays at rest for
+    0.5 s before it drives on is."""
+    obs = ms.with_stop_line(ms.observation(v=1.0), "s", 3.0 + ms.observation().vehicle.front_from_rear_axle)
+    t = 0.1 * np.arange(41)
+
+    def plan(rest_s: float) -> np.ndarray:
+        v = np.where(t < 0.8, 1.0 - t / 0.8 * 0.95, 0.05)  # 1 -> 0.05 m/s in 0.8 s
+        v = np.where(t >= 0.8 + rest_s, 0.05 + (t - 0.8 - rest_s) * 1.0, v)  # then away at 1 m/s²
+        s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * 0.1)])
+        states = np.zeros((41, 7))
+        states[:, 0], states[:, 3] = s, v
+        states[:-1, 4] = np.diff(v) / 0.1
+        return states
+
+    dip, hold = plan(0.1), plan(0.6)
+    assert dip[-1, 0] > 3.0 and hold[-1, 0] > 3.0  # both cross the line
+    assert fails(obs, Trajectory(0.0, 0.1, dip)) == {"stop_sign"}
+    assert fails(obs, Trajectory(0.0, 0.1, hold)) == set()
 
 
 def _with(obs: Observation, **kw) -> Observation:

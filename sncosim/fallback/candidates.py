@@ -57,6 +57,11 @@ OFF_LANE_MAX_M = 150.0  # m, longest off-lane return tried
 PRIORITY_STATES = "GMO"
 REF_DS_M = 0.5  # m, reference-line resampling
 REF_SMOOTH_M = 4.0  # m, moving-average window on the reference heading
+# Passes of that moving average: two make the curvature of a lane-join kink a triangle (continuous,
+# |dκ/ds| <= Δθ / W²) instead of a box whose edges jump. With one pass a 0.1 rad join inside a
+# junction gave κ 0.024 1/m ending within 1 m, so every candidate at 10 m/s broke the curvature-rate
+# bound (0.16 > 0.153 1/(m s)) and only the emergency stop was left (ml+fallback, s18).
+REF_SMOOTH_PASSES = 2
 EMERGENCY_MARGIN = 0.95  # jerk used below the limit: the Frenet -> Cartesian scaling adds a little
 EMERGENCY_STOP = "emergency_stop"  # the family name of the emergency stops
 # Comfortable stops (family 'comfort_stop'): jerk-limited to rest at these decelerations (m/s²; the
@@ -106,8 +111,9 @@ def reference_line(centerline: np.ndarray, arclength: np.ndarray, s_from: float,
     w = max(int(REF_SMOOTH_M / REF_DS_M), 1)
     if len(th) > w:
         k = np.ones(w) / w
-        pad = np.concatenate([np.full(w // 2, th[0]), th, np.full(w - 1 - w // 2, th[-1])])
-        th = np.convolve(pad, k, mode="valid")
+        for _ in range(REF_SMOOTH_PASSES):
+            pad = np.concatenate([np.full(w // 2, th[0]), th, np.full(w - 1 - w // 2, th[-1])])
+            th = np.convolve(pad, k, mode="valid")
     kappa = np.gradient(th, REF_DS_M)
     return ReferenceLine(s=s, x=x, y=y, theta=th, kappa=kappa)
 

@@ -9,7 +9,7 @@ the front bumper now). Rules (SUMO link letters, docs/sumo.md):
   v_end²/(2 b_comfort) left to the line counts as crossing (it can no longer stop comfortably);
   an ego at rest (< 0.1 m/s) within STOP_ZONE_M of a red line that rolls on by more than 5 cm
   counts as crossing too (no creeping up to the line on red).
-- stop_sign: crossing a 's' / 'w' link without a full stop (v < 0.1 m/s) with the bumper within
+- stop_sign: crossing a 's' / 'w' link without a full stop (v < 0.1 m/s, in a plan for 0.5 s) with the bumper within
   STOP_ZONE_M of the line (now, in the plan before the crossing, or remembered by the caller).
 - right_of_way: at a minor link ('g' 'm' '=' 's' 'w' 'o') or for any JunctionFoe SUMO says the
   ego must yield to: a priority foe reaches the conflict area before the ego has cleared it plus
@@ -51,6 +51,10 @@ YELLOW_STATES = "yY"
 STOP_STATES = "sw"
 MINOR_STATES = "gm=swo"
 FULL_STOP_SPEED = 0.1  # m/s: "full stop" (the issue's definition)
+# s: how long a plan must stay below FULL_STOP_SPEED for its stop at a sign to count. A plan whose speed
+# only dips below it for one state (a speed-keeping quartic from 0.2 m/s) is not executed as a stop:
+# replanned every step, such dips let idm-redlight+fallback creep over the line at 0.11 m/s (s18).
+FULL_STOP_HOLD_S = 0.5
 STOP_ZONE_M = 5.0  # m: a stop within one car length of the line counts (SUMO stops 1 m short, jmStoplineGap)
 # SUMO jmTimegapMinor default: 1 s, the minimum gap a minor-road vehicle keeps ahead of a priority one.
 MINOR_TIME_GAP_S = 1.0
@@ -263,7 +267,7 @@ def legality_failures(
             if not stopped:
                 before = travel < lk.distance
                 zone = (lk.distance - travel) <= config.stop_zone
-                stopped_plan = (before & zone & (v < FULL_STOP_SPEED)).any(1)
+                stopped_plan = _holds(before & zone & (v < FULL_STOP_SPEED), FULL_STOP_HOLD_S / dt)
                 out["stop_sign"] |= overrun & ~stopped_plan
         if not crosses.any():
             continue
@@ -308,6 +312,15 @@ def footprint_state_masks(s: np.ndarray, corners: np.ndarray, legality_map: Lega
         off = np.abs(wrap_angle(s[..., THETA][..., None] - heading))
         out["wrong_way"] = (np.isfinite(heading) & (off > WRONG_WAY_ANGLE_RAD)).any(-1)
     return out
+
+
+def _holds(mask: np.ndarray, states: float) -> np.ndarray:
+    """(N,) ``mask`` (N, T) is True for at least ``states`` consecutive states somewhere."""
+    k = max(int(round(states)), 1)
+    if mask.shape[1] < k:
+        return np.zeros(len(mask), bool)
+    run = np.cumsum(np.pad(mask.astype(np.int32), ((0, 0), (1, 0))), axis=1)
+    return ((run[:, k:] - run[:, :-k]) == k).any(1)
 
 
 def _enters_after_clear(bad: np.ndarray) -> np.ndarray:
