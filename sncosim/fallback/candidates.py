@@ -16,8 +16,9 @@ quintic's curvature stays within the comfort bounds, is added.
 Everything is vectorised: (N, T) arrays, converted to Trajectory rows with the reference line's
 heading and curvature.
 
-One family is not Werling's: ``proposal_path`` keeps the proposal's own path and only slows down
-along it (comfortable stops and gentle speed reductions, never past the proposal's last point).
+One family is not Werling's: ``proposal_path`` keeps the proposal's own path and re-times it
+(comfortable stops, gentle speed reductions, the ego's and the proposal's final speed reached by a
+smooth quartic; never past the proposal's last point).
 A proposal that fails for its speed (a close call, RSS, its jerk) while its path is fine then has
 a candidate a few centimetres from it, instead of only lane-centre ones: a turn already entered
 on the planner's (rate-limited) path cannot be re-entered on the centre line at the same speed
@@ -57,11 +58,12 @@ OFF_LANE_MAX_M = 150.0  # m, longest off-lane return tried
 PRIORITY_STATES = "GMO"
 REF_DS_M = 0.5  # m, reference-line resampling
 REF_SMOOTH_M = 4.0  # m, moving-average window on the reference heading
-# Passes of that moving average: two make the curvature of a lane-join kink a triangle (continuous,
-# |dκ/ds| <= Δθ / W²) instead of a box whose edges jump. With one pass a 0.1 rad join inside a
-# junction gave κ 0.024 1/m ending within 1 m, so every candidate at 10 m/s broke the curvature-rate
-# bound (0.16 > 0.153 1/(m s)) and only the emergency stop was left (ml+fallback, s18).
-REF_SMOOTH_PASSES = 2
+# The curvature (dθ/ds of that heading) is averaged over the same window once more: a lane-join kink
+# then has a triangle of curvature (continuous, |dκ/ds| <= Δθ / W²) instead of a box whose edges jump.
+# With the box a 0.1 rad join inside a junction gave κ 0.024 1/m ending within 1 m, so every candidate
+# at 10 m/s broke the curvature-rate bound (0.16 > 0.153 1/(m s)) and only the emergency stop was left
+# (ml+fallback, s18). The heading itself is smoothed once: smoothing it twice made it lag the path in
+# tight turns (footprints turned against the kerb).
 EMERGENCY_MARGIN = 0.95  # jerk used below the limit: the Frenet -> Cartesian scaling adds a little
 EMERGENCY_STOP = "emergency_stop"  # the family name of the emergency stops
 # Comfortable stops (family 'comfort_stop'): jerk-limited to rest at these decelerations (m/s²; the
@@ -71,7 +73,7 @@ COMFORT_STOP_DECELS = (1.5, 2.5, 3.6)
 # actuator lag, so at a braking onset the executed jerk reaches about 1.5x the plan's; the paper's
 # discomfort threshold 5 m/s³ / 1.5, with a 10 % margin
 COMFORT_STOP_JERK = 3.0
-PROPOSAL_PATH = "proposal_path"  # family of the slower candidates on the proposal's own path
+PROPOSAL_PATH = "proposal_path"  # family of the re-timed candidates on the proposal's own path
 PROPOSAL_SLOWDOWN_DV = (1.0, 2.0, 4.0)  # m/s below the ego's speed: proposal_path speed targets
 PROPOSAL_SLOWDOWN_FRACTIONS = (0.5, 0.0)  # of the ego's speed: proposal_path speed targets
 PROPOSAL_SLOWDOWN_T_S = (2.0, 3.0, 4.0)  # s to reach them
@@ -110,12 +112,17 @@ def reference_line(centerline: np.ndarray, arclength: np.ndarray, s_from: float,
     th = np.unwrap(np.arctan2(np.gradient(y), np.gradient(x)))
     w = max(int(REF_SMOOTH_M / REF_DS_M), 1)
     if len(th) > w:
-        k = np.ones(w) / w
-        for _ in range(REF_SMOOTH_PASSES):
-            pad = np.concatenate([np.full(w // 2, th[0]), th, np.full(w - 1 - w // 2, th[-1])])
-            th = np.convolve(pad, k, mode="valid")
+        th = _moving_average(th, w)
     kappa = np.gradient(th, REF_DS_M)
+    if len(kappa) > w:
+        kappa = _moving_average(kappa, w)
     return ReferenceLine(s=s, x=x, y=y, theta=th, kappa=kappa)
+
+
+def _moving_average(values: np.ndarray, w: int) -> np.ndarray:
+    """Centred moving average over ``w`` samples, the ends held."""
+    pad = np.concatenate([np.full(w // 2, values[0]), values, np.full(w - 1 - w // 2, values[-1])])
+    return np.convolve(pad, np.ones(w) / w, mode="valid")
 
 
 def quartic_speed(s0, v0, a0, v1, T, t):
@@ -361,9 +368,10 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
 
 
 def proposal_path_candidates(proposal: np.ndarray, obs: Observation, dt: float) -> Candidates | None:
-    """Family PROPOSAL_PATH: the proposal's path (T, 7) driven slower, from the ego's speed and
-    acceleration: comfortable stops (COMFORT_STOP_DECELS at COMFORT_STOP_JERK) and quartic speed
-    reductions (PROPOSAL_SLOWDOWN_*); a profile that would run past the proposal's last point is
+    """Family PROPOSAL_PATH: the proposal's path (T, 7) re-timed from the ego's speed and
+    acceleration: comfortable stops (COMFORT_STOP_DECELS at COMFORT_STOP_JERK) and quartics to the
+    ego's speed, the proposal's final speed and the reductions PROPOSAL_SLOWDOWN_* (a proposal that
+    fails only for a jerk spike gets its smooth twin); a profile that would run past the proposal's last point is
     dropped (the path is not extrapolated). x, y, heading and curvature are the proposal's at the
     same arc length; None when the proposal is not finite or moves less than PROPOSAL_MIN_PATH_M."""
     states = np.asarray(proposal, dtype=float)
@@ -377,8 +385,9 @@ def proposal_path_candidates(proposal: np.ndarray, obs: Observation, dt: float) 
     t = dt * np.arange(len(states))
     v0, a0 = max(float(ego.v), 0.0), float(ego.a)
     profiles = [smooth_stops(0.0, v0, a0, t, COMFORT_STOP_JERK, COMFORT_STOP_DECELS)]
-    v1 = np.unique(np.clip([*(v0 - np.array(PROPOSAL_SLOWDOWN_DV)), *(v0 * np.array(PROPOSAL_SLOWDOWN_FRACTIONS))],
-                           0.0, None))
+    v_end = float(states[-1, 3])
+    v1 = np.unique(np.clip([v0, v_end, *(v0 - np.array(PROPOSAL_SLOWDOWN_DV)),
+                            *(v0 * np.array(PROPOSAL_SLOWDOWN_FRACTIONS))], 0.0, None))
     V1, TT = np.meshgrid(v1, PROPOSAL_SLOWDOWN_T_S, indexing="ij")
     profiles.append(quartic_speed(0.0, v0, a0, V1.ravel(), TT.ravel(), t))
     S, SD, SDD, SDDD = (np.concatenate(x) for x in zip(*profiles))

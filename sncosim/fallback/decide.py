@@ -2,7 +2,8 @@
 
 1. predict the agents (the context's predictor);
 2. check the proposal: dynamic feasibility (COMFORT), legality, collision likelihood; if it passes
-   it runs unchanged ('feasible');
+   it runs unchanged ('feasible'), unless it comes within the kerb buffer (10 cm more than the
+   candidates must keep) and a comfort-tier candidate of stage 5 keeps clear of it;
 3. generate the Werling candidates from the ego's state (candidates.py);
 4. cheap filters: comfort / physical feasibility and legality of every candidate (filters.py);
 5. select (eq. 6): the feasible candidate closest in L2 to the proposal, collision-checked lazily
@@ -20,6 +21,7 @@ from sncosim.fallback.checks import ALL_CAUSES, failed_checks
 from sncosim.fallback.collision import LazyCollisionCheck
 from sncosim.fallback.context import FallbackContext
 from sncosim.fallback.filters import screen_candidates
+from sncosim.fallback.legality import footprint_corners
 from sncosim.types import Decision, Observation, Trajectory
 
 # a proposal failing these has a bad path, not a bad speed: slowing down along it only stops short of
@@ -47,8 +49,13 @@ def decide(
     proposal_failures = failed_checks(proposal.states[None], dt, observation, forecast, config, legality_map,
                                       stopped_at=stopped_at)
     failed = tuple(cause for cause in ALL_CAUSES if proposal_failures[cause][0])
-    if not failed:
-        return Decision(label="feasible", failed_checks=(), executed=proposal, proposal=proposal)
+    # 2b the kerb buffer: a preference, not a rule (only a comfortable candidate replaces the proposal)
+    buffer_only = (not failed and config.uses("legality")
+                   and enters_kerb_buffer(proposal.states, observation, legality_map))
+    feasible = Decision(label="feasible", failed_checks=(), executed=proposal, proposal=proposal)
+    if not failed and not buffer_only:
+        return feasible
+    failed = failed or ("off_drivable",)
 
     # 3 generate candidates
     candidates = candidate_set(observation, proposal, config, path_ok=not set(failed) & PATH_CAUSES)
@@ -60,6 +67,8 @@ def decide(
 
     # 5 select (eq. 6); a non-finite proposal is measured by its finite states (or the ego's path)
     chosen = context.selector.select(finite_reference(proposal, observation), screen, collisions)
+    if buffer_only and (chosen is None or not screen.comfort_ok[chosen]):
+        return feasible
     if chosen is not None:
         return Decision("fallback", failed, _executed(proposal, candidates.states[chosen]), proposal,
                         str(candidates.family[chosen]))
@@ -67,6 +76,18 @@ def decide(
     # 6 emergency
     chosen = context.emergency.choose(candidates, screen, collisions)
     return Decision("emergency", failed, _executed(proposal, candidates.states[chosen]), proposal, EMERGENCY_STOP)
+
+
+def enters_kerb_buffer(states: np.ndarray, observation: Observation, legality_map) -> bool:
+    """Stage 2b: the proposal (T, 7) comes within the kerb buffer (legality_map.kerb_buffer) after
+    being clear of it: the layer takes over while candidates still have room. A proposal that starts
+    within the buffer (a tight turn on the lane centre) answers to off_drivable's 5 cm only."""
+    if legality_map is None or legality_map.kerb_buffer is None or not np.isfinite(states).all():
+        return False
+    inside = legality_map.kerb_buffer.boxes_inside(footprint_corners(states[None], observation.vehicle))[0]
+    if not inside.any():
+        return False
+    return bool((~inside[int(np.argmax(inside)):]).any())
 
 
 def candidate_set(observation: Observation, proposal: Trajectory, config, path_ok: bool = True) -> Candidates:

@@ -297,7 +297,7 @@ def legality_failures(
         if footprint_states is None:
             footprint_states = footprint_state_masks(s, footprint_corners(s, veh), legality_map)
         for cause, bad in footprint_states.items():
-            out[cause] = _enters_after_clear(bad)
+            out[cause] = enters_after_clear(bad)
     return out
 
 
@@ -323,7 +323,7 @@ def _holds(mask: np.ndarray, states: float) -> np.ndarray:
     return ((run[:, k:] - run[:, :-k]) == k).any(1)
 
 
-def _enters_after_clear(bad: np.ndarray) -> np.ndarray:
+def enters_after_clear(bad: np.ndarray) -> np.ndarray:
     """(N,) from per-state violations (N, T) with state 0 first: a violation after the plan was
     clear of it, or at every state. A plan that starts in violation (the ego is already there; no
     plan can change state 0) passes by leaving it for good; one that starts clear fails at any state."""

@@ -28,6 +28,10 @@ from sncosim.roadmap import RoadMap
 RASTER_CELL_M = 0.2
 RASTER_TILE_CELLS = 256  # 51.2 m tiles
 SHARED_END_M = 0.5  # m: centre lines meeting this close to both ends merge or diverge, they do not cross
+# m beyond the kerb margin that the *proposal* must stay clear of (candidates may use it): a proposal
+# 6 cm from the kerb in a tight turn passed, the next one went over it, and from 6 cm with the heading
+# towards the kerb no candidate could get clear any more (ml+fallback at arterial J1, s18)
+PROPOSAL_KERB_BUFFER_M = 0.10
 MAX_CHAIN_LANES = 4  # junction-internal lanes followed after a via lane (SUMO splits left turns at internal junctions)
 
 
@@ -320,6 +324,8 @@ class LegalityMap:
     drivable: DrivableRaster | None
     crossings: LaneCrossings
     directions: LaneDirectionRaster | None = None
+    # the road surface shrunk by PROPOSAL_KERB_BUFFER_M more: what a proposal must keep clear of
+    kerb_buffer: DrivableRaster | None = None
 
     @staticmethod
     def build(roadmap: RoadMap, off_drivable_tol: float, kerb_margin: float = COLLISION_DISTANCE_M) -> LegalityMap:
@@ -327,9 +333,11 @@ class LegalityMap:
         ``kerb_margin`` (m), or without one its bare drivable area buffered by ``off_drivable_tol`` (m)."""
         surface = getattr(roadmap, "road_surface", None)
         area = getattr(roadmap, "drivable_area", None)
+        buffer = None
         if surface is not None:
             drivable = DrivableRaster(surface, -kerb_margin)
+            buffer = DrivableRaster(surface, -kerb_margin - PROPOSAL_KERB_BUFFER_M)
         else:
             drivable = DrivableRaster(area, off_drivable_tol) if area is not None else None
         return LegalityMap(roadmap=roadmap, drivable=drivable, crossings=LaneCrossings(roadmap),
-                           directions=LaneDirectionRaster(roadmap, off_drivable_tol))
+                           directions=LaneDirectionRaster(roadmap, off_drivable_tol), kerb_buffer=buffer)
