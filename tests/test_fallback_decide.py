@@ -169,3 +169,44 @@ def test_queue_at_walking_pace_is_a_comfortable_stop_not_an_emergency():
     assert d.label == "fallback" and d.candidate_family != "emergency_stop"
     assert (np.diff(a) / 0.1).min() >= -COMFORT_STOP_JERK - 1e-6
     assert d.executed.states[-1, 3] < 0.1  # it stops
+
+
+def _drifting_right(obs, y_end: float):
+    """A proposal at the ego's speed that drifts from y = 0 to ``y_end`` over 3 s (quintic, exact heading)."""
+    from sncosim.types import Trajectory
+
+    t = 0.1 * np.arange(41)
+    w = np.clip(t / 3.0, 0, 1)
+    blend = 10 * w**3 - 15 * w**4 + 6 * w**5
+    dblend = np.where(w < 1, (30 * w**2 - 60 * w**3 + 30 * w**4) / 3.0, 0.0)
+    s = np.zeros((41, 7))
+    s[:, 0] = obs.ego.v * t
+    s[:, 1] = y_end * blend
+    s[:, 2] = np.arctan2(y_end * dblend, obs.ego.v)
+    s[:, 3] = obs.ego.v
+    return Trajectory(0.0, 0.1, s)
+
+
+def test_kerb_buffer_takes_over_only_with_a_comfortable_candidate():
+    """A proposal drifting to 12 cm from the kerb passes off_drivable (5 cm) but enters the proposal's
+    10 cm kerb buffer: a comfortable candidate back to the lane centre replaces it. With only the
+    emergency stop left (every other family switched off) the proposal runs: the buffer is a
+    preference, not a rule, and never causes a hard stop."""
+    import dataclasses
+
+    rm = dataclasses.replace(RM, road_surface=RM.drivable_area)  # the micro road's right kerb at y = -1.6 m
+    context = FallbackContext.build(rm)
+    obs = ms.observation(v=10.0)
+    near = _drifting_right(obs, -0.53)  # right side 12 cm from the kerb at the end
+    pred = ConstantVelocityTurnRate().predict(obs.agents, 40, 0.1)
+    assert not failed_checks(near.states[None], 0.1, obs, pred, context.config, context.legality_map)["off_drivable"][0]
+    d = decide(obs, near, context)
+    assert d.label == "fallback" and d.failed_checks == ("off_drivable",)
+    assert d.executed.states[:, 1].min() > -0.3  # stays near the centre
+    far = _drifting_right(obs, -0.3)  # 35 cm from the kerb: outside the buffer
+    assert decide(obs, far, context).label == "feasible"
+    from sncosim.fallback.config import CANDIDATE_FAMILIES
+
+    only_emergency = FallbackContext.build(rm, FallbackConfig(off=frozenset(CANDIDATE_FAMILIES)))
+    assert decide(obs, near, only_emergency).label == "feasible"
+    assert decide(obs, near, FallbackContext.build(rm, FallbackConfig(off=frozenset({"legality"})))).label == "feasible"
