@@ -11,7 +11,7 @@ import pytest
 
 from sncosim.geometry import interpolate_polyline
 from sncosim.metrics.events import collision
-from sncosim.metrics.footprints import ttc_and_headway
+from sncosim.metrics.footprints import agent_distances, ttc_and_headway
 from sncosim.planners.base import PLAN_DT_S, PLAN_HORIZON_STEPS, PlannerInit, PlannerOutput
 from sncosim.planners.registry import make_planner
 from sncosim.runner.episode import run_episode, run_expert
@@ -52,6 +52,10 @@ class RoutePlanner:
         states[:, :2] = pts
         states[:, 2] = heading
         states[:, 3] = v
+        # the tracker reads the plan's curvature (as planners fill it): dθ/ds of the route at the offset
+        ds = np.maximum(np.gradient(s), 1e-6)
+        kappa_route = np.gradient(np.unwrap(heading)) / ds
+        states[:, 5] = kappa_route / np.maximum(1.0 - self.offset * kappa_route, 0.2)
         states[:-1, 4] = np.diff(v) / dt
         self.log.append((obs.time, v[1]))
         return PlannerOutput(Trajectory(obs.time, dt, states))
@@ -120,8 +124,15 @@ def test_lane_straddling_ego_is_seen_by_sumo():
     ep = run_episode(sc, RoutePlanner(lambda t, v: 20.0, offset=1.6, name="straddler"))
     ours = collision(ep.log)
     assert ours.fired and ours.other not in ("", "road_boundary")
-    sumo_first = {o: t for t, o in reversed(ep.log.sumo_collisions)}
-    assert ours.other in sumo_first and abs(sumo_first[ours.other] - ours.first_time) < 0.15
+    assert ep.log.sumo_collisions, "SUMO saw no collision of the straddling ego"
+    # SUMO's first collision is ours too: the same car, boxes in contact within 0.15 s (our metric also
+    # counts boxes that only touch, which SUMO does not: since s18's tracker the first contact here is
+    # such a graze with a car of the other approach, 0.8 s before SUMO's first)
+    sumo_t, sumo_other = min(ep.log.sumo_collisions)
+    ag = ep.log.agents
+    touching = (np.asarray(ag.id, dtype=object) == sumo_other) & (agent_distances(ep.log) <= 0.0)
+    contact_times = np.asarray(ep.log.times)[np.asarray(ag.step, dtype=int)[touching]]
+    assert len(contact_times) and np.abs(contact_times - sumo_t).min() < 0.15
 
 
 def test_stopped_straddling_ego_is_perceived_from_both_lanes():
