@@ -70,8 +70,9 @@ def test_far_from_the_origin_positions_stay_exact_to_float32_of_the_offset(tmp_p
 
 @pytest.fixture(scope="module")
 def real_cells(tmp_path_factory):
-    """Two real cells with events (a collision of idm on arterial scene 8, a close call of ml on
-    grid scene 0 in the demo run), their episodes and their stored traces."""
+    """Two real cells with events (tests/data/golden.json: ml's kerb collision on intersection scene 0,
+    idm-redlight's collision and discomfort braking on intersection_redlight scene 0; until s18 idm
+    on arterial scene 8, whose kerb contact the tracker caused), their episodes and stored traces."""
     pytest.importorskip("libsumo")
     from sncosim.planners.registry import make_planner
     from sncosim.runner.cell import plans_frame, trace_frame
@@ -80,7 +81,7 @@ def real_cells(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("cells")
     cells = []
-    for scenario, index, planner in (("arterial", 8, "idm"), ("grid", 0, "ml")):
+    for scenario, index, planner in (("intersection", 0, "ml"), ("intersection_redlight", 0, "idm-redlight")):
         scene = load_scenes(REPO / "scenarios" / f"{scenario}.toml")[index]
         ep = run_episode(scene, make_planner(planner), keep_plans=True)
         tr, pl = trace_frame(ep), plans_frame(ep)
