@@ -110,12 +110,10 @@ class DrivableRaster:
             return hit
         centre = boxes.mean(axis=1)
         radius = float(np.hypot(*(boxes - centre[:, None]).transpose(2, 0, 1)).max())
-        near = cKDTree(verts).query_ball_point(centre, radius + 1e-9)
-        counts = np.fromiter((len(n) for n in near), int, len(near))
-        if not counts.any():
+        pairs = cKDTree(centre).sparse_distance_matrix(cKDTree(verts), radius + 1e-9, output_type="ndarray")
+        if not len(pairs):
             return hit
-        box_of = np.repeat(np.arange(len(boxes)), counts)
-        pts = verts[np.concatenate([n for n in near if n])]
+        box_of, pts = pairs["i"].astype(np.int64), verts[pairs["j"]]
         b = boxes[box_of]
         inside = np.ones(len(box_of), bool)
         for k in range(4):  # left of every edge of a counter-clockwise box, right of every edge of a clockwise one
