@@ -123,7 +123,8 @@ def track(state: VehicleState, plan: Trajectory, vehicle: VehicleParams, dt: flo
 
 
 def _wrap(angle: float) -> float:
-    """``angle`` (rad) wrapped to [-pi, pi)."""
+    """``angle`` (rad) wrapped to [-pi, pi); a float, without geometry.wrap_angle's numpy overhead
+    (the tracker runs every step)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 

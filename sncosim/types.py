@@ -260,7 +260,7 @@ class Decision:
     failed_checks: tuple[str, ...]
     executed: Trajectory
     proposal: Trajectory
-    candidate_family: str = ""  # '' | 'speed_keeping' | 'distance_keeping' | 'stopping' | 'emergency_stop'
+    candidate_family: str = ""  # '' or a family of fallback.candidates ('speed_keeping', ..., 'proposal_path', 'emergency_stop')
 
 
 @dataclass(frozen=True)

@@ -201,7 +201,7 @@ def test_kerb_buffer_takes_over_only_with_a_comfortable_candidate():
     pred = ConstantVelocityTurnRate().predict(obs.agents, 40, 0.1)
     assert not failed_checks(near.states[None], 0.1, obs, pred, context.config, context.legality_map)["off_drivable"][0]
     d = decide(obs, near, context)
-    assert d.label == "fallback" and d.failed_checks == ("off_drivable",)
+    assert d.label == "fallback" and d.failed_checks == ("kerb_buffer",)
     assert d.executed.states[:, 1].min() > -0.3  # stays near the centre
     far = _drifting_right(obs, -0.3)  # 35 cm from the kerb: outside the buffer
     assert decide(obs, far, context).label == "feasible"

@@ -4,7 +4,8 @@
 2. check the proposal: dynamic feasibility (COMFORT), legality, collision likelihood; if it passes
    it runs unchanged ('feasible'), unless it comes within the kerb buffer (10 cm more than the
    candidates must keep) and a comfort-tier candidate of stage 5 keeps clear of it;
-3. generate the Werling candidates from the ego's state (candidates.py);
+3. generate candidates from the ego's state (candidates.py): Werling's in the route's Frenet frame,
+   and the proposal's own path re-timed (unless the proposal's path is what failed);
 4. cheap filters: comfort / physical feasibility and legality of every candidate (filters.py);
 5. select (eq. 6): the feasible candidate closest in L2 to the proposal, collision-checked lazily
    (selection.py), labelled 'fallback';
@@ -26,7 +27,10 @@ from sncosim.types import Decision, Observation, Trajectory
 
 # a proposal failing these has a bad path, not a bad speed: slowing down along it only stops short of
 # the kerb or in the oncoming lane, so the proposal_path family is not generated
-PATH_CAUSES = frozenset({"off_drivable", "wrong_way"})
+# Stage 2b's cause: the proposal passed every check but comes within the kerb buffer. Its own name, so
+# the cause tables (Fig. 6) do not count it as an off_drivable failure, which it is not.
+KERB_BUFFER = "kerb_buffer"
+PATH_CAUSES = frozenset({"off_drivable", "wrong_way", KERB_BUFFER})
 
 
 def decide(
@@ -55,7 +59,7 @@ def decide(
     feasible = Decision(label="feasible", failed_checks=(), executed=proposal, proposal=proposal)
     if not failed and not buffer_only:
         return feasible
-    failed = failed or ("off_drivable",)
+    failed = failed or (KERB_BUFFER,)
 
     # 3 generate candidates
     candidates = candidate_set(observation, proposal, config, path_ok=not set(failed) & PATH_CAUSES)

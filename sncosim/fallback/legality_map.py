@@ -84,7 +84,6 @@ class DrivableRaster:
                 flat[edge[m]] = shapely.contains_xy(self.exact[k], xs[m], ys[m])
         return out
 
-
     def boxes_inside(self, corners: np.ndarray) -> np.ndarray:
         """Boolean (...,) for convex boxes ``corners`` (..., 4, 2) in order (m): the whole box lies in
         the buffered area. Exact: every corner is inside and no reflex vertex of the area's boundary
@@ -116,10 +115,11 @@ class DrivableRaster:
         box_of, pts = pairs["i"].astype(np.int64), verts[pairs["j"]]
         b = boxes[box_of]
         inside = np.ones(len(box_of), bool)
+        sign = _orientation(b)
         for k in range(4):  # left of every edge of a counter-clockwise box, right of every edge of a clockwise one
             a, c = b[:, k], b[:, (k + 1) % 4]
             cross = (c[:, 0] - a[:, 0]) * (pts[:, 1] - a[:, 1]) - (c[:, 1] - a[:, 1]) * (pts[:, 0] - a[:, 0])
-            inside &= cross * _orientation(b) > 1e-9
+            inside &= cross * sign > 1e-9
         np.logical_or.at(hit, box_of, inside)
         return hit
 
