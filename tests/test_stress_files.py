@@ -1,5 +1,6 @@
 """The shipped stress suite: scenario files over >= 3 networks (one from OpenStreetMap), the stress
-matrix (>= 500 scenes, the five planners, evaluation seeds used nowhere else) and the dev matrix;
+matrix (>= 500 scenes, base planners and +fallback, evaluation seeds used nowhere else), the Bologna
+matrix (the same seeds on the costly real-city network) and the dev matrix;
 each stress file is what its header's `sncosim stress generate` command writes."""
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ def test_stress_matrix_size_networks_and_seeds():
     """Counted from the files (entries x the matrix's seeds); each file's scenes are loaded, routes
     checked, by test_stress_file_is_what_its_command_writes."""
     m = load_matrix(STRESS / "stress.matrix.toml")
-    assert set(m.planners) == {"idm", "idm+fallback", "ml", "ml+fallback", "expert"}
+    assert set(m.planners) == {"idm", "idm+fallback", "ml", "ml+fallback"}
     scenes = 0
     networks = set()
     for f in m.scenarios:
@@ -36,12 +37,16 @@ def test_stress_matrix_size_networks_and_seeds():
     assert scenes >= 500
     assert len(networks) >= 3 and all(n.is_file() for n in networks)
     assert any(n.parent.name == "monaco" and (n.parent / "monaco.osm").is_file() for n in networks)
-    assert any(n.parent.name == "bologna" for n in networks)
-    assert {f.resolve() for f in m.scenarios} == {p.resolve() for p in GENERATED}
+    bologna = load_matrix(STRESS / "stress_bologna.matrix.toml")
+    assert [f.parent.name + "/" + f.name for f in bologna.scenarios] == ["stress/bologna.toml"]
+    assert (bologna.planners, bologna.seeds) == (m.planners, m.seeds)
+    # every generated file is in one of the two; the hand-written intersection file joins the first
+    assert {f.resolve() for f in m.scenarios + bologna.scenarios} == \
+        {p.resolve() for p in GENERATED} | {(STRESS / "intersection_adversaries.toml").resolve()}
     # the evaluation seeds appear in no other scenario or matrix file of the project
     dev_seeds = set()
     for f in (REPO / "scenarios").rglob("*.toml"):
-        if f.name != "stress.matrix.toml":
+        if f.name not in ("stress.matrix.toml", "stress_bologna.matrix.toml"):
             dev_seeds |= set(tomllib.loads(f.read_text()).get("seeds", []))
     assert not set(m.seeds) & dev_seeds
 
