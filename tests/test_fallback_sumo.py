@@ -31,9 +31,9 @@ def test_idm_that_ignores_red_lights_is_caught_at_the_red_light():
     from sncosim.runner.episode import run_episode
     from sncosim.scenario import load_scenes
 
-    scenes = load_scenes(ROOT / "scenarios" / "intersection.toml")
-    # N_in -> S_out, seed 1: the ego meets the signal at red (found by scanning the 16 scenes)
-    scene = next(s for s in scenes if s.ego_route == ("N_in", "S_out") and s.seed == 1)
+    # the stress scenario's first scene: the ego meets its signal at red, first in the lane (on
+    # intersection.toml an ego that sees 120 m ahead stops behind the queue in all 16 scenes)
+    scene = load_scenes(ROOT / "scenarios" / "intersection_redlight.toml")[0]
     planner = _Recording(make_planner("idm-redlight"))
     ep = run_episode(scene, planner)
     assert ep.log.sumo_collisions == ()

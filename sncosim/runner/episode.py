@@ -25,7 +25,7 @@ from sncosim.scenario import Scene
 from sncosim.sumo import ego as ego_mod
 from sncosim.sumo.adversaries import AdversaryController
 from sncosim.sumo.network import load_roadmap
-from sncosim.sumo.observe import FrameWindow, RawFrame, build_observation, observed_ego_state
+from sncosim.sumo.observe import AGENT_RADIUS_M, FrameWindow, RawFrame, build_observation, observed_ego_state
 from sncosim.sumo.session import SumoConfig, SumoSession
 from sncosim.types import AgentTable, Decision, EpisodeLog, Observation, Route, VehicleParams
 
@@ -104,7 +104,7 @@ def start_episode(sim: SumoSession, scene: Scene, roadmap: RoadMap, route: Route
                 f"scene {scene.scene_id}: the ego could not be inserted within {INSERTION_TIMEOUT_S:.0f} s"
             )
     ego_mod.on_inserted()
-    window = FrameWindow(ego_mod.EGO_ID, LOG_RADIUS_M)
+    window = FrameWindow(ego_mod.EGO_ID, AGENT_RADIUS_M)  # the planner sees further than the trace logs
     for _ in range(int(round(LEAD_IN_S / scene.step_s))):  # SUMO drives the ego
         window.read(with_foes=False)
         if adversaries is not None:

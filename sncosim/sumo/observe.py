@@ -31,7 +31,12 @@ from sncosim.types import (
     VehicleParams,
 )
 
-OBSERVATION_RADIUS_M = 60.0  # agents and map elements nearer than this are observed
+# m: agents nearer than this are observed. A 4 s plan meets oncoming traffic up to (v_ego + v_foe) x 4 s
+# away (110 m at 50 km/h each), and a permissive left at 50 km/h must see the oncoming lanes about
+# 105 m out (AASHTO's intersection sight distance): at 60 m the priority foe of a 'g' link appeared
+# only once the ego was inside the junction, and the fallback stopped it there (grid, s19).
+AGENT_RADIUS_M = 120.0
+MAP_RADIUS_M = 60.0  # m: lanes and crosswalks nearer than this are observed
 HISTORY_STEPS = 10  # frames of history (1 s at 0.1 s)
 LINK_LOOKAHEAD_M = 150.0  # upcoming connections reported this far ahead
 JUNCTION_FOE_RANGE_M = 60.0
@@ -125,7 +130,7 @@ class FrameReader:
         res = ls.vehicle.getContextSubscriptionResults(around)
         return {vid: tuple(r[k] for k in _CONTEXT_VARS) for vid, r in res.items()}
 
-    def read(self, foes_for: tuple[str, ...] = (), around: str = "", radius: float = OBSERVATION_RADIUS_M) -> RawFrame:
+    def read(self, foes_for: tuple[str, ...] = (), around: str = "", radius: float = AGENT_RADIUS_M) -> RawFrame:
         """Snapshot of all vehicles and persons, or (``around`` = a vehicle id) only of those
         whose front bumper is within ``radius`` m of that vehicle's (the closed loop's case:
         far traffic costs one getPosition call each, not seven getters)."""
@@ -338,11 +343,13 @@ def build_observation(
     vehicle_id: str,
     route: Route,
     vehicle: VehicleParams,
-    radius: float = OBSERVATION_RADIUS_M,
+    radius: float = AGENT_RADIUS_M,
     ego_state: EgoState | None = None,
+    map_radius: float = MAP_RADIUS_M,
 ) -> Observation:
     """The Observation of ``vehicle_id`` at the last frame (pure: frames + map + route).
 
+    ``radius`` (m): agents observed (box centres); ``map_radius`` (m): lanes and crosswalks observed.
     ``vehicle`` supplies the ego's geometry (rear-axle offset). ``ego_state``, when given,
     replaces the ego's kinematics read from the frame: a harness-moved ego knows its own state
     exactly (its localisation), whereas SUMO re-derives speed from the moved positions.
@@ -371,7 +378,7 @@ def build_observation(
         )
         for k, h, ax, ay, ath, av, aa, al, aw, wait in zip(near.tolist(), histories, *cols)
     ]
-    lanes = [roadmap.lanes[lid] for lid in roadmap.lanes_near(ex, ey, radius)]
+    lanes = [roadmap.lanes[lid] for lid in roadmap.lanes_near(ex, ey, map_radius)]
     ped_on = {}
     for k in near:
         if cur.kinds[k] == AgentKind.PEDESTRIAN.value and cur.lanes[k] in roadmap.crosswalks:
@@ -379,7 +386,7 @@ def build_observation(
     crosswalks = []
     for cid, poly in roadmap.crosswalks.items():
         c = poly[0]
-        if (c[0] - ex) ** 2 + (c[1] - ey) ** 2 < radius * radius:
+        if (c[0] - ex) ** 2 + (c[1] - ey) ** 2 < map_radius * map_radius:
             crosswalks.append(Crosswalk(id=cid, polygon=poly, pedestrians=tuple(ped_on.get(cid, ()))))
     ego_lane = cur.lanes[i]
     links = links_along_route(roadmap, route, ego_lane, float(cur.lane_pos[i]), cur.tls_states)
