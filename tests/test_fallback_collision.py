@@ -9,6 +9,7 @@ from sncosim.fallback.collision import CollisionConfig, collision_failures, rss_
 from sncosim.fallback.limits import RssParams
 from sncosim.fallback.prediction import (
     ConstantVelocityTurnRate,
+    JunctionLanes,
     LaneFollowing,
     displacement_errors,
     make_predictor,
@@ -53,6 +54,25 @@ def test_lane_following_branches_at_junctions():
     assert ends[0][1] == pytest.approx(0.0, abs=1e-6) and ends[0][0] == pytest.approx(jx + 20.0, abs=0.1)
     assert ends[1][1] > 10.0  # the left-turn branch goes north
     assert p.y[0, 0] == pytest.approx(0.3)  # starts at the agent's offset
+
+
+def test_junction_lanes_follows_a_turning_vehicle_inside_the_junction_only():
+    """A car turning left inside the junction at 1 rad/s: CTRV circles it back across the road it
+    came from; ctrv_junction keeps it on its connection to n2_0. On a normal lane it is CTRV's."""
+    jx = ms.JUNCTION_X
+    hist = np.array([[jx - 3.0, 0.4, 0.1 * k - 0.4, 8.0] for k in range(5)])  # (x, y, theta, v), 1 rad/s
+    turning = dataclasses.replace(ms.agent("T", jx - 3.0, 0.4, theta=0.0, v=8.0, lane_id=":j_2_0"), history=hist)
+    junction = make_predictor("ctrv_junction", RM)
+    assert isinstance(junction, JunctionLanes) and junction.name == "ctrv_junction"
+    p = junction.predict((turning,), 40, 0.1)
+    c = CTRV.predict((turning,), 40, 0.1)
+    assert len(p.agent_ids) == 1
+    assert p.x[0, -1] == pytest.approx(jx + ms.LANE_W / 2, abs=0.05) and p.y[0, -1] > 20.0  # north on n2_0
+    assert p.theta[0, -1] == pytest.approx(np.pi / 2, abs=1e-6) and c.theta[0, -1] == pytest.approx(4.0)
+    assert np.hypot(c.x[0, -1] - p.x[0, -1], c.y[0, -1] - p.y[0, -1]) > 15.0
+    on_road = dataclasses.replace(turning, lane_id="e_0", x=jx - 30.0, y=0.0)
+    q, r = junction.predict((on_road,), 40, 0.1), CTRV.predict((on_road,), 40, 0.1)
+    assert np.array_equal(q.x, r.x) and np.array_equal(q.y, r.y) and np.array_equal(q.theta, r.theta)
 
 
 def test_lane_predictor_falls_back_to_ctrv_for_pedestrians():

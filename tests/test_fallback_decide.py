@@ -59,7 +59,7 @@ def test_lane_predictor_config():
 
 
 def test_context_chooses_the_predictor_from_the_config():
-    assert CONTEXT.predictor.name == "ctrv" and CONTEXT.legality_map.roadmap is RM
+    assert CONTEXT.predictor.name == "ctrv_junction" and CONTEXT.legality_map.roadmap is RM
     assert FallbackContext.build(RM, FallbackConfig(predictor="lane")).predictor.name == "lane"
     assert FallbackContext.build(None).legality_map is None
 

@@ -19,7 +19,7 @@ ABLATIONS = CHECK_FAMILIES + CANDIDATE_FAMILIES
 
 @dataclass(frozen=True)
 class FallbackConfig:
-    """Everything the layer's checks use; ``predictor`` is 'ctrv' or 'lane' (prediction.PREDICTORS).
+    """Everything the layer's checks use; ``predictor`` is a key of prediction.PREDICTORS.
 
     ``feasibility`` checks the proposal and the first tier of candidates (the paper's "more
     conservative" bounds); ``physical`` the second tier. ``off``: names from ABLATIONS switched off
@@ -31,7 +31,7 @@ class FallbackConfig:
     physical: FeasibilityLimits = PHYSICAL
     legality: LegalityConfig = field(default_factory=LegalityConfig)
     collision: CollisionConfig = field(default_factory=CollisionConfig)
-    predictor: str = "ctrv"
+    predictor: str = "ctrv_junction"
     off: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:

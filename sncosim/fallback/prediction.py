@@ -8,6 +8,11 @@ A predictor maps the observed agents to ``AgentForecast``: box-centre poses (M, 
 - ``LaneFollowing``: constant speed along the RoadMap lane graph from the agent's lane, one mode
   per successor path (branching at junctions), lateral offset to the centre line fading out
   over 2 s; agents off the lane graph (pedestrians, unknown lanes) fall back to CTRV.
+- ``JunctionLanes`` (the default, 'ctrv_junction'): CTRV, except that a vehicle already on a
+  junction-internal lane follows that lane (it is committed to its connection). CTRV drives a
+  turning vehicle on along its current yaw rate: an oncoming car turning inside the junction was
+  swept across the ego's approach lane 40 m away, 2.5 s ahead, and the layer braked the ego for one
+  step at a time (idm+fallback's jerk below -5 m/s^3 at the intersection, s19).
 
 ``displacement_errors`` gives open-loop ADE/FDE (min over modes) against the actual future.
 """
@@ -130,6 +135,7 @@ class LaneFollowing:
     """Constant speed along the lane graph of a RoadMap, one mode per branch (at most MAX_BRANCHES)."""
 
     name = "lane"
+    internal_only = False  # JunctionLanes: only agents on junction-internal lanes follow the lane graph
 
     def __init__(self, roadmap: RoadMap) -> None:
         self.roadmap = roadmap
@@ -172,7 +178,8 @@ class LaneFollowing:
         rows: list[tuple] = []
         for i, ag in enumerate(agents):
             lane = self.roadmap.lanes.get(ag.lane_id)
-            paths = self.lane_paths(ag.lane_id) if lane is not None and lane.allows_car else []
+            follows = lane is not None and lane.allows_car and (lane.is_internal or not self.internal_only)
+            paths = self.lane_paths(ag.lane_id) if follows else []
             if ag.kind == AgentKind.PEDESTRIAN or base.static[i] or not paths:
                 rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0))
                 continue
@@ -199,17 +206,26 @@ class LaneFollowing:
         )
 
 
-PREDICTORS = {"ctrv": ConstantVelocityTurnRate, "lane": LaneFollowing}
+class JunctionLanes(LaneFollowing):
+    """CTRV for every agent except vehicles on a junction-internal lane: those follow their lane
+    and its successors (LaneFollowing's path, offset fading over LATERAL_FADE_S)."""
+
+    name = "ctrv_junction"
+    internal_only = True
+
+
+PREDICTORS = {"ctrv": ConstantVelocityTurnRate, "lane": LaneFollowing, "ctrv_junction": JunctionLanes}
 
 
 def make_predictor(name: str, roadmap: RoadMap | None = None) -> Predictor:
-    """The predictor called ``name`` ('ctrv' | 'lane'); 'lane' needs the RoadMap."""
-    if name == "ctrv":
+    """The predictor called ``name`` (a key of PREDICTORS); 'lane' needs the RoadMap; 'ctrv_junction'
+    without one is CTRV (no lane is known to be junction-internal)."""
+    if name == "ctrv" or (name == "ctrv_junction" and roadmap is None):
         return ConstantVelocityTurnRate()
-    if name == "lane":
+    if name in ("lane", "ctrv_junction"):
         if roadmap is None:
-            raise ValueError("the 'lane' predictor needs a RoadMap")
-        return LaneFollowing(roadmap)
+            raise ValueError(f"the '{name}' predictor needs a RoadMap")
+        return PREDICTORS[name](roadmap)
     raise ValueError(f"unknown predictor '{name}' (known: {', '.join(PREDICTORS)})")
 
 
