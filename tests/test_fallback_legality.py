@@ -34,6 +34,20 @@ def test_red_light(state):
     assert fails(obs, braking(obs, 2.0)) == set()  # stops after 25 m: bumper at 28.8 < 30
 
 
+def test_a_plan_stays_short_of_a_red_line_by_the_margin():
+    """s19: a stop 1 cm short was legal, the tracker rolled the bumper over and the link vanished."""
+    obs = ms.with_stop_line(ms.observation(v=10), "r", 30.0)
+    stop = ms.constant(obs, steps=60, a0=-2.0)  # 6 s: the bumper comes to rest at 29.3 m
+    for x_line, bad in ((29.4, True), (29.5, True), (29.7, False)):
+        line = ms.with_stop_line(ms.observation(v=10), "r", x_line)
+        assert (fails(line, stop) == {"red_light"}) is bad, x_line
+    # at rest inside the margin: standing is legal, rolling on is not
+    still = ms.observation(v=0.0, x=20.0, history_v=0.0)
+    at = ms.with_stop_line(still, "r", 20.0 + still.vehicle.front_from_rear_axle + 0.1)
+    assert fails(at, ms.constant(at)) == set()
+    assert fails(at, ms.constant(at, a0=1.0)) == {"red_light"}
+
+
 def test_red_light_plan_that_cannot_stop_after_its_horizon():
     obs = ms.with_stop_line(ms.observation(v=10), "r", 38.0)
     slow = ms.constant(obs, a0=-1.0)  # ends at 6 m/s, 2.2 m short of the line: no comfortable stop

@@ -8,7 +8,8 @@ the front bumper now). Rules (SUMO link letters, docs/sumo.md):
   possible (distance > v²/(2 b_comfort)); a plan that ends still moving with less than
   v_end²/(2 b_comfort) left to the line counts as crossing (it can no longer stop comfortably);
   an ego at rest (< 0.1 m/s) within STOP_ZONE_M of a red line that rolls on by more than 5 cm
-  counts as crossing too (no creeping up to the line on red).
+  counts as crossing too (no creeping up to the line on red). At a line it must stop for, the
+  plan's bumper stays ``red_line_margin`` (0.3 m) short of it.
 - stop_sign: crossing a 's' / 'w' link without a full stop (v < 0.1 m/s, in a plan for 0.5 s) with the bumper within
   STOP_ZONE_M of the line (now, in the plan before the crossing, or remembered by the caller).
 - right_of_way: at a minor link ('g' 'm' '=' 's' 'w' 'o') or for any JunctionFoe SUMO says the
@@ -81,6 +82,10 @@ class LegalityConfig:
     # closest legal candidate to a red-running proposal crept up to the line at ~0.05 m/s,
     # replanned every step (each plan ending at rest just short of it), until the bumper was over
     creep_tol: float = 0.05
+    # m short of a red (or stop-on-yellow) line that a plan must stay: a plan ending 1 cm short was
+    # legal, the tracker rolled the bumper 1 cm over, the link was no longer ahead and the red-running
+    # proposal drove on from the line (idm-redlight+fallback, intersection_redlight, s19)
+    red_line_margin: float = 0.3
 
 
 def footprint_corners(states: np.ndarray, vehicle) -> np.ndarray:
@@ -253,10 +258,13 @@ def legality_failures(
         if lk.distance < 0:
             continue
         crosses = travel[:, -1] > lk.distance
-        # a plan still moving at its end must leave room for a comfortable stop before the line
-        overrun = crosses | (lk.distance - travel[:, -1] < v[:, -1] ** 2 / (2 * config.comfort_decel))
+        # a plan still moving at its end must leave room for a comfortable stop before the line;
+        # at a line it must stop for, it stays red_line_margin short of it
+        line = lk.distance - (config.red_line_margin if lk.state in RED_STATES + YELLOW_STATES else 0.0)
+        overrun = (travel[:, -1] > line) | (line - travel[:, -1] < v[:, -1] ** 2 / (2 * config.comfort_decel))
         if lk.state in RED_STATES and v0 < FULL_STOP_SPEED and lk.distance <= config.stop_zone:
-            overrun = overrun | (travel[:, -1] > config.creep_tol)  # stopped at a red line: stay stopped
+            # stopped at a red line: stay stopped (standing still stays legal inside the margin, too)
+            overrun = travel[:, -1] > min(config.creep_tol, max(line, 0.0))
         if not overrun.any():
             continue
         st = lk.state
