@@ -157,6 +157,22 @@ def test_pedestrian_is_on_the_crosswalk_while_its_signal_is_red():
     assert len(on_red) >= 5, ctrl.events
 
 
+def test_jaywalker_is_placed_on_an_edge_with_a_sidewalk():
+    """Monaco (OSM): the ego's out-edge of this approach has no sidewalk; a person put there made
+    SUMO end the whole simulation at the insertion ("could not find sidewalk", s19)."""
+    base = load_scenes(REPO / "scenarios" / "stress" / "monaco.toml")[46]
+    assert base.adversaries[0].kind == "jaywalker"
+    seen = []
+
+    def probe(ls, ctrl):
+        pid = ctrl.behaviours[0].actor
+        if pid and pid in ls.person.getIDList():
+            seen.append(ls.person.getLaneID(pid))
+
+    ctrl = _run(replace(base, seed=1), probe)
+    assert seen and any(e[4] for e in ctrl.events), ctrl.events
+
+
 def test_sudden_brake_leader_decelerates_beyond_its_type_decel():
     worst = {}
 

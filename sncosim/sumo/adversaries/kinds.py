@@ -79,6 +79,17 @@ def _spawn(vid: str, edges: list[str], lane_index: int, pos_front: float, speed:
                    departPos=f"{max(pos_front, 0.1):.2f}", departSpeed=f"{max(speed, 0.0):.2f}")
 
 
+def _walkable(edge: str) -> bool:
+    """``edge`` has a lane that pedestrians may use (where SUMO can insert a person)."""
+    ls = _ls()
+    for i in range(ls.edge.getLaneNumber(edge)):
+        lane = f"{edge}_{i}"
+        allowed = ls.lane.getAllowed(lane)
+        if "pedestrian" in allowed or (not allowed and "pedestrian" not in ls.lane.getDisallowed(lane)):
+            return True
+    return False
+
+
 def _present(vid: str) -> bool:
     return vid in _ls().vehicle.getIDList()
 
@@ -243,8 +254,10 @@ class CrossingFoe(Behaviour):
         ls.vehicle.setAccel(a, self.cfg.accel_mps2)
         ls.vehicle.setSpeed(a, self.cfg.speed_mps)
         sig = self.tracker.signal(foe.tls_id, foe.link_index)
+        # a spawned actor is inserted at the next step, or never (SUMO refuses some insertions): it has
+        # misbehaved only once it enters the junction (logged by _follow)
         log(a, f"released at ego TTA {view.tta(s_ego):.1f} s: {self.cfg.speed_mps:.1f} m/s, ignores its signal "
-               f"({sig}) and the ego; meets the ego's path {s_ego:.1f} m past the ego's line", True)
+               f"({sig}) and the ego; meets the ego's path {s_ego:.1f} m past the ego's line", _present(a))
 
     def _follow(self, view: EgoView | None, log) -> None:
         ls = _ls()
@@ -655,6 +668,8 @@ class Jaywalker(Behaviour):
                 return
             pid = self.actor_id()
             for edge in (self.roadmap.lanes[view.path.out_lane].edge_id, self.roadmap.lanes[view.path.in_lane].edge_id):
+                if not _walkable(edge):
+                    continue  # SUMO would fail the whole simulation at the insertion ("could not find sidewalk")
                 try:
                     ls.person.add(pid, edge, 0.0, -3)
                     ls.person.appendWalkingStage(pid, [edge], 1.0)
