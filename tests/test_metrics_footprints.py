@@ -61,3 +61,40 @@ def test_min_agent_distance_without_agents():
 
 def test_road_boundary_clearance_none_without_drivable_area():
     assert fp.road_boundary_clearance(make_log(straight(), drivable=None)) is None
+
+
+def _depth_reference(box, road) -> float:
+    """penetration_depth by its definition, against the whole road (no window)."""
+    import shapely
+
+    part = shapely.difference(box, road)
+    if part.is_empty:
+        return 0.0
+    h = fp.PENETRATION_GRID_M
+    x0, y0, x1, y1 = part.bounds
+    gx, gy = np.meshgrid(np.arange(x0, x1 + h, h), np.arange(y0, y1 + h, h))
+    gx, gy = gx.ravel(), gy.ravel()
+    inside = shapely.intersects_xy(part, gx, gy)
+    pts = np.concatenate([np.stack([gx[inside], gy[inside]], -1),
+                          shapely.get_coordinates(shapely.segmentize(part, h))])
+    return float(shapely.distance(shapely.points(pts), road).max())
+
+
+def test_penetration_depth_on_a_window_of_the_road_equals_the_whole_road():
+    """The depth is computed against the road near each box only (s19: on Monaco a cell spent 64 s
+    here): boxes across a kerb corner, beside the road and far off it agree with the definition."""
+    import shapely
+
+    from sncosim.geometry import box_corners
+
+    road = shapely.union_all([shapely.box(-200, -3.5, 200, 3.5), shapely.box(-3.5, -200, 3.5, 200),
+                              shapely.Point(150, 60).buffer(20.0)])
+    rng = np.random.default_rng(7)
+    cx = np.concatenate([rng.uniform(-10, 10, 30), rng.uniform(20, 60, 10), [0.0, 120.0]])
+    cy = np.concatenate([rng.uniform(-10, 10, 30), rng.uniform(5, 40, 10), [30.0, 110.0]])
+    th = rng.uniform(-np.pi, np.pi, len(cx))
+    boxes = shapely.polygons(box_corners(cx, cy, th, 4.5, 1.9))
+    got = fp.penetration_depth(boxes, road)
+    want = np.array([_depth_reference(b, road) for b in boxes])
+    assert (got > 0).sum() >= 20 and got.max() > 15.0  # across kerbs and far off the road
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)

@@ -38,6 +38,29 @@ PENETRATION_GRID_M = 0.02  # m: sampling step of the true kerb penetration depth
 ROAD_CLIP_MARGIN_M = 10.0  # m around the episode's footprints kept when clipping drivable_area
 
 
+def _once_per_log(fn):
+    """Memoise ``fn(log)`` on the identity of the last few logs: every event of an episode asks for
+    the same clearances (collision, at-fault collision, close call and kerb collision each read the
+    kerb clearance; on Monaco one read cost 16 s). Arrays come back read-only."""
+    memo: dict[int, tuple] = {}
+
+    def wrapper(log):
+        hit = memo.get(id(log))
+        if hit is not None and hit[0] is log:
+            return hit[1]
+        out = fn(log)
+        for a in out if isinstance(out, tuple) else (out,):
+            if isinstance(a, np.ndarray):
+                a.flags.writeable = False
+        if len(memo) >= 4:
+            memo.pop(next(iter(memo)))
+        memo[id(log)] = (log, out)
+        return out
+
+    wrapper.__doc__, wrapper.__name__, wrapper.__wrapped__ = fn.__doc__, fn.__name__, fn
+    return wrapper
+
+
 # --------------------------------------------------------------------------------------------
 # Boxes and distances
 # --------------------------------------------------------------------------------------------
@@ -70,6 +93,7 @@ def agent_distances(log: EpisodeLog) -> np.ndarray:
     return shapely.distance(ego_polys[np.asarray(ag.step, dtype=int)], agent_footprints(log))
 
 
+@_once_per_log
 def min_agent_distance(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray]:
     """Per step: distance (N,) to the nearest agent box (inf when none) and its id (N,, '' if none)."""
     n = len(log.times)
@@ -109,8 +133,15 @@ def penetration_depth(boxes: np.ndarray, road) -> np.ndarray:
     """
     out = np.zeros(len(boxes))
     off = shapely.difference(boxes, road)
+    gap = shapely.distance(boxes, road)  # 0 for a box that touches the road
     for i in np.flatnonzero(~shapely.is_empty(off)):
         part = off[i]
+        # every point of the box is within gap + the box's diagonal of a road point, so its nearest
+        # road point lies in the box's bounds grown by that much: the distance to that piece of
+        # road is the distance to the road, and far cheaper on a city's road surface
+        bx0, by0, bx1, by1 = shapely.bounds(boxes[i])
+        g = float(gap[i]) + math.hypot(bx1 - bx0, by1 - by0)
+        near = shapely.intersection(road, shapely.box(bx0 - g, by0 - g, bx1 + g, by1 + g))
         xmin, ymin, xmax, ymax = part.bounds
         h = PENETRATION_GRID_M
         gx, gy = np.meshgrid(np.arange(xmin, xmax + h, h), np.arange(ymin, ymax + h, h))
@@ -118,10 +149,11 @@ def penetration_depth(boxes: np.ndarray, road) -> np.ndarray:
         inside = shapely.intersects_xy(part, gx, gy)
         edge = shapely.get_coordinates(shapely.segmentize(part, h))
         pts = np.concatenate([np.stack([gx[inside], gy[inside]], -1), edge])
-        out[i] = float(shapely.distance(shapely.points(pts), road).max())
+        out[i] = float(shapely.distance(shapely.points(pts), near).max())
     return out
 
 
+@_once_per_log
 def road_boundary_clearance(log: EpisodeLog) -> np.ndarray | None:
     """Signed clearance (N,) of the ego footprint to the road boundary (m); None without drivable_area.
 
