@@ -9,6 +9,11 @@ free; the feasible-proposal path (green light, the proposal is a trajectory the 
 timed separately, and so is a blocked lane (the leader stopped 9-13 m ahead: the closest
 candidates collide, so many more are collision-checked before one is chosen). Each line gives
 wall p50 / p95 / p99 / max and process-CPU p50 / p99 (ms); on a shared machine trust the CPU times.
+
+``--baseline REV`` also times git revision REV's layer (its ``sncosim`` package exported to a
+temporary folder) on the same scenes: each of ``--rounds`` rounds runs REV and the working tree in
+fresh processes one after the other, so both see the same machine load; the percentiles are over all
+rounds, and the ratio is REV's p50 over the working tree's.
 """
 
 from __future__ import annotations
@@ -19,14 +24,18 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXP
     os.environ[_v] = "1"
 
 import argparse  # noqa: E402
+import json  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))  # this checkout's sncosim and the tests' micro-scenes
+# this checkout's sncosim and the tests' micro-scenes; a --worker takes sncosim from PYTHONPATH (ROOT last)
+sys.path.insert(len(sys.path) if "--worker" in sys.argv else 0, str(ROOT))
 
 from sncosim.fallback import FallbackConfig, FallbackContext, decide  # noqa: E402
 from sncosim.fallback.candidates import generate_candidates  # noqa: E402
@@ -82,10 +91,63 @@ def timings(n: int, red: bool, config: FallbackConfig, rm, blocked: bool = False
     return np.array(out) * 1e3, np.array(cpu) * 1e3, labels, n_cand
 
 
+CASES = (("infeasible proposal (red light) -> candidates", True, False),
+         ("feasible proposal (green) -> checks only", False, False),
+         ("blocked lane (red, leader stopped ahead)", True, True))
+
+
+def measure(n: int, predictor: str) -> dict[str, dict]:
+    """Each case's wall and CPU ms per decision, its label counts and candidate count."""
+    rm = ms.roadmap()
+    config = FallbackConfig(predictor=predictor)
+    out = {}
+    for what, red, blocked in CASES:
+        wall, cpu, labels, n_cand = timings(n, red, config, rm, blocked)
+        out[what] = {"wall": wall.tolist(), "cpu": cpu.tolist(), "n_cand": n_cand,
+                     "labels": {k: labels.count(k) for k in sorted(set(labels))}}
+    return out
+
+
+def line(what: str, got: dict, predictor: str, n_agents: int) -> str:
+    """One case's line: wall p50 / p95 / p99 / max and CPU p50 / p99 (ms)."""
+    wall, cpu = np.array(got["wall"]), np.array(got["cpu"])
+    p50, p95, p99 = np.percentile(wall, (50, 95, 99))
+    return (f"{what:50s} predictor={predictor} agents={n_agents} candidates={got['n_cand']} horizon=4.0s "
+            f"n={len(wall)}: p50 {p50:.2f} ms  p95 {p95:.2f} ms  p99 {p99:.2f} ms  max {wall.max():.2f} ms "
+            f"| cpu p50 {np.percentile(cpu, 50):.2f} p99 {np.percentile(cpu, 99):.2f} ms | labels {got['labels']}")
+
+
+def side_by_side(rev: str, rounds: int, n: int, predictor: str) -> dict[str, dict[str, dict]]:
+    """REV's and the working tree's measure() over ``rounds`` alternating pairs of fresh processes."""
+    runs: dict[str, dict[str, dict]] = {rev: {}, "working tree": {}}
+    with tempfile.TemporaryDirectory(prefix="fallback_bench_") as tmp:
+        base_src = Path(tmp) / "baseline"
+        base_src.mkdir()
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "sncosim"], check=True,
+                                 capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(base_src)], input=archive, check=True)
+        for _ in range(rounds):
+            for label, src in ((rev, base_src), ("working tree", ROOT)):
+                env = {**os.environ, "PYTHONPATH": str(src)}
+                cmd = [sys.executable, __file__, "--worker", "--n", str(n), "--predictor", predictor]
+                got = json.loads(subprocess.run(cmd, env=env, check=True, capture_output=True).stdout.decode()
+                                 .strip().splitlines()[-1])
+                for what, rec in got.items():
+                    acc = runs[label].setdefault(what, {"wall": [], "cpu": [], "n_cand": rec["n_cand"], "labels": {}})
+                    acc["wall"] += rec["wall"]
+                    acc["cpu"] += rec["cpu"]
+                    for k, v in rec["labels"].items():
+                        acc["labels"][k] = acc["labels"].get(k, 0) + v
+    return runs
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=300)
     ap.add_argument("--predictor", default="ctrv", choices=("ctrv", "lane"))
+    ap.add_argument("--baseline", help="git revision whose layer is timed side by side")
+    ap.add_argument("--rounds", type=int, default=3, help="baseline / working-tree process pairs")
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     try:
         import torch
@@ -93,19 +155,25 @@ def main() -> None:
         torch.set_num_threads(1)
     except ImportError:
         pass
-    rm = ms.roadmap()
-    config = FallbackConfig(predictor=args.predictor)
+    if args.worker:
+        print(json.dumps(measure(args.n, args.predictor)))
+        return
     n_agents = len(scene(np.random.default_rng(0), True).agents)
-    cases = (("infeasible proposal (red light) -> candidates", True, False),
-             ("feasible proposal (green) -> checks only", False, False),
-             ("blocked lane (red, leader stopped ahead)", True, True))
-    for what, red, blocked in cases:
-        ms_, cpu, labels, n_cand = timings(args.n, red, config, rm, blocked)
-        kinds = {k: labels.count(k) for k in sorted(set(labels))}
-        p50, p95, p99 = np.percentile(ms_, (50, 95, 99))
-        print(f"{what:50s} predictor={args.predictor} agents={n_agents} candidates={n_cand} horizon=4.0s "
-              f"n={args.n}: p50 {p50:.2f} ms  p95 {p95:.2f} ms  p99 {p99:.2f} ms  max {ms_.max():.2f} ms "
-              f"| cpu p50 {np.percentile(cpu, 50):.2f} p99 {np.percentile(cpu, 99):.2f} ms | labels {kinds}")
+    if args.baseline:
+        runs = side_by_side(args.baseline, args.rounds, args.n, args.predictor)
+        for what, _, _ in CASES:
+            base, ours = runs[args.baseline][what], runs["working tree"][what]
+            print(what)
+            for label, got in ((args.baseline, base), ("working tree", ours)):
+                tag = f"{label} ({args.rounds} processes)"
+                print(f"  {tag:30s} " + line("", got, args.predictor, n_agents).strip())
+            print(f"  {'ratio ' + args.baseline + ' / working tree':30s} "
+                  f"wall p50 {np.median(base['wall']) / np.median(ours['wall']):.2f}x  "
+                  f"cpu p50 {np.median(base['cpu']) / np.median(ours['cpu']):.2f}x  "
+                  f"cpu p99 {np.percentile(base['cpu'], 99) / np.percentile(ours['cpu'], 99):.2f}x")
+        return
+    for what, got in measure(args.n, args.predictor).items():
+        print(line(what, got, args.predictor, n_agents))
     ml = ml_plan_ms(args.n)
     if ml is not None:
         print(f"{'ML planner (shipped model) plan() on the same scenes':50s} n={args.n}: "
