@@ -324,3 +324,90 @@ def test_a_kerb_corner_poking_into_the_box_side_is_off_drivable():
     assert ras.contains(six[:, 0], six[:, 1]).all()  # the old check: on the road
     assert not shapely.within(shapely.polygons(box), shrunk)[0]  # the metric: within 5 cm of the kerb
     assert not ras.boxes_inside(box)[0]
+
+
+def _arterial_kerb():
+    """The arterial network's road surface shrunk by the kerb margin (a real kerb: many reflex vertices)."""
+    from pathlib import Path
+
+    from sncosim.fallback.legality_map import DrivableRaster
+    from sncosim.sumo.network import load_roadmap
+
+    net = Path(__file__).resolve().parents[1] / "networks" / "arterial" / "arterial.net.xml"
+    if not net.is_file():
+        pytest.skip("arterial network not built")
+    return DrivableRaster(load_roadmap(str(net)).road_surface, -0.05)
+
+
+_KERBS: dict = {}
+
+
+def _kerb(name: str):
+    if name not in _KERBS:
+        import shapely
+
+        from sncosim.fallback.legality_map import DrivableRaster
+
+        if name == "T":
+            road = shapely.union(shapely.box(-50, -5, 50, 0), shapely.box(0, -50, 5, 0))
+            _KERBS[name] = DrivableRaster(road, -0.05)
+        elif name == "micro":
+            _KERBS[name] = RM_LEGALITY.drivable
+        else:
+            _KERBS[name] = _arterial_kerb()
+    return _KERBS[name]
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(name=st.sampled_from(("T", "micro", "arterial")), seed=st.integers(0, 2**32 - 1),
+       length=st.floats(0.5, 14.0), width=st.floats(0.3, 3.0), spread=st.floats(0.0, 6.0))
+def test_boxes_inside_fast_path_agrees_with_the_exact_vertex_test_near_kerbs(name, seed, length, width, spread):
+    """s19: boxes_inside runs the exact reflex-vertex test only on boxes near_vertex cannot rule out (a
+    per-cell distance to the nearest reflex vertex), and on few pairs tests every (box, vertex) pair
+    instead of k-d tree neighbours. On random boxes around random reflex vertices (kerb corners) of
+    three kerbs, every verdict equals the exact test on every box through the k-d tree, and a box
+    near_vertex rules out holds no reflex vertex (shapely)."""
+    import shapely
+
+    from sncosim.fallback import legality_map as lm
+
+    ras = _kerb(name)
+    rng = np.random.default_rng(seed)
+    # the reflex vertices of the tiles around a random point of the kerb
+    kerb = shapely.get_coordinates(ras.area)
+    anchor = kerb[rng.integers(len(kerb))]
+    size = ras.cell * ras.tile
+    ix, iy = int(np.floor(anchor[0] / size)), int(np.floor(anchor[1] / size))
+    verts = np.concatenate([ras._tile_geometry(ix + i, iy + j)[1] for i in (-1, 0, 1) for j in (-1, 0, 1)])
+    if not len(verts):
+        verts = np.array([anchor], float)
+    n = 400
+    at = verts[rng.integers(len(verts), size=n)] + rng.normal(0.0, spread + 1e-3, (n, 2))
+    th = rng.uniform(-np.pi, np.pi, n)
+    local = np.array([[length / 2, width / 2], [-length / 2, width / 2], [-length / 2, -width / 2],
+                      [length / 2, -width / 2]])
+    if rng.random() < 0.5:
+        local = local[::-1]  # clockwise boxes too
+    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+    corners = np.stack([at[:, None, 0] + local[:, 0] * c - local[:, 1] * s,
+                        at[:, None, 1] + local[:, 0] * s + local[:, 1] * c], -1)
+    got = ras.boxes_inside(corners)
+    all_in = ras.contains(corners[..., 0], corners[..., 1]).all(-1)
+    saved = lm.ALL_PAIRS_MAX
+    try:
+        lm.ALL_PAIRS_MAX = 0  # every box, pairs from the k-d tree: the s18 test
+        exact = all_in & ~ras._vertex_inside(corners)
+    finally:
+        lm.ALL_PAIRS_MAX = saved
+    assert (got == exact).all(), int((got != exact).sum())
+    far = ~ras.near_vertex(corners)
+    if far.any():
+        polys = shapely.polygons(corners[far])
+        nearby = np.concatenate([ras._tile_geometry(ix + i, iy + j)[1] for i in range(-2, 3) for j in range(-2, 3)])
+        if len(nearby):
+            held = shapely.contains_xy(polys[:, None], nearby[None, :, 0], nearby[None, :, 1])
+            assert not held.any()

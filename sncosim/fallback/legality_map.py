@@ -48,21 +48,38 @@ class DrivableRaster:
         self.cache = TileCache(self._tile, tile, np.int8)
         self.exact: list = []  # per tile slot (in build order): the tile's buffered geometry, prepared
         self.reflex: list = []  # per tile slot: (K, 2) reflex boundary vertices inside the tile's square
+        self._geometry: dict[tuple[int, int], tuple] = {}  # (ix, iy) -> _tile_geometry
+        # m from each cell centre to the nearest reflex boundary vertex (inf: none in the 3 x 3 tiles
+        # around), float32 rounded down: which boxes can hold a vertex at all (boxes_inside)
+        self.vertex_distance = TileCache(self._vertex_distance_tile, tile, np.float32)
+
+    def _tile_geometry(self, ix: int, iy: int) -> tuple:
+        """(the tile's buffered geometry, prepared, or None where it is empty; its (K, 2) reflex vertices;
+        the area clipped around the tile), computed once."""
+        key = (ix, iy)
+        if key not in self._geometry:
+            size = self.cell * self.tile
+            x0, y0 = ix * size, iy * size
+            half = self.cell * np.sqrt(0.5)
+            pad = 2 * (abs(self.tol) + half) + 1
+            local = shapely.clip_by_rect(self.area, x0 - pad, y0 - pad, x0 + size + pad, y0 + size + pad)
+            if local.is_empty:
+                self._geometry[key] = (None, np.zeros((0, 2)), local)
+            else:
+                exact = local.buffer(self.tol)
+                shapely.prepare(exact)
+                self._geometry[key] = (exact, _reflex_vertices(exact, x0, y0, size), local)
+        return self._geometry[key]
 
     def _tile(self, ix: int, iy: int) -> np.ndarray:
+        exact, reflex, local = self._tile_geometry(ix, iy)
+        self.exact.append(exact)
+        self.reflex.append(reflex)
+        if exact is None:
+            return np.zeros((self.tile, self.tile), np.int8)
         size = self.cell * self.tile
         x0, y0 = ix * size, iy * size
         half = self.cell * np.sqrt(0.5)
-        pad = 2 * (abs(self.tol) + half) + 1
-        local = shapely.clip_by_rect(self.area, x0 - pad, y0 - pad, x0 + size + pad, y0 + size + pad)
-        if local.is_empty:
-            self.exact.append(None)
-            self.reflex.append(np.zeros((0, 2)))
-            return np.zeros((self.tile, self.tile), np.int8)
-        exact = local.buffer(self.tol)
-        shapely.prepare(exact)
-        self.exact.append(exact)
-        self.reflex.append(_reflex_vertices(exact, x0, y0, size))
         sure, maybe = local.buffer(self.tol - half), local.buffer(self.tol + half)
         shapely.prepare(sure)
         shapely.prepare(maybe)
@@ -71,6 +88,20 @@ class DrivableRaster:
         out = np.where(shapely.contains_xy(maybe, gx, gy), BOUNDARY, OUTSIDE).astype(np.int8)
         out[(out == BOUNDARY) & shapely.contains_xy(sure, gx, gy)] = INSIDE
         return out
+
+    def _vertex_distance_tile(self, ix: int, iy: int) -> np.ndarray:
+        """(tile, tile) float32 m from each cell centre to the nearest reflex vertex of this tile and
+        its eight neighbours (inf where there is none), rounded down (a lower bound)."""
+        verts = np.concatenate([self._tile_geometry(ix + i, iy + j)[1] for i in (-1, 0, 1) for j in (-1, 0, 1)])
+        if not len(verts):
+            return np.full((self.tile, self.tile), np.inf, np.float32)
+        size = self.cell * self.tile
+        c = (np.arange(self.tile) + 0.5) * self.cell
+        gx, gy = np.meshgrid(ix * size + c, iy * size + c, indexing="ij")
+        dist, _ = cKDTree(verts).query(np.stack([gx.ravel(), gy.ravel()], -1))
+        out = dist.astype(np.float32)
+        out = np.where(out.astype(float) > dist, np.nextafter(out, np.float32(0)), out)  # round down
+        return out.reshape(self.tile, self.tile)
 
     def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Boolean array like ``x``: the point (m) lies in the buffered area."""
@@ -88,34 +119,57 @@ class DrivableRaster:
         """Boolean (...,) for convex boxes ``corners`` (..., 4, 2) in order (m): the whole box lies in
         the buffered area. Exact: every corner is inside and no reflex vertex of the area's boundary
         (where the outside pokes in, e.g. a kerb corner) lies inside the box; a straight boundary
-        segment cannot cross a convex box without leaving one of its corners outside."""
+        segment cannot cross a convex box without leaving one of its corners outside. The vertex test
+        runs only on boxes that :meth:`near_vertex` cannot rule out."""
         shape = corners.shape[:-2]
         flat = corners.reshape(-1, 4, 2)
         out = self.contains(flat[..., 0], flat[..., 1]).all(-1)
         if out.any():
-            out[out] = ~self._vertex_inside(flat[out])
+            todo = np.flatnonzero(out)
+            todo = todo[self.near_vertex(flat[todo])]
+            if len(todo):
+                out[todo] = ~self._vertex_inside(flat[todo])
         return out.reshape(shape)
 
+    def near_vertex(self, boxes: np.ndarray) -> np.ndarray:
+        """(N,) False where no reflex boundary vertex can lie inside box (N, 4, 2) (m): the nearest one
+        to the cell of the box's first-to-third corner midpoint is further than the boxes' reach from
+        that point (a convex box lies within its farthest corner's distance of any point)."""
+        if not len(boxes):
+            return np.zeros(0, bool)
+        mid = 0.5 * (boxes[:, 0] + boxes[:, 2])
+        reach = np.sqrt(2.0) * float(np.abs(boxes - mid[:, None]).max())  # >= every box's farthest corner
+        if reach > 0.5 * self.cell * self.tile:
+            return np.ones(len(boxes), bool)  # a vertex inside could lie beyond the 3 x 3 tiles of a distance tile
+        bound = self.vertex_distance.lookup(self.cell, mid[:, 0], mid[:, 1])
+        return bound <= reach + self.cell * np.sqrt(0.5) + NEAR_VERTEX_SLACK_M
+
     def _vertex_inside(self, boxes: np.ndarray) -> np.ndarray:
-        """(N,) some reflex boundary vertex lies strictly inside box (N, 4, 2)."""
+        """(N,) some reflex boundary vertex lies strictly inside box (N, 4, 2). Each (box, vertex) pair
+        that can be one (every pair when there are few, else those within the boxes' reach, from a
+        k-d tree) gets the same exact test, so the answer does not depend on how pairs are found."""
         size = self.cell * self.tile
-        lo, hi = boxes.reshape(-1, 2).min(0), boxes.reshape(-1, 2).max(0)
-        tiles = [(ix, iy) for ix in range(int(np.floor(lo[0] / size)), int(np.floor(hi[0] / size)) + 1)
-                 for iy in range(int(np.floor(lo[1] / size)), int(np.floor(hi[1] / size)) + 1)]
-        verts = [self.reflex[self.cache.slot(ix, iy)] for ix, iy in tiles]
+        xs, ys = boxes[..., 0], boxes[..., 1]
+        tx0, tx1 = int(np.floor(xs.min() / size)), int(np.floor(xs.max() / size))
+        ty0, ty1 = int(np.floor(ys.min() / size)), int(np.floor(ys.max() / size))
+        verts = [self._tile_geometry(ix, iy)[1] for ix in range(tx0, tx1 + 1) for iy in range(ty0, ty1 + 1)]
         verts = np.concatenate(verts) if verts else np.zeros((0, 2))
         hit = np.zeros(len(boxes), bool)
         if not len(verts):
             return hit
-        centre = boxes.mean(axis=1)
-        radius = float(np.hypot(*(boxes - centre[:, None]).transpose(2, 0, 1)).max())
-        pairs = cKDTree(centre).sparse_distance_matrix(cKDTree(verts), radius + 1e-9, output_type="ndarray")
-        if not len(pairs):
-            return hit
-        box_of, pts = pairs["i"].astype(np.int64), verts[pairs["j"]]
+        if len(boxes) * len(verts) <= ALL_PAIRS_MAX:
+            box_of = np.repeat(np.arange(len(boxes)), len(verts))
+            pts = np.tile(verts, (len(boxes), 1))
+        else:
+            centre = boxes.mean(axis=1)
+            radius = float(np.hypot(*(boxes - centre[:, None]).transpose(2, 0, 1)).max())
+            pairs = cKDTree(centre).sparse_distance_matrix(cKDTree(verts), radius + 1e-9, output_type="ndarray")
+            if not len(pairs):
+                return hit
+            box_of, pts = pairs["i"].astype(np.int64), verts[pairs["j"]]
         b = boxes[box_of]
         inside = np.ones(len(box_of), bool)
-        sign = _orientation(b)
+        sign = _orientation(boxes)[box_of]
         for k in range(4):  # left of every edge of a counter-clockwise box, right of every edge of a clockwise one
             a, c = b[:, k], b[:, (k + 1) % 4]
             cross = (c[:, 0] - a[:, 0]) * (pts[:, 1] - a[:, 1]) - (c[:, 1] - a[:, 1]) * (pts[:, 0] - a[:, 0])
@@ -148,6 +202,8 @@ def _reflex_vertices(area, x0: float, y0: float, size: float) -> np.ndarray:
 
 
 INSIDE, BOUNDARY, OUTSIDE = 1, 2, 0  # DrivableRaster cell codes
+ALL_PAIRS_MAX = 4096  # box-vertex pairs up to which DrivableRaster._vertex_inside tests every pair
+NEAR_VERTEX_SLACK_M = 0.01  # m added to near_vertex's reach (float32 distances, a point on a cell's edge)
 
 
 DENSE_TILE_TABLE = 16  # points within this many tiles' bounding box: slot table over the box
