@@ -148,14 +148,15 @@ def quintic(s0, v0, a0, s1, v1, a1, T, t):
 
 
 def _poly_then_hold(s0, v0, a0, c3, c4, c5, T, t):
-    s0, v0, a0, c3, c4, c5, T = (np.broadcast_to(np.asarray(v, float), np.broadcast(s0, v0, a0, c3, c4, c5, T).shape)
+    # array inputs as (N, 1) columns, scalars as they are (the same floats, without broadcast copies)
+    s0, v0, a0, c3, c4, c5, T = (np.asarray(v, float).reshape(-1, 1) if np.ndim(v) else v
                                  for v in (s0, v0, a0, c3, c4, c5, T))
-    s0, v0, a0, c3, c4, c5, T = (v.reshape(-1, 1) for v in (s0, v0, a0, c3, c4, c5, T))
     tc = np.minimum(t[None], T)
-    p = s0 + v0 * tc + 0.5 * a0 * tc**2 + c3 * tc**3 + c4 * tc**4 + c5 * tc**5
-    dp = v0 + a0 * tc + 3 * c3 * tc**2 + 4 * c4 * tc**3 + 5 * c5 * tc**4
-    ddp = a0 + 6 * c3 * tc + 12 * c4 * tc**2 + 20 * c5 * tc**3
-    dddp = 6 * c3 + 24 * c4 * tc + 60 * c5 * tc**2
+    tc2, tc3, tc4 = tc**2, tc**3, tc**4
+    p = s0 + v0 * tc + 0.5 * a0 * tc2 + c3 * tc3 + c4 * tc4 + c5 * tc**5
+    dp = v0 + a0 * tc + 3 * c3 * tc2 + 4 * c4 * tc3 + 5 * c5 * tc4
+    ddp = a0 + 6 * c3 * tc + 12 * c4 * tc2 + 20 * c5 * tc3
+    dddp = 6 * c3 + 24 * c4 * tc + 60 * c5 * tc2
     after = t[None] > T
     s = np.where(after, p + dp * (t[None] - T), p)
     return s, dp, np.where(after, 0.0, ddp), np.where(after, 0.0, dddp)
@@ -351,6 +352,7 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
     SDD = np.concatenate([x[3] for x in lon])
     SDDD = np.concatenate([x[4] for x in lon])
     n_lon = len(S)
+    on_ref = ref.at(S)  # the reference line under each longitudinal profile, shared by its lateral profiles
     lat_len = [max(m, ego.v * T) for T, m in zip(LATERAL_T_S, LATERAL_MIN_M)]
     # off the lane: returns whose curvature and its rate stay comfortable
     if abs(d0) > OFF_LANE_M and "off_lane_return" not in off:
@@ -362,7 +364,8 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
     fam = np.tile(fam, len(lat_len))
     sig = np.clip(S - s0, 0.0, None)
     d, dp, dpp = _lateral(d0, dp0, dpp0, L, sig)
-    states = frenet_to_states(ref, S, SD, SDD, SDDD, d, dp, dpp)
+    states = frenet_to_states(ref, S, SD, SDD, SDDD, d, dp, dpp,
+                              at=tuple(np.tile(x, (len(lat_len), 1)) for x in on_ref))
     return Candidates(states=states, family=fam, s_end=S[:, -1], s0=s0, lateral_length=L[:, 0], arc=S, ref=ref,
                       lateral_start=(d0, float(dp0), float(dpp0))), ref
 
@@ -426,20 +429,21 @@ def _lateral(d0, dp0, dpp0, L, sig):
     c4 = (-15 * h + 7 * dv * L - da * L**2) / L**4
     c5 = (6 * h - 3 * dv * L + 0.5 * da * L**2) / L**5
     x = np.minimum(sig, L)
-    d = d0 + dp0 * x + 0.5 * dpp0 * x**2 + c3 * x**3 + c4 * x**4 + c5 * x**5
-    dp = dp0 + dpp0 * x + 3 * c3 * x**2 + 4 * c4 * x**3 + 5 * c5 * x**4
-    dpp = dpp0 + 6 * c3 * x + 12 * c4 * x**2 + 20 * c5 * x**3
+    x2, x3, x4 = x**2, x**3, x**4
+    d = d0 + dp0 * x + 0.5 * dpp0 * x2 + c3 * x3 + c4 * x4 + c5 * x**5
+    dp = dp0 + dpp0 * x + 3 * c3 * x2 + 4 * c4 * x3 + 5 * c5 * x4
+    dpp = dpp0 + 6 * c3 * x + 12 * c4 * x2 + 20 * c5 * x3
     beyond = sig >= L
     return np.where(beyond, 0.0, d), np.where(beyond, 0.0, dp), np.where(beyond, 0.0, dpp)
 
 
-def frenet_to_states(ref: ReferenceLine, s, sd, sdd, sddd, d, dp, dpp) -> np.ndarray:
+def frenet_to_states(ref: ReferenceLine, s, sd, sdd, sddd, d, dp, dpp, at=None) -> np.ndarray:
     """Frenet (s(t) and d(s) with derivatives) -> trajectory rows (N, T, 7) x, y, θ, v, a, κ, j.
 
     Standard conversion with the reference curvature's derivative neglected; v, a, j are the
-    arc-length rates scaled by (1 − κ_r d)/cos Δθ.
+    arc-length rates scaled by (1 − κ_r d)/cos Δθ. ``at``: ``ref.at(s)`` when the caller has it.
     """
-    xr, yr, thr, kr = ref.at(s)
+    xr, yr, thr, kr = ref.at(s) if at is None else at
     one = 1.0 - kr * d
     dth = np.arctan2(dp, one)
     c = np.cos(dth)

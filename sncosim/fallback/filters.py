@@ -40,6 +40,16 @@ def footprint_states_by_arc(candidates: Candidates, rows: np.ndarray, legality_m
     arc-length grid of ARC_STEP_M instead of at every (candidate, state): a candidate's footprint depends
     on its arc length alone. A state between two samples takes the worse of both (a superset of the
     per-state answer off by at most ARC_STEP_M of travel). None when the candidates do not carry their arc."""
+    grid = _arc_grid(candidates, rows)
+    if grid is None:
+        return None
+    path, gather = grid
+    return gather(footprint_state_masks(path, footprint_corners(path, vehicle), legality_map))
+
+
+def _arc_grid(candidates: Candidates, rows: np.ndarray):
+    """(poses (P, G, 3): x, y, heading of every lateral profile of ``rows`` on the arc-length grid, and a
+    function from per-pose masks (P, G) to the rows' per-state masks (K, T)), or None without the arc."""
     if candidates.arc is None or candidates.ref is None or not len(rows):
         return None
     arc = candidates.arc[rows]
@@ -55,26 +65,38 @@ def footprint_states_by_arc(candidates: Candidates, rows: np.ndarray, legality_m
     d, dp, _ = _lateral(*candidates.lateral_start, profiles[:, None], np.clip(grid - s0, 0.0, None)[None])
     xr, yr, thr, kr = candidates.ref.at(grid)
     path = np.stack([xr - np.sin(thr) * d, yr + np.cos(thr) * d, thr + np.arctan2(dp, 1.0 - kr * d)], axis=-1)
-    masks = footprint_state_masks(path, footprint_corners(path, vehicle), legality_map)  # path (P, G, 3): x, y, θ
     which = which.reshape(-1, 1)
-    return {cause: bad[which, lo] | bad[which, hi] for cause, bad in masks.items()}
+    return path, lambda masks: {cause: bad[which, lo] | bad[which, hi] for cause, bad in masks.items()}
 
 
 def _legality_of(candidates: Candidates, rows: np.ndarray, dt: float, observation: Observation,
                  config: FallbackConfig, legality_map: LegalityMap | None, stopped_at: frozenset[str]):
-    """Legality causes -> (len(rows),) masks: rows on the reference line (finite lateral_length) with
-    their footprints by arc length, the others (proposal_path) state by state."""
+    """Legality causes -> (len(rows),) masks, in one legality_failures call: rows on the reference line
+    (finite lateral_length) with their footprints by arc length, the others (proposal_path) state by
+    state; the footprints of both in one footprint lookup (each pose's verdict is its own)."""
     out = {cause: np.zeros(len(rows), bool) for cause in LEGALITY_CAUSES}
-    on_ref = np.isfinite(candidates.lateral_length[rows])
-    for part, by_arc in ((on_ref, True), (~on_ref, False)):
-        if not part.any():
-            continue
-        per_state = (footprint_states_by_arc(candidates, rows[part], legality_map, observation.vehicle)
-                     if by_arc and legality_map is not None else None)
-        got = legality_failures(candidates.states[rows[part]], dt, observation, legality_map, config.legality,
-                                stopped_at, footprint_states=per_state)
-        for cause, mask in got.items():
-            out.setdefault(cause, np.zeros(len(rows), bool))[part] = mask
+    if not len(rows):
+        return out
+    states = candidates.states[rows]
+    per_state = None
+    if legality_map is not None:
+        on_ref = np.isfinite(candidates.lateral_length[rows])
+        grid = _arc_grid(candidates, rows[on_ref]) if on_ref.any() else None
+        if grid is None:
+            on_ref = np.zeros(len(rows), bool)
+        own = states[~on_ref][..., :3]  # x, y, heading at every state
+        poses = [own.reshape(-1, 3)] if grid is None else [grid[0].reshape(-1, 3), own.reshape(-1, 3)]
+        poses = np.concatenate(poses)
+        flat = footprint_state_masks(poses, footprint_corners(poses, observation.vehicle), legality_map)
+        n_grid = 0 if grid is None else grid[0].shape[0] * grid[0].shape[1]
+        per_state = {cause: np.zeros(states.shape[:2], bool) for cause in flat}
+        if grid is not None:
+            for cause, bad in grid[1]({c: m[:n_grid].reshape(grid[0].shape[:2]) for c, m in flat.items()}).items():
+                per_state[cause][on_ref] = bad
+        for cause, bad in flat.items():
+            per_state[cause][~on_ref] = bad[n_grid:].reshape(own.shape[:2])
+    out.update(legality_failures(states, dt, observation, legality_map, config.legality, stopped_at,
+                                 footprint_states=per_state))
     return out
 
 

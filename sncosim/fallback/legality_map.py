@@ -234,17 +234,22 @@ class TileCache:
         """The cells' values at points (m), shaped like ``x`` (and their tile slots, with ``with_slots``)."""
         gx = np.floor(np.ravel(x) / cell).astype(np.int64)
         gy = np.floor(np.ravel(y) / cell).astype(np.int64)
-        tx, ty = gx // self.tile, gy // self.tile
+        shift = self.tile.bit_length() - 1
+        if self.tile == 1 << shift:  # a power of two: tile = floor division, cell in tile = remainder
+            tx, ty, lx, ly = gx >> shift, gy >> shift, gx & (self.tile - 1), gy & (self.tile - 1)
+        else:
+            tx, ty = gx // self.tile, gy // self.tile
+            lx, ly = gx - tx * self.tile, gy - ty * self.tile
         tx0, tx1, ty0, ty1 = int(tx.min()), int(tx.max()), int(ty.min()), int(ty.max())
         if (tx1 - tx0 + 1) * (ty1 - ty0 + 1) <= DENSE_TILE_TABLE:  # a few neighbouring tiles: a dense table
-            table = np.array([[self.slot(kx, ky) for ky in range(ty0, ty1 + 1)] for kx in range(tx0, tx1 + 1)])
-            slots = table[tx - tx0, ty - ty0]
+            table = np.array([self.slot(kx, ky) for kx in range(tx0, tx1 + 1) for ky in range(ty0, ty1 + 1)])
+            slots = table[(tx - tx0) * (ty1 - ty0 + 1) + (ty - ty0)]
         else:
-            code = (tx - tx.min()) * (int(ty.max() - ty.min()) + 1) + (ty - ty.min())
+            code = (tx - tx0) * (ty1 - ty0 + 1) + (ty - ty0)
             _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
             table = np.array([self.slot(int(tx[f]), int(ty[f])) for f in first])
             slots = table[inverse]
-        values = self.block[slots, gx - tx * self.tile, gy - ty * self.tile].reshape(np.shape(x))
+        values = self.block.reshape(-1)[(slots * self.tile + lx) * self.tile + ly].reshape(np.shape(x))
         return (values, slots.reshape(np.shape(x))) if with_slots else values
 
 
