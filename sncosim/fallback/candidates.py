@@ -109,14 +109,24 @@ def reference_line(centerline: np.ndarray, arclength: np.ndarray, s_from: float,
             ds = s[beyond] - (arclength[0] if end == 0 else arclength[-1])
             x[beyond] = base[0] + u[0] * ds
             y[beyond] = base[1] + u[1] * ds
-    th = np.unwrap(np.arctan2(np.gradient(y), np.gradient(x)))
+    th = np.unwrap(np.arctan2(_gradient(y), _gradient(x)))
     w = max(int(REF_SMOOTH_M / REF_DS_M), 1)
     if len(th) > w:
         th = _moving_average(th, w)
-    kappa = np.gradient(th, REF_DS_M)
+    kappa = _gradient(th, REF_DS_M)
     if len(kappa) > w:
         kappa = _moving_average(kappa, w)
     return ReferenceLine(s=s, x=x, y=y, theta=th, kappa=kappa)
+
+
+def _gradient(f: np.ndarray, dx: float = 1.0) -> np.ndarray:
+    """np.gradient(f, dx) of a 1-D array (the same floats: central differences, one-sided at the ends),
+    without its generic-axis bookkeeping."""
+    out = np.empty_like(f)
+    out[1:-1] = (f[2:] - f[:-2]) / (2.0 * dx)
+    out[0] = (f[1] - f[0]) / dx
+    out[-1] = (f[-1] - f[-2]) / dx
+    return out
 
 
 def _moving_average(values: np.ndarray, w: int) -> np.ndarray:
@@ -129,22 +139,32 @@ def quartic_speed(s0, v0, a0, v1, T, t):
     """Quartic s(t) with s(0)=s0, ṡ(0)=v0, s̈(0)=a0, ṡ(T)=v1, s̈(T)=0; constant speed after T.
 
     Inputs broadcast to (N, 1) against t (T,); returns s, ṡ, s̈, s⃛ (N, T)."""
+    return _poly_then_hold(s0, v0, a0, *quartic_coefficients(v0, a0, v1, T), T, t)
+
+
+def quartic_coefficients(v0, a0, v1, T):
+    """(c3, c4, c5 = 0) of quartic_speed's polynomial."""
     A_ = v1 - v0 - a0 * T
     B_ = -a0
     c3 = (3 * A_ - B_ * T) / (3 * T**2)
     c4 = (B_ * T - 2 * A_) / (4 * T**3)
-    return _poly_then_hold(s0, v0, a0, c3, c4, 0.0, T, t)
+    return c3, c4, 0.0
 
 
 def quintic(s0, v0, a0, s1, v1, a1, T, t):
     """Quintic with both end states fixed (s, ṡ, s̈ at 0 and T); constant speed v1 after T."""
+    return _poly_then_hold(s0, v0, a0, *quintic_coefficients(s0, v0, a0, s1, v1, a1, T), T, t)
+
+
+def quintic_coefficients(s0, v0, a0, s1, v1, a1, T):
+    """(c3, c4, c5) of quintic's polynomial."""
     h = s1 - s0 - v0 * T - 0.5 * a0 * T**2
     dv = v1 - v0 - a0 * T
     da = a1 - a0
     c3 = (10 * h - 4 * dv * T + 0.5 * da * T**2) / T**3
     c4 = (-15 * h + 7 * dv * T - da * T**2) / T**4
     c5 = (6 * h - 3 * dv * T + 0.5 * da * T**2) / T**5
-    return _poly_then_hold(s0, v0, a0, c3, c4, c5, T, t)
+    return c3, c4, c5
 
 
 def _poly_then_hold(s0, v0, a0, c3, c4, c5, T, t):
@@ -168,13 +188,16 @@ def emergency_profile(s0, v0, a0, t, limits: FeasibilityLimits = PHYSICAL):
                         [limits.max_decel])
 
 
-def smooth_stops(s0: float, v0: float, a0: float, t: np.ndarray, jerk: float, decels) -> tuple[np.ndarray, ...]:
+def smooth_stops(s0: float, v0: float, a0, t: np.ndarray, jerk, decels) -> tuple[np.ndarray, ...]:
     """Closed-form jerk-limited stops to rest, one per deceleration in ``decels`` (m/s², > 0): the
     acceleration goes from ``a0`` to -b at ``jerk`` (m/s³), holds, and is released at ``jerk`` so it
     reaches 0 as the speed does (a² = 2 jerk v); an ego already braking harder than b keeps its
-    deceleration. Returns s, v, a, jerk (K, T) at times ``t`` (s)."""
-    b = np.maximum(np.asarray(decels, float), -a0)[:, None]  # (K, 1)
-    j = float(jerk)
+    deceleration. ``a0`` and ``jerk`` are scalars or one per deceleration (each row is the stop it
+    would be alone). Returns s, v, a, jerk (K, T) at times ``t`` (s)."""
+    if np.ndim(a0):
+        a0 = np.asarray(a0, float)[:, None]
+    b = np.maximum(np.asarray(decels, float)[:, None], -a0)  # (K, 1)
+    j = np.asarray(jerk, float)[:, None] if np.ndim(jerk) else float(jerk)
     tt = t[None, :]
     if v0 <= 1e-6:
         z = np.zeros((len(b), len(t)))
@@ -239,9 +262,10 @@ def leader_on_route(obs: Observation, ref: ReferenceLine, s_ego: float):
     """(s_rear_of_leader, speed along route) of the nearest vehicle ahead in the ego's lane, or None."""
     e = obs.ego
     reach = ref.s[-1] - s_ego
+    c, sn, reach2 = np.cos(e.theta), np.sin(e.theta), reach * reach
     veh = [a for a in obs.agents if a.kind != AgentKind.PEDESTRIAN
-           and (a.x - e.x) * np.cos(e.theta) + (a.y - e.y) * np.sin(e.theta) > -5.0
-           and (a.x - e.x) ** 2 + (a.y - e.y) ** 2 < reach * reach]
+           and (a.x - e.x) * c + (a.y - e.y) * sn > -5.0
+           and (a.x - e.x) ** 2 + (a.y - e.y) ** 2 < reach2]
     if not veh:
         return None
     pts = np.array([[a.x, a.y] for a in veh])
@@ -264,7 +288,7 @@ def curve_speed(ref: ReferenceLine, s0: float, horizon: float, v_max: float,
     """The fastest constant speed (m/s, <= ``v_max``) at which the ego can follow ``ref`` from arc length
     ``s0`` for ``horizon`` s within CURVE_LIMIT_MARGIN of ``limits``' lateral acceleration (v² κ),
     curvature rate (v dκ/ds) and steering jerk (v² dκ/ds); 0 when it is below CURVE_MIN_SPEED."""
-    dk = np.abs(np.gradient(ref.kappa, REF_DS_M))
+    dk = np.abs(_gradient(ref.kappa, REF_DS_M))
     k = np.abs(ref.kappa)
     m = CURVE_LIMIT_MARGIN
     with np.errstate(divide="ignore"):
@@ -321,6 +345,7 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
     dpp0 = one / cos_d**2 * (ego.kappa * one / cos_d - k_r) - k_r * dp0 * np.tan(dth)
 
     lon: list[tuple] = []  # (family, s, sd, sdd, sddd) each (n, T)
+    poly: list[tuple] = []  # (family, c3, c4, c5, T) of the polynomial families, evaluated together below
     targets = []
     if "speed_keeping" not in off:
         targets += [*(v_lim + np.array(SPEED_KEEP_DV)), ego.v, 0.5 * ego.v, 0.0]
@@ -329,22 +354,33 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
     if targets:
         v1 = np.unique(np.clip(targets, 0, v_lim))
         V1, TT = np.meshgrid(v1, SPEED_KEEP_T_S, indexing="ij")
-        lon.append(("speed_keeping", *quartic_speed(s0, sd0, sdd0, V1.ravel(), TT.ravel(), t)))
+        poly.append(("speed_keeping", *quartic_coefficients(sd0, sdd0, V1.ravel(), TT.ravel()), TT.ravel()))
     lead = leader_on_route(obs, ref, s0) if "distance_keeping" not in off else None
     if lead is not None:
         s_lead, v_lead = lead
         TT, DS = np.meshgrid(FOLLOW_T_S, FOLLOW_DS_M, indexing="ij")
         TT, DS = TT.ravel(), DS.ravel()
         target = s_lead + v_lead * TT - (FOLLOW_D0_M + FOLLOW_TAU_S * v_lead) - veh.front_from_rear_axle + DS
-        lon.append(("distance_keeping", *quintic(s0, sd0, sdd0, target, v_lead, 0.0, TT, t)))
+        poly.append(("distance_keeping", *quintic_coefficients(s0, sd0, sdd0, target, v_lead, 0.0, TT), TT))
     stop = next((lk for lk in obs.links_ahead if lk.state not in PRIORITY_STATES and lk.distance > 0), None)
     if stop is not None and "stopping" not in off:
         TT, DS = np.meshgrid(STOP_T_S, STOP_DS_M, indexing="ij")
         target = s0 + stop.distance - STOP_LINE_GAP_M + DS.ravel()
-        lon.append(("stopping", *quintic(s0, sd0, sdd0, target, 0.0, 0.0, TT.ravel(), t)))
-    if "comfort_stop" not in off:
-        lon.append(("comfort_stop", *smooth_stops(s0, sd0, sdd0, t, COMFORT_STOP_JERK, COMFORT_STOP_DECELS)))
-    lon.append((EMERGENCY_STOP, *emergency_profile(s0, sd0, sdd0, t)))
+        poly.append(("stopping", *quintic_coefficients(s0, sd0, sdd0, target, 0.0, 0.0, TT.ravel()), TT.ravel()))
+    if poly:  # one evaluation for all rows: each row's floats are those of its own quartic_speed / quintic
+        n_rows = [len(x[4]) for x in poly]
+        cols = [np.concatenate([np.broadcast_to(x[k], n) for x, n in zip(poly, n_rows)]) for k in (1, 2, 3, 4)]
+        profile = _poly_then_hold(s0, sd0, sdd0, *cols, t)
+        ends = np.cumsum([0, *n_rows])
+        lon += [(x[0], *(p[a:b] for p in profile)) for x, a, b in zip(poly, ends[:-1], ends[1:])]
+    # the comfortable stops and the emergency stop (emergency_profile's) in one evaluation
+    n_comfort = len(COMFORT_STOP_DECELS) if "comfort_stop" not in off else 0
+    stops = smooth_stops(s0, sd0, [sdd0] * n_comfort + [min(sdd0, PHYSICAL.max_accel)], t,
+                         [COMFORT_STOP_JERK] * n_comfort + [EMERGENCY_MARGIN * PHYSICAL.max_lon_jerk],
+                         [*COMFORT_STOP_DECELS[:n_comfort], PHYSICAL.max_decel])
+    if n_comfort:
+        lon.append(("comfort_stop", *(x[:n_comfort] for x in stops)))
+    lon.append((EMERGENCY_STOP, *(x[n_comfort:] for x in stops)))
 
     fam = np.concatenate([np.full(len(x[1]), x[0], dtype=object) for x in lon])
     S = np.concatenate([x[1] for x in lon])

@@ -68,6 +68,8 @@ OFF_DRIVABLE_TOL_M = 0.5
 # More than 120 deg off the lane's direction is driving against it (a lane change or a merge stays
 # within ~30 deg; an oncoming lane is at ~180 deg).
 WRONG_WAY_ANGLE_RAD = np.deg2rad(120.0)
+# above this cosine of the heading difference the wrapped angle is within WRONG_WAY_ANGLE_RAD (1e-6 of slack)
+WRONG_WAY_COS_BOUND = float(np.cos(WRONG_WAY_ANGLE_RAD)) + 1e-6
 
 
 @dataclass(frozen=True)
@@ -309,8 +311,13 @@ def footprint_state_masks(s: np.ndarray, corners: np.ndarray, legality_map: Lega
         out["off_drivable"] = ~legality_map.drivable.boxes_inside(corners)
     if legality_map.directions is not None:
         heading = legality_map.directions.heading(corners[..., 0], corners[..., 1])  # (N, T, 4)
-        off = np.abs(wrap_angle(s[..., THETA][..., None] - heading))
-        out["wrong_way"] = (np.isfinite(heading) & (off > WRONG_WAY_ANGLE_RAD)).any(-1)
+        diff = s[..., THETA][..., None] - heading
+        # the exact test (the wrapped angle beyond WRONG_WAY_ANGLE_RAD) only where the cosine says it can
+        # pass (NaN, off the lanes, never does)
+        maybe = np.cos(diff) < WRONG_WAY_COS_BOUND
+        wrong = np.zeros(diff.shape, bool)
+        wrong[maybe] = np.abs(wrap_angle(diff[maybe])) > WRONG_WAY_ANGLE_RAD
+        out["wrong_way"] = wrong.any(-1)
     return out
 
 
