@@ -119,6 +119,12 @@ def reference_line(centerline: np.ndarray, arclength: np.ndarray, s_from: float,
     return ReferenceLine(s=s, x=x, y=y, theta=th, kappa=kappa)
 
 
+def _grid(a, b) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair of ``a`` (K,) and ``b`` (M,): np.meshgrid(a, b, indexing="ij") raveled, (K M,) each."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return np.repeat(a, len(b)), np.tile(b, len(a))
+
+
 def _gradient(f: np.ndarray, dx: float = 1.0) -> np.ndarray:
     """np.gradient(f, dx) of a 1-D array (the same floats: central differences, one-sided at the ends),
     without its generic-axis bookkeeping."""
@@ -353,20 +359,19 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
         targets += list(curve_speed(ref, s0, t[-1], v_lim) * np.array(CURVE_SPEED_FRACTIONS))
     if targets:
         v1 = np.unique(np.clip(targets, 0, v_lim))
-        V1, TT = np.meshgrid(v1, SPEED_KEEP_T_S, indexing="ij")
-        poly.append(("speed_keeping", *quartic_coefficients(sd0, sdd0, V1.ravel(), TT.ravel()), TT.ravel()))
+        V1, TT = _grid(v1, SPEED_KEEP_T_S)
+        poly.append(("speed_keeping", *quartic_coefficients(sd0, sdd0, V1, TT), TT))
     lead = leader_on_route(obs, ref, s0) if "distance_keeping" not in off else None
     if lead is not None:
         s_lead, v_lead = lead
-        TT, DS = np.meshgrid(FOLLOW_T_S, FOLLOW_DS_M, indexing="ij")
-        TT, DS = TT.ravel(), DS.ravel()
+        TT, DS = _grid(FOLLOW_T_S, FOLLOW_DS_M)
         target = s_lead + v_lead * TT - (FOLLOW_D0_M + FOLLOW_TAU_S * v_lead) - veh.front_from_rear_axle + DS
         poly.append(("distance_keeping", *quintic_coefficients(s0, sd0, sdd0, target, v_lead, 0.0, TT), TT))
     stop = next((lk for lk in obs.links_ahead if lk.state not in PRIORITY_STATES and lk.distance > 0), None)
     if stop is not None and "stopping" not in off:
-        TT, DS = np.meshgrid(STOP_T_S, STOP_DS_M, indexing="ij")
-        target = s0 + stop.distance - STOP_LINE_GAP_M + DS.ravel()
-        poly.append(("stopping", *quintic_coefficients(s0, sd0, sdd0, target, 0.0, 0.0, TT.ravel()), TT.ravel()))
+        TT, DS = _grid(STOP_T_S, STOP_DS_M)
+        target = s0 + stop.distance - STOP_LINE_GAP_M + DS
+        poly.append(("stopping", *quintic_coefficients(s0, sd0, sdd0, target, 0.0, 0.0, TT), TT))
     if poly:  # one evaluation for all rows: each row's floats are those of its own quartic_speed / quintic
         n_rows = [len(x[4]) for x in poly]
         cols = [np.concatenate([np.broadcast_to(x[k], n) for x, n in zip(poly, n_rows)]) for k in (1, 2, 3, 4)]
@@ -427,8 +432,7 @@ def proposal_path_candidates(proposal: np.ndarray, obs: Observation, dt: float) 
     v_end = float(states[-1, 3])
     v1 = np.unique(np.clip([v0, v_end, *(v0 - np.array(PROPOSAL_SLOWDOWN_DV)),
                             *(v0 * np.array(PROPOSAL_SLOWDOWN_FRACTIONS))], 0.0, None))
-    V1, TT = np.meshgrid(v1, PROPOSAL_SLOWDOWN_T_S, indexing="ij")
-    profiles.append(quartic_speed(0.0, v0, a0, V1.ravel(), TT.ravel(), t))
+    profiles.append(quartic_speed(0.0, v0, a0, *_grid(v1, PROPOSAL_SLOWDOWN_T_S), t))
     S, SD, SDD, SDDD = (np.concatenate(x) for x in zip(*profiles))
     keep = (S[:, -1] <= path_s[-1] + 1e-6) & (SD >= -1e-9).all(axis=1)
     if not keep.any():

@@ -104,7 +104,10 @@ def bumper_travel(states: np.ndarray, vehicle, cos_sin: tuple[np.ndarray, np.nda
     fx = states[..., X] + vehicle.front_from_rear_axle * c
     fy = states[..., Y] + vehicle.front_from_rear_axle * sn
     step = np.hypot(np.diff(fx, axis=1), np.diff(fy, axis=1))
-    return np.concatenate([np.zeros((len(states), 1)), np.cumsum(step, axis=1)], axis=1)
+    out = np.empty(fx.shape)
+    out[:, 0] = 0.0
+    np.cumsum(step, axis=1, out=out[:, 1:])
+    return out
 
 
 def _first_reach(travel: np.ndarray, dist, times: np.ndarray) -> np.ndarray:

@@ -125,8 +125,7 @@ class DrivableRaster:
         flat = corners.reshape(-1, 4, 2)
         out = self.contains(flat[..., 0], flat[..., 1]).all(-1)
         if out.any():
-            todo = np.flatnonzero(out)
-            todo = todo[self.near_vertex(flat[todo])]
+            todo = np.flatnonzero(out & self.near_vertex(flat))
             if len(todo):
                 out[todo] = ~self._vertex_inside(flat[todo])
         return out.reshape(shape)
