@@ -35,6 +35,7 @@ the front bumper now). Rules (SUMO link letters, docs/sumo.md):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -359,9 +360,23 @@ def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_
     return enters & (f_in < t_out_e + config.minor_time_gap) & (f_out > t_in_e)
 
 
+@functools.lru_cache(maxsize=256)
+def _prepared_polygon(key: bytes, n: int):
+    polygon = shapely.Polygon(np.frombuffer(key, float).reshape(n, 2))
+    shapely.prepare(polygon)
+    return polygon
+
+
+def _polygon(coords: np.ndarray):
+    """The prepared shapely polygon of ``coords`` (K, 2) (m), built once per distinct coordinates."""
+    coords = np.ascontiguousarray(coords, float)
+    return _prepared_polygon(coords.tobytes(), len(coords))
+
+
 def _crosswalk_violation(s, obs: Observation, dt, config, cos_sin) -> np.ndarray:
     """(N,) the footprint on a crosswalk while one of its pedestrians is near; the footprint's corners
-    are computed only at the states whose box centre is near the crosswalk's bounding box."""
+    are computed only at the states whose box centre is near the crosswalk's bounding box and that
+    have a pedestrian near."""
     n, t = s.shape[:2]
     veh = obs.vehicle
     bad = np.zeros(n, bool)
@@ -381,14 +396,9 @@ def _crosswalk_violation(s, obs: Observation, dt, config, cos_sin) -> np.ndarray
         ni, ti = ni[keep], ti[keep]
         if not len(ni):
             continue
-        cor = footprint_corners(s[ni, ti], veh)  # (P, 4, 2)
-        pts = np.concatenate([cor, 0.5 * (cor + np.roll(cor, -1, axis=1))], axis=1)  # corners + edge midpoints
-        on = shapely.contains_xy(shapely.Polygon(cw.polygon), pts[..., 0], pts[..., 1]).any(-1)
-        ni, ti = ni[on], ti[on]
-        if not len(ni):
-            continue
         pc, ps, px0, py0 = c[ni, ti], sn[ni, ti], cx[ni, ti], cy[ni, ti]
-        # every pedestrian (K, 1) against every state (P,) at once
+        # every pedestrian (K, 1) against every state (P,) at once; the footprint's points are tested
+        # against the crosswalk only at the states with a pedestrian near
         p_x, p_y, p_v, p_th = (np.array([[getattr(p, f)] for p in peds], float) for f in ("x", "y", "v", "theta"))
         px = p_x + p_v * np.cos(p_th) * times[ti]
         py = p_y + p_v * np.sin(p_th) * times[ti]
@@ -396,5 +406,11 @@ def _crosswalk_violation(s, obs: Observation, dt, config, cos_sin) -> np.ndarray
         lx = np.abs(dx * pc + dy * ps) - veh.length / 2
         ly = np.abs(-dx * ps + dy * pc) - veh.width / 2
         near = (np.hypot(np.maximum(lx, 0), np.maximum(ly, 0)) < config.ped_clearance).any(0)
-        bad[ni[near]] = True
+        ni, ti = ni[near], ti[near]
+        if not len(ni):
+            continue
+        cor = footprint_corners(s[ni, ti], veh)  # (P, 4, 2)
+        pts = np.concatenate([cor, 0.5 * (cor + np.roll(cor, -1, axis=1))], axis=1)  # corners + edge midpoints
+        on = shapely.contains_xy(_polygon(cw.polygon), pts[..., 0], pts[..., 1]).any(-1)
+        bad[ni[on]] = True
     return bad
