@@ -394,6 +394,7 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
     SDDD = np.concatenate([x[4] for x in lon])
     n_lon = len(S)
     on_ref = ref.at(S)  # the reference line under each longitudinal profile, shared by its lateral profiles
+    on_ref = (*on_ref, np.sin(on_ref[2]), np.cos(on_ref[2]))
     lat_len = [max(m, ego.v * T) for T, m in zip(LATERAL_T_S, LATERAL_MIN_M)]
     # off the lane: returns whose curvature and its rate stay comfortable
     if abs(d0) > OFF_LANE_M and "off_lane_return" not in off:
@@ -481,15 +482,17 @@ def frenet_to_states(ref: ReferenceLine, s, sd, sdd, sddd, d, dp, dpp, at=None) 
     """Frenet (s(t) and d(s) with derivatives) -> trajectory rows (N, T, 7) x, y, θ, v, a, κ, j.
 
     Standard conversion with the reference curvature's derivative neglected; v, a, j are the
-    arc-length rates scaled by (1 − κ_r d)/cos Δθ. ``at``: ``ref.at(s)`` when the caller has it.
+    arc-length rates scaled by (1 − κ_r d)/cos Δθ. ``at``: ``ref.at(s)`` when the caller has it,
+    optionally followed by the sine and cosine of its heading.
     """
-    xr, yr, thr, kr = ref.at(s) if at is None else at
+    xr, yr, thr, kr, *trig = ref.at(s) if at is None else at
+    sin_r, cos_r = trig if trig else (np.sin(thr), np.cos(thr))
     one = 1.0 - kr * d
     dth = np.arctan2(dp, one)
     c = np.cos(dth)
     g = one / c
-    x = xr - np.sin(thr) * d
-    y = yr + np.cos(thr) * d
+    x = xr - sin_r * d
+    y = yr + cos_r * d
     kappa = ((dpp + kr * dp * np.tan(dth)) * c * c / one + kr) * c / one
     return np.stack([x, y, thr + dth, sd * g, sdd * g, kappa, sddd * g], axis=-1)
 

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from sncosim.fallback.legality_map import LegalityMap, via_chain
+from sncosim.fallback.legality_map import LegalityMap, locate, via_chain
 from sncosim.geometry import project_to_polyline, wrap_angle
 from sncosim.types import THETA, AgentKind, Observation, V, X, Y
 
@@ -311,10 +311,15 @@ def footprint_state_masks(s: np.ndarray, corners: np.ndarray, legality_map: Lega
     """Per state (N, T): the footprint within the kerb margin of the road surface ('off_drivable'),
     and a corner in an oncoming lane ('wrong_way'); only the causes the map can check."""
     out = {}
-    if legality_map.drivable is not None:
-        out["off_drivable"] = ~legality_map.drivable.boxes_inside(corners)
-    if legality_map.directions is not None:
-        heading = legality_map.directions.heading(corners[..., 0], corners[..., 1])  # (N, T, 4)
+    drivable, directions = legality_map.drivable, legality_map.directions
+    where = None  # the corners' raster cells, shared when both rasters have the same grid
+    if (drivable is not None and directions is not None
+            and (drivable.cell, drivable.tile) == (directions.cell, directions.tile)):
+        where = locate(drivable.cell, drivable.tile, corners[..., 0], corners[..., 1])
+    if drivable is not None:
+        out["off_drivable"] = ~drivable.boxes_inside(corners, where)
+    if directions is not None:
+        heading = directions.heading(corners[..., 0], corners[..., 1], where)  # (N, T, 4)
         diff = s[..., THETA][..., None] - heading
         # the exact test (the wrapped angle beyond WRONG_WAY_ANGLE_RAD) only where the cosine says it can
         # pass (NaN, off the lanes, never does)

@@ -103,9 +103,11 @@ class DrivableRaster:
         out = np.where(out.astype(float) > dist, np.nextafter(out, np.float32(0)), out)  # round down
         return out.reshape(self.tile, self.tile)
 
-    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Boolean array like ``x``: the point (m) lies in the buffered area."""
-        code, slot = self.cache.lookup(self.cell, x, y, with_slots=True)
+    def contains(self, x: np.ndarray, y: np.ndarray, where: CellIndex | None = None) -> np.ndarray:
+        """Boolean array like ``x``: the point (m) lies in the buffered area. ``where``: the points'
+        :func:`locate` when the caller has it."""
+        where = locate(self.cell, self.tile, x, y) if where is None else where
+        code, slot = self.cache.read(where, with_slots=True)
         out = code == INSIDE
         edge = np.flatnonzero(code.ravel() == BOUNDARY)
         if len(edge):
@@ -115,15 +117,15 @@ class DrivableRaster:
                 flat[edge[m]] = shapely.contains_xy(self.exact[k], xs[m], ys[m])
         return out
 
-    def boxes_inside(self, corners: np.ndarray) -> np.ndarray:
+    def boxes_inside(self, corners: np.ndarray, where: CellIndex | None = None) -> np.ndarray:
         """Boolean (...,) for convex boxes ``corners`` (..., 4, 2) in order (m): the whole box lies in
         the buffered area. Exact: every corner is inside and no reflex vertex of the area's boundary
         (where the outside pokes in, e.g. a kerb corner) lies inside the box; a straight boundary
         segment cannot cross a convex box without leaving one of its corners outside. The vertex test
-        runs only on boxes that :meth:`near_vertex` cannot rule out."""
+        runs only on boxes that :meth:`near_vertex` cannot rule out. ``where``: the corners' :func:`locate`."""
         shape = corners.shape[:-2]
         flat = corners.reshape(-1, 4, 2)
-        out = self.contains(flat[..., 0], flat[..., 1]).all(-1)
+        out = self.contains(flat[..., 0], flat[..., 1], where).reshape(-1, 4).all(-1)
         if out.any():
             todo = np.flatnonzero(out & self.near_vertex(flat))
             if len(todo):
@@ -231,25 +233,48 @@ class TileCache:
 
     def lookup(self, cell: float, x: np.ndarray, y: np.ndarray, with_slots: bool = False):
         """The cells' values at points (m), shaped like ``x`` (and their tile slots, with ``with_slots``)."""
-        gx = np.floor(np.ravel(x) / cell).astype(np.int64)
-        gy = np.floor(np.ravel(y) / cell).astype(np.int64)
-        shift = self.tile.bit_length() - 1
-        if self.tile == 1 << shift:  # a power of two: tile = floor division, cell in tile = remainder
-            tx, ty, lx, ly = gx >> shift, gy >> shift, gx & (self.tile - 1), gy & (self.tile - 1)
-        else:
-            tx, ty = gx // self.tile, gy // self.tile
-            lx, ly = gx - tx * self.tile, gy - ty * self.tile
-        tx0, tx1, ty0, ty1 = int(tx.min()), int(tx.max()), int(ty.min()), int(ty.max())
+        return self.read(locate(cell, self.tile, x, y), with_slots)
+
+    def read(self, where: CellIndex, with_slots: bool = False):
+        """:meth:`lookup` at the cells ``where`` (from :func:`locate` with this cache's tile size)."""
+        tx0, tx1, ty0, ty1 = where.tiles
         if (tx1 - tx0 + 1) * (ty1 - ty0 + 1) <= DENSE_TILE_TABLE:  # a few neighbouring tiles: a dense table
             table = np.array([self.slot(kx, ky) for kx in range(tx0, tx1 + 1) for ky in range(ty0, ty1 + 1)])
-            slots = table[(tx - tx0) * (ty1 - ty0 + 1) + (ty - ty0)]
+            slots = table[(where.tx - tx0) * (ty1 - ty0 + 1) + (where.ty - ty0)]
         else:
-            code = (tx - tx0) * (ty1 - ty0 + 1) + (ty - ty0)
+            code = (where.tx - tx0) * (ty1 - ty0 + 1) + (where.ty - ty0)
             _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
-            table = np.array([self.slot(int(tx[f]), int(ty[f])) for f in first])
+            table = np.array([self.slot(int(where.tx[f]), int(where.ty[f])) for f in first])
             slots = table[inverse]
-        values = self.block.reshape(-1)[(slots * self.tile + lx) * self.tile + ly].reshape(np.shape(x))
-        return (values, slots.reshape(np.shape(x))) if with_slots else values
+        values = self.block.reshape(-1)[slots * (self.tile * self.tile) + where.cell].reshape(where.shape)
+        return (values, slots.reshape(where.shape)) if with_slots else values
+
+
+@dataclass(frozen=True)
+class CellIndex:
+    """Where points fall in a tiled raster: tile (tx, ty) and flat cell-in-tile index of each point,
+    the tile range (tx0, tx1, ty0, ty1) and the points' shape; the same for every raster of one cell
+    and tile size (DrivableRaster and LaneDirectionRaster share it for the same corners)."""
+
+    tx: np.ndarray
+    ty: np.ndarray
+    cell: np.ndarray
+    tiles: tuple[int, int, int, int]
+    shape: tuple[int, ...]
+
+
+def locate(cell: float, tile: int, x: np.ndarray, y: np.ndarray) -> CellIndex:
+    """The CellIndex of points (m) in a raster of ``cell`` m cells and ``tile`` x ``tile`` cell tiles."""
+    gx = np.floor(np.ravel(x) / cell).astype(np.int64)
+    gy = np.floor(np.ravel(y) / cell).astype(np.int64)
+    shift = tile.bit_length() - 1
+    if tile == 1 << shift:  # a power of two: tile = floor division, cell in tile = remainder
+        tx, ty, lx, ly = gx >> shift, gy >> shift, gx & (tile - 1), gy & (tile - 1)
+    else:
+        tx, ty = gx // tile, gy // tile
+        lx, ly = gx - tx * tile, gy - ty * tile
+    return CellIndex(tx, ty, lx * tile + ly, (int(tx.min()), int(tx.max()), int(ty.min()), int(ty.max())),
+                     np.shape(x))
 
 
 class LaneDirectionRaster:
@@ -296,9 +321,10 @@ class LaneDirectionRaster:
         out[ambiguous] = np.nan
         return out
 
-    def heading(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Lane direction (rad) at points (m), NaN off the normal lanes' interiors."""
-        return self.cache.lookup(self.cell, x, y)
+    def heading(self, x: np.ndarray, y: np.ndarray, where: CellIndex | None = None) -> np.ndarray:
+        """Lane direction (rad) at points (m), NaN off the normal lanes' interiors. ``where``: the points'
+        :func:`locate` when the caller has it."""
+        return self.cache.read(locate(self.cell, self.tile, x, y) if where is None else where)
 
 
 def via_chain(roadmap: RoadMap, via: str) -> tuple[str, ...]:
