@@ -139,7 +139,8 @@ class DrivableRaster:
         if not len(boxes):
             return np.zeros(0, bool)
         mid = 0.5 * (boxes[:, 0] + boxes[:, 2])
-        reach = np.sqrt(2.0) * float(np.abs(boxes - mid[:, None]).max())  # >= every box's farthest corner
+        dx, dy = boxes[..., 0] - mid[:, :1], boxes[..., 1] - mid[:, 1:]
+        reach = float(np.sqrt((dx * dx + dy * dy).max()))  # the farthest corner of any box
         if reach > 0.5 * self.cell * self.tile:
             return np.ones(len(boxes), bool)  # a vertex inside could lie beyond the 3 x 3 tiles of a distance tile
         bound = self.vertex_distance.lookup(self.cell, mid[:, 0], mid[:, 1])
