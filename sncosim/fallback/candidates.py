@@ -122,7 +122,7 @@ def reference_line(centerline: np.ndarray, arclength: np.ndarray, s_from: float,
 def _grid(a, b) -> tuple[np.ndarray, np.ndarray]:
     """Every pair of ``a`` (K,) and ``b`` (M,): np.meshgrid(a, b, indexing="ij") raveled, (K M,) each."""
     a, b = np.asarray(a, float), np.asarray(b, float)
-    return np.repeat(a, len(b)), np.tile(b, len(a))
+    return np.repeat(a, len(b)), np.concatenate([b] * len(a))
 
 
 def _gradient(f: np.ndarray, dx: float = 1.0) -> np.ndarray:
@@ -341,7 +341,7 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
     ref = reference_line(route.centerline, route.arclength, s_guess - 10.0, s_guess + reach)
     s0, d0, _ = project_to_polyline(np.array([[ego.x, ego.y]]), route.centerline, route.arclength)
     s0, d0 = float(s0[0]), float(d0[0])
-    _, _, th_r, k_r = (float(v) for v in ref.at(s0))
+    th_r, k_r = float(np.interp(s0, ref.s, ref.theta)), float(np.interp(s0, ref.s, ref.kappa))
     one = 1.0 - k_r * d0
     dth = float(np.arctan2(np.sin(ego.theta - th_r), np.cos(ego.theta - th_r)))
     cos_d = max(np.cos(dth), 0.1)
@@ -402,12 +402,12 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
         lat_len += [off_len, OFF_LANE_LONGER * off_len]
     lat_len = np.array(lat_len)
     L = np.repeat(lat_len, n_lon)[:, None]
-    S, SD, SDD, SDDD = (np.tile(x, (len(lat_len), 1)) for x in (S, SD, SDD, SDDD))
-    fam = np.tile(fam, len(lat_len))
+    S, SD, SDD, SDDD = (np.concatenate([x] * len(lat_len)) for x in (S, SD, SDD, SDDD))  # rows repeated per profile
+    fam = np.concatenate([fam] * len(lat_len))
     sig = np.clip(S - s0, 0.0, None)
     d, dp, dpp = _lateral(d0, dp0, dpp0, L, sig)
     states = frenet_to_states(ref, S, SD, SDD, SDDD, d, dp, dpp,
-                              at=tuple(np.tile(x, (len(lat_len), 1)) for x in on_ref))
+                              at=tuple(np.concatenate([x] * len(lat_len)) for x in on_ref))
     return Candidates(states=states, family=fam, s_end=S[:, -1], s0=s0, lateral_length=L[:, 0], arc=S, ref=ref,
                       lateral_start=(d0, float(dp0), float(dpp0))), ref
 

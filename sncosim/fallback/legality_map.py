@@ -161,7 +161,7 @@ class DrivableRaster:
             return hit
         if len(boxes) * len(verts) <= ALL_PAIRS_MAX:
             box_of = np.repeat(np.arange(len(boxes)), len(verts))
-            pts = np.tile(verts, (len(boxes), 1))
+            pts = np.broadcast_to(verts, (len(boxes), *verts.shape)).reshape(-1, 2)
         else:
             centre = boxes.mean(axis=1)
             radius = float(np.hypot(*(boxes - centre[:, None]).transpose(2, 0, 1)).max())
