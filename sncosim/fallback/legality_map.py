@@ -49,7 +49,7 @@ class DrivableRaster:
         self.exact: list = []  # per tile slot (in build order): the tile's buffered geometry, prepared
         self.reflex: list = []  # per tile slot: (K, 2) reflex boundary vertices inside the tile's square
         self._geometry: dict[tuple[int, int], tuple] = {}  # (ix, iy) -> _tile_geometry
-        # m from each cell centre to the nearest reflex boundary vertex (inf: none in the 3 x 3 tiles
+        # m from each cell to the nearest reflex boundary vertex at least (inf: none in the 3 x 3 tiles
         # around), float32 rounded down: which boxes can hold a vertex at all (boxes_inside)
         self.vertex_distance = TileCache(self._vertex_distance_tile, tile, np.float32)
 
@@ -90,18 +90,23 @@ class DrivableRaster:
         return out
 
     def _vertex_distance_tile(self, ix: int, iy: int) -> np.ndarray:
-        """(tile, tile) float32 m from each cell centre to the nearest reflex vertex of this tile and
-        its eight neighbours (inf where there is none), rounded down (a lower bound)."""
+        """(tile, tile) float32 lower bound (m, rounded down) on the distance from any point of each cell to
+        the nearest reflex vertex of this tile and its eight neighbours (inf where there is none): the
+        distance from the centre of its block of VERTEX_DISTANCE_BLOCK x VERTEX_DISTANCE_BLOCK cells less
+        the block's half diagonal (a k-d tree query per block, not per cell)."""
         verts = np.concatenate([self._tile_geometry(ix + i, iy + j)[1] for i in (-1, 0, 1) for j in (-1, 0, 1)])
         if not len(verts):
             return np.full((self.tile, self.tile), np.inf, np.float32)
-        size = self.cell * self.tile
-        c = (np.arange(self.tile) + 0.5) * self.cell
+        block = VERTEX_DISTANCE_BLOCK if self.tile % VERTEX_DISTANCE_BLOCK == 0 else 1
+        n = self.tile // block
+        size, side = self.cell * self.tile, self.cell * block
+        c = (np.arange(n) + 0.5) * side
         gx, gy = np.meshgrid(ix * size + c, iy * size + c, indexing="ij")
         dist, _ = cKDTree(verts).query(np.stack([gx.ravel(), gy.ravel()], -1))
+        dist = dist - side * np.sqrt(0.5)
         out = dist.astype(np.float32)
-        out = np.where(out.astype(float) > dist, np.nextafter(out, np.float32(0)), out)  # round down
-        return out.reshape(self.tile, self.tile)
+        out = np.where(out.astype(float) > dist, np.nextafter(out, np.float32(-np.inf)), out)  # round down
+        return np.repeat(np.repeat(out.reshape(n, n), block, axis=0), block, axis=1)
 
     def contains(self, x: np.ndarray, y: np.ndarray, where: CellIndex | None = None) -> np.ndarray:
         """Boolean array like ``x``: the point (m) lies in the buffered area. ``where``: the points'
@@ -144,7 +149,7 @@ class DrivableRaster:
         if reach > 0.5 * self.cell * self.tile:
             return np.ones(len(boxes), bool)  # a vertex inside could lie beyond the 3 x 3 tiles of a distance tile
         bound = self.vertex_distance.lookup(self.cell, mid[:, 0], mid[:, 1])
-        return bound <= reach + self.cell * np.sqrt(0.5) + NEAR_VERTEX_SLACK_M
+        return bound <= reach + NEAR_VERTEX_SLACK_M
 
     def _vertex_inside(self, boxes: np.ndarray) -> np.ndarray:
         """(N,) some reflex boundary vertex lies strictly inside box (N, 4, 2). Each (box, vertex) pair
@@ -206,6 +211,7 @@ def _reflex_vertices(area, x0: float, y0: float, size: float) -> np.ndarray:
 INSIDE, BOUNDARY, OUTSIDE = 1, 2, 0  # DrivableRaster cell codes
 ALL_PAIRS_MAX = 4096  # box-vertex pairs up to which DrivableRaster._vertex_inside tests every pair
 NEAR_VERTEX_SLACK_M = 0.01  # m added to near_vertex's reach (float32 distances, a point on a cell's edge)
+VERTEX_DISTANCE_BLOCK = 4  # cells per side of the blocks of DrivableRaster's vertex-distance tiles
 
 
 DENSE_TILE_TABLE = 16  # points within this many tiles' bounding box: slot table over the box
