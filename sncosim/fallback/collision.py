@@ -80,7 +80,10 @@ def _heading_compatible(agent_theta: np.ndarray, ego_theta: np.ndarray) -> np.nd
     ref = ego_theta[0]
     spread = np.abs(wrap_angle(ego_theta - ref)).max(0)  # (T,)
     limit = math.acos(SAME_DIRECTION_COS) + spread + HEADING_PAD_RAD
-    return (np.abs(wrap_angle(agent_theta - ref)) < limit).any(1)
+    # |wrapped difference| < limit (<= pi) implies cos(difference) > cos(limit): the cosine alone, one
+    # transcendental instead of three, with 1e-6 of slack (still a superset)
+    bound = np.where(limit < np.pi, np.cos(np.minimum(limit, np.pi)) - 1e-6, -np.inf)
+    return (np.cos(agent_theta - ref) > bound).any(1)
 
 
 def _ego_centres(states: np.ndarray, vehicle: VehicleParams):
