@@ -36,12 +36,13 @@ the front bumper now). Rules (SUMO link letters, docs/sumo.md):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
 
-from sncosim.fallback.legality_map import LegalityMap, via_chain
+from sncosim.fallback.legality_map import LegalityMap, locate, via_chain
 from sncosim.geometry import project_to_polyline, wrap_angle
 from sncosim.types import THETA, AgentKind, Observation, V, X, Y
 
@@ -69,6 +70,8 @@ OFF_DRIVABLE_TOL_M = 0.5
 # More than 120 deg off the lane's direction is driving against it (a lane change or a merge stays
 # within ~30 deg; an oncoming lane is at ~180 deg).
 WRONG_WAY_ANGLE_RAD = np.deg2rad(120.0)
+# above this cosine of the heading difference the wrapped angle is within WRONG_WAY_ANGLE_RAD (1e-6 of slack)
+WRONG_WAY_COS_BOUND = float(np.cos(WRONG_WAY_ANGLE_RAD)) + 1e-6
 
 
 @dataclass(frozen=True)
@@ -107,7 +110,10 @@ def bumper_travel(states: np.ndarray, vehicle, cos_sin: tuple[np.ndarray, np.nda
     fx = states[..., X] + vehicle.front_from_rear_axle * c
     fy = states[..., Y] + vehicle.front_from_rear_axle * sn
     step = np.hypot(np.diff(fx, axis=1), np.diff(fy, axis=1))
-    return np.concatenate([np.zeros((len(states), 1)), np.cumsum(step, axis=1)], axis=1)
+    out = np.empty(fx.shape)
+    out[:, 0] = 0.0
+    np.cumsum(step, axis=1, out=out[:, 1:])
+    return out
 
 
 def _first_reach(travel: np.ndarray, dist, times: np.ndarray) -> np.ndarray:
@@ -313,12 +319,22 @@ def footprint_state_masks(s: np.ndarray, corners: np.ndarray, legality_map: Lega
     """Per state (N, T): the footprint within the kerb margin of the road surface ('off_drivable'),
     and a corner in an oncoming lane ('wrong_way'); only the causes the map can check."""
     out = {}
-    if legality_map.drivable is not None:
-        out["off_drivable"] = ~legality_map.drivable.boxes_inside(corners)
-    if legality_map.directions is not None:
-        heading = legality_map.directions.heading(corners[..., 0], corners[..., 1])  # (N, T, 4)
-        off = np.abs(wrap_angle(s[..., THETA][..., None] - heading))
-        out["wrong_way"] = (np.isfinite(heading) & (off > WRONG_WAY_ANGLE_RAD)).any(-1)
+    drivable, directions = legality_map.drivable, legality_map.directions
+    where = None  # the corners' raster cells, shared when both rasters have the same grid
+    if (drivable is not None and directions is not None
+            and (drivable.cell, drivable.tile) == (directions.cell, directions.tile)):
+        where = locate(drivable.cell, drivable.tile, corners[..., 0], corners[..., 1])
+    if drivable is not None:
+        out["off_drivable"] = ~drivable.boxes_inside(corners, where)
+    if directions is not None:
+        heading = directions.heading(corners[..., 0], corners[..., 1], where)  # (N, T, 4)
+        diff = s[..., THETA][..., None] - heading
+        # the exact test (the wrapped angle beyond WRONG_WAY_ANGLE_RAD) only where the cosine says it can
+        # pass (NaN, off the lanes, never does)
+        maybe = np.cos(diff) < WRONG_WAY_COS_BOUND
+        wrong = np.zeros(diff.shape, bool)
+        wrong[maybe] = np.abs(wrap_angle(diff[maybe])) > WRONG_WAY_ANGLE_RAD
+        out["wrong_way"] = wrong.any(-1)
     return out
 
 
@@ -357,9 +373,23 @@ def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_
     return enters & (f_in < t_out_e + config.minor_time_gap) & (f_out > t_in_e)
 
 
+@functools.lru_cache(maxsize=256)
+def _prepared_polygon(key: bytes, n: int):
+    polygon = shapely.Polygon(np.frombuffer(key, float).reshape(n, 2))
+    shapely.prepare(polygon)
+    return polygon
+
+
+def _polygon(coords: np.ndarray):
+    """The prepared shapely polygon of ``coords`` (K, 2) (m), built once per distinct coordinates."""
+    coords = np.ascontiguousarray(coords, float)
+    return _prepared_polygon(coords.tobytes(), len(coords))
+
+
 def _crosswalk_violation(s, obs: Observation, dt, config, cos_sin) -> np.ndarray:
     """(N,) the footprint on a crosswalk while one of its pedestrians is near; the footprint's corners
-    are computed only at the states whose box centre is near the crosswalk's bounding box."""
+    are computed only at the states whose box centre is near the crosswalk's bounding box and that
+    have a pedestrian near."""
     n, t = s.shape[:2]
     veh = obs.vehicle
     bad = np.zeros(n, bool)
@@ -379,14 +409,9 @@ def _crosswalk_violation(s, obs: Observation, dt, config, cos_sin) -> np.ndarray
         ni, ti = ni[keep], ti[keep]
         if not len(ni):
             continue
-        cor = footprint_corners(s[ni, ti], veh)  # (P, 4, 2)
-        pts = np.concatenate([cor, 0.5 * (cor + np.roll(cor, -1, axis=1))], axis=1)  # corners + edge midpoints
-        on = shapely.contains_xy(shapely.Polygon(cw.polygon), pts[..., 0], pts[..., 1]).any(-1)
-        ni, ti = ni[on], ti[on]
-        if not len(ni):
-            continue
         pc, ps, px0, py0 = c[ni, ti], sn[ni, ti], cx[ni, ti], cy[ni, ti]
-        # every pedestrian (K, 1) against every state (P,) at once
+        # every pedestrian (K, 1) against every state (P,) at once; the footprint's points are tested
+        # against the crosswalk only at the states with a pedestrian near
         p_x, p_y, p_v, p_th = (np.array([[getattr(p, f)] for p in peds], float) for f in ("x", "y", "v", "theta"))
         px = p_x + p_v * np.cos(p_th) * times[ti]
         py = p_y + p_v * np.sin(p_th) * times[ti]
@@ -394,5 +419,11 @@ def _crosswalk_violation(s, obs: Observation, dt, config, cos_sin) -> np.ndarray
         lx = np.abs(dx * pc + dy * ps) - veh.length / 2
         ly = np.abs(-dx * ps + dy * pc) - veh.width / 2
         near = (np.hypot(np.maximum(lx, 0), np.maximum(ly, 0)) < config.ped_clearance).any(0)
-        bad[ni[near]] = True
+        ni, ti = ni[near], ti[near]
+        if not len(ni):
+            continue
+        cor = footprint_corners(s[ni, ti], veh)  # (P, 4, 2)
+        pts = np.concatenate([cor, 0.5 * (cor + np.roll(cor, -1, axis=1))], axis=1)  # corners + edge midpoints
+        on = shapely.contains_xy(_polygon(cw.polygon), pts[..., 0], pts[..., 1]).any(-1)
+        bad[ni[on]] = True
     return bad

@@ -48,21 +48,38 @@ class DrivableRaster:
         self.cache = TileCache(self._tile, tile, np.int8)
         self.exact: list = []  # per tile slot (in build order): the tile's buffered geometry, prepared
         self.reflex: list = []  # per tile slot: (K, 2) reflex boundary vertices inside the tile's square
+        self._geometry: dict[tuple[int, int], tuple] = {}  # (ix, iy) -> _tile_geometry
+        # m from each cell to the nearest reflex boundary vertex at least (inf: none in the 3 x 3 tiles
+        # around), float32 rounded down: which boxes can hold a vertex at all (boxes_inside)
+        self.vertex_distance = TileCache(self._vertex_distance_tile, tile, np.float32)
+
+    def _tile_geometry(self, ix: int, iy: int) -> tuple:
+        """(the tile's buffered geometry, prepared, or None where it is empty; its (K, 2) reflex vertices;
+        the area clipped around the tile), computed once."""
+        key = (ix, iy)
+        if key not in self._geometry:
+            size = self.cell * self.tile
+            x0, y0 = ix * size, iy * size
+            half = self.cell * np.sqrt(0.5)
+            pad = 2 * (abs(self.tol) + half) + 1
+            local = shapely.clip_by_rect(self.area, x0 - pad, y0 - pad, x0 + size + pad, y0 + size + pad)
+            if local.is_empty:
+                self._geometry[key] = (None, np.zeros((0, 2)), local)
+            else:
+                exact = local.buffer(self.tol)
+                shapely.prepare(exact)
+                self._geometry[key] = (exact, _reflex_vertices(exact, x0, y0, size), local)
+        return self._geometry[key]
 
     def _tile(self, ix: int, iy: int) -> np.ndarray:
+        exact, reflex, local = self._tile_geometry(ix, iy)
+        self.exact.append(exact)
+        self.reflex.append(reflex)
+        if exact is None:
+            return np.zeros((self.tile, self.tile), np.int8)
         size = self.cell * self.tile
         x0, y0 = ix * size, iy * size
         half = self.cell * np.sqrt(0.5)
-        pad = 2 * (abs(self.tol) + half) + 1
-        local = shapely.clip_by_rect(self.area, x0 - pad, y0 - pad, x0 + size + pad, y0 + size + pad)
-        if local.is_empty:
-            self.exact.append(None)
-            self.reflex.append(np.zeros((0, 2)))
-            return np.zeros((self.tile, self.tile), np.int8)
-        exact = local.buffer(self.tol)
-        shapely.prepare(exact)
-        self.exact.append(exact)
-        self.reflex.append(_reflex_vertices(exact, x0, y0, size))
         sure, maybe = local.buffer(self.tol - half), local.buffer(self.tol + half)
         shapely.prepare(sure)
         shapely.prepare(maybe)
@@ -72,9 +89,30 @@ class DrivableRaster:
         out[(out == BOUNDARY) & shapely.contains_xy(sure, gx, gy)] = INSIDE
         return out
 
-    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Boolean array like ``x``: the point (m) lies in the buffered area."""
-        code, slot = self.cache.lookup(self.cell, x, y, with_slots=True)
+    def _vertex_distance_tile(self, ix: int, iy: int) -> np.ndarray:
+        """(tile, tile) float32 lower bound (m, rounded down) on the distance from any point of each cell to
+        the nearest reflex vertex of this tile and its eight neighbours (inf where there is none): the
+        distance from the centre of its block of VERTEX_DISTANCE_BLOCK x VERTEX_DISTANCE_BLOCK cells less
+        the block's half diagonal (a k-d tree query per block, not per cell)."""
+        verts = np.concatenate([self._tile_geometry(ix + i, iy + j)[1] for i in (-1, 0, 1) for j in (-1, 0, 1)])
+        if not len(verts):
+            return np.full((self.tile, self.tile), np.inf, np.float32)
+        block = VERTEX_DISTANCE_BLOCK if self.tile % VERTEX_DISTANCE_BLOCK == 0 else 1
+        n = self.tile // block
+        size, side = self.cell * self.tile, self.cell * block
+        c = (np.arange(n) + 0.5) * side
+        gx, gy = np.meshgrid(ix * size + c, iy * size + c, indexing="ij")
+        dist, _ = cKDTree(verts).query(np.stack([gx.ravel(), gy.ravel()], -1))
+        dist = dist - side * np.sqrt(0.5)
+        out = dist.astype(np.float32)
+        out = np.where(out.astype(float) > dist, np.nextafter(out, np.float32(-np.inf)), out)  # round down
+        return np.repeat(np.repeat(out.reshape(n, n), block, axis=0), block, axis=1)
+
+    def contains(self, x: np.ndarray, y: np.ndarray, where: CellIndex | None = None) -> np.ndarray:
+        """Boolean array like ``x``: the point (m) lies in the buffered area. ``where``: the points'
+        :func:`locate` when the caller has it."""
+        where = locate(self.cell, self.tile, x, y) if where is None else where
+        code, slot = self.cache.read(where, with_slots=True)
         out = code == INSIDE
         edge = np.flatnonzero(code.ravel() == BOUNDARY)
         if len(edge):
@@ -84,38 +122,61 @@ class DrivableRaster:
                 flat[edge[m]] = shapely.contains_xy(self.exact[k], xs[m], ys[m])
         return out
 
-    def boxes_inside(self, corners: np.ndarray) -> np.ndarray:
+    def boxes_inside(self, corners: np.ndarray, where: CellIndex | None = None) -> np.ndarray:
         """Boolean (...,) for convex boxes ``corners`` (..., 4, 2) in order (m): the whole box lies in
         the buffered area. Exact: every corner is inside and no reflex vertex of the area's boundary
         (where the outside pokes in, e.g. a kerb corner) lies inside the box; a straight boundary
-        segment cannot cross a convex box without leaving one of its corners outside."""
+        segment cannot cross a convex box without leaving one of its corners outside. The vertex test
+        runs only on boxes that :meth:`near_vertex` cannot rule out. ``where``: the corners' :func:`locate`."""
         shape = corners.shape[:-2]
         flat = corners.reshape(-1, 4, 2)
-        out = self.contains(flat[..., 0], flat[..., 1]).all(-1)
+        out = self.contains(flat[..., 0], flat[..., 1], where).reshape(-1, 4).all(-1)
         if out.any():
-            out[out] = ~self._vertex_inside(flat[out])
+            todo = np.flatnonzero(out & self.near_vertex(flat))
+            if len(todo):
+                out[todo] = ~self._vertex_inside(flat[todo])
         return out.reshape(shape)
 
+    def near_vertex(self, boxes: np.ndarray) -> np.ndarray:
+        """(N,) False where no reflex boundary vertex can lie inside box (N, 4, 2) (m): the nearest one
+        to the cell of the box's first-to-third corner midpoint is further than the boxes' reach from
+        that point (a convex box lies within its farthest corner's distance of any point)."""
+        if not len(boxes):
+            return np.zeros(0, bool)
+        mid = 0.5 * (boxes[:, 0] + boxes[:, 2])
+        dx, dy = boxes[..., 0] - mid[:, :1], boxes[..., 1] - mid[:, 1:]
+        reach = float(np.sqrt((dx * dx + dy * dy).max()))  # the farthest corner of any box
+        if reach > 0.5 * self.cell * self.tile:
+            return np.ones(len(boxes), bool)  # a vertex inside could lie beyond the 3 x 3 tiles of a distance tile
+        bound = self.vertex_distance.lookup(self.cell, mid[:, 0], mid[:, 1])
+        return bound <= reach + NEAR_VERTEX_SLACK_M
+
     def _vertex_inside(self, boxes: np.ndarray) -> np.ndarray:
-        """(N,) some reflex boundary vertex lies strictly inside box (N, 4, 2)."""
+        """(N,) some reflex boundary vertex lies strictly inside box (N, 4, 2). Each (box, vertex) pair
+        that can be one (every pair when there are few, else those within the boxes' reach, from a
+        k-d tree) gets the same exact test, so the answer does not depend on how pairs are found."""
         size = self.cell * self.tile
-        lo, hi = boxes.reshape(-1, 2).min(0), boxes.reshape(-1, 2).max(0)
-        tiles = [(ix, iy) for ix in range(int(np.floor(lo[0] / size)), int(np.floor(hi[0] / size)) + 1)
-                 for iy in range(int(np.floor(lo[1] / size)), int(np.floor(hi[1] / size)) + 1)]
-        verts = [self.reflex[self.cache.slot(ix, iy)] for ix, iy in tiles]
+        xs, ys = boxes[..., 0], boxes[..., 1]
+        tx0, tx1 = int(np.floor(xs.min() / size)), int(np.floor(xs.max() / size))
+        ty0, ty1 = int(np.floor(ys.min() / size)), int(np.floor(ys.max() / size))
+        verts = [self._tile_geometry(ix, iy)[1] for ix in range(tx0, tx1 + 1) for iy in range(ty0, ty1 + 1)]
         verts = np.concatenate(verts) if verts else np.zeros((0, 2))
         hit = np.zeros(len(boxes), bool)
         if not len(verts):
             return hit
-        centre = boxes.mean(axis=1)
-        radius = float(np.hypot(*(boxes - centre[:, None]).transpose(2, 0, 1)).max())
-        pairs = cKDTree(centre).sparse_distance_matrix(cKDTree(verts), radius + 1e-9, output_type="ndarray")
-        if not len(pairs):
-            return hit
-        box_of, pts = pairs["i"].astype(np.int64), verts[pairs["j"]]
+        if len(boxes) * len(verts) <= ALL_PAIRS_MAX:
+            box_of = np.repeat(np.arange(len(boxes)), len(verts))
+            pts = np.broadcast_to(verts, (len(boxes), *verts.shape)).reshape(-1, 2)
+        else:
+            centre = boxes.mean(axis=1)
+            radius = float(np.hypot(*(boxes - centre[:, None]).transpose(2, 0, 1)).max())
+            pairs = cKDTree(centre).sparse_distance_matrix(cKDTree(verts), radius + 1e-9, output_type="ndarray")
+            if not len(pairs):
+                return hit
+            box_of, pts = pairs["i"].astype(np.int64), verts[pairs["j"]]
         b = boxes[box_of]
         inside = np.ones(len(box_of), bool)
-        sign = _orientation(b)
+        sign = _orientation(boxes)[box_of]
         for k in range(4):  # left of every edge of a counter-clockwise box, right of every edge of a clockwise one
             a, c = b[:, k], b[:, (k + 1) % 4]
             cross = (c[:, 0] - a[:, 0]) * (pts[:, 1] - a[:, 1]) - (c[:, 1] - a[:, 1]) * (pts[:, 0] - a[:, 0])
@@ -148,6 +209,9 @@ def _reflex_vertices(area, x0: float, y0: float, size: float) -> np.ndarray:
 
 
 INSIDE, BOUNDARY, OUTSIDE = 1, 2, 0  # DrivableRaster cell codes
+ALL_PAIRS_MAX = 4096  # box-vertex pairs up to which DrivableRaster._vertex_inside tests every pair
+NEAR_VERTEX_SLACK_M = 0.01  # m added to near_vertex's reach (float32 distances, a point on a cell's edge)
+VERTEX_DISTANCE_BLOCK = 4  # cells per side of the blocks of DrivableRaster's vertex-distance tiles
 
 
 DENSE_TILE_TABLE = 16  # points within this many tiles' bounding box: slot table over the box
@@ -176,20 +240,48 @@ class TileCache:
 
     def lookup(self, cell: float, x: np.ndarray, y: np.ndarray, with_slots: bool = False):
         """The cells' values at points (m), shaped like ``x`` (and their tile slots, with ``with_slots``)."""
-        gx = np.floor(np.ravel(x) / cell).astype(np.int64)
-        gy = np.floor(np.ravel(y) / cell).astype(np.int64)
-        tx, ty = gx // self.tile, gy // self.tile
-        tx0, tx1, ty0, ty1 = int(tx.min()), int(tx.max()), int(ty.min()), int(ty.max())
+        return self.read(locate(cell, self.tile, x, y), with_slots)
+
+    def read(self, where: CellIndex, with_slots: bool = False):
+        """:meth:`lookup` at the cells ``where`` (from :func:`locate` with this cache's tile size)."""
+        tx0, tx1, ty0, ty1 = where.tiles
         if (tx1 - tx0 + 1) * (ty1 - ty0 + 1) <= DENSE_TILE_TABLE:  # a few neighbouring tiles: a dense table
-            table = np.array([[self.slot(kx, ky) for ky in range(ty0, ty1 + 1)] for kx in range(tx0, tx1 + 1)])
-            slots = table[tx - tx0, ty - ty0]
+            table = np.array([self.slot(kx, ky) for kx in range(tx0, tx1 + 1) for ky in range(ty0, ty1 + 1)])
+            slots = table[(where.tx - tx0) * (ty1 - ty0 + 1) + (where.ty - ty0)]
         else:
-            code = (tx - tx.min()) * (int(ty.max() - ty.min()) + 1) + (ty - ty.min())
+            code = (where.tx - tx0) * (ty1 - ty0 + 1) + (where.ty - ty0)
             _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
-            table = np.array([self.slot(int(tx[f]), int(ty[f])) for f in first])
+            table = np.array([self.slot(int(where.tx[f]), int(where.ty[f])) for f in first])
             slots = table[inverse]
-        values = self.block[slots, gx - tx * self.tile, gy - ty * self.tile].reshape(np.shape(x))
-        return (values, slots.reshape(np.shape(x))) if with_slots else values
+        values = self.block.reshape(-1)[slots * (self.tile * self.tile) + where.cell].reshape(where.shape)
+        return (values, slots.reshape(where.shape)) if with_slots else values
+
+
+@dataclass(frozen=True)
+class CellIndex:
+    """Where points fall in a tiled raster: tile (tx, ty) and flat cell-in-tile index of each point,
+    the tile range (tx0, tx1, ty0, ty1) and the points' shape; the same for every raster of one cell
+    and tile size (DrivableRaster and LaneDirectionRaster share it for the same corners)."""
+
+    tx: np.ndarray
+    ty: np.ndarray
+    cell: np.ndarray
+    tiles: tuple[int, int, int, int]
+    shape: tuple[int, ...]
+
+
+def locate(cell: float, tile: int, x: np.ndarray, y: np.ndarray) -> CellIndex:
+    """The CellIndex of points (m) in a raster of ``cell`` m cells and ``tile`` x ``tile`` cell tiles."""
+    gx = np.floor(np.ravel(x) / cell).astype(np.int64)
+    gy = np.floor(np.ravel(y) / cell).astype(np.int64)
+    shift = tile.bit_length() - 1
+    if tile == 1 << shift:  # a power of two: tile = floor division, cell in tile = remainder
+        tx, ty, lx, ly = gx >> shift, gy >> shift, gx & (tile - 1), gy & (tile - 1)
+    else:
+        tx, ty = gx // tile, gy // tile
+        lx, ly = gx - tx * tile, gy - ty * tile
+    return CellIndex(tx, ty, lx * tile + ly, (int(tx.min()), int(tx.max()), int(ty.min()), int(ty.max())),
+                     np.shape(x))
 
 
 class LaneDirectionRaster:
@@ -236,9 +328,10 @@ class LaneDirectionRaster:
         out[ambiguous] = np.nan
         return out
 
-    def heading(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Lane direction (rad) at points (m), NaN off the normal lanes' interiors."""
-        return self.cache.lookup(self.cell, x, y)
+    def heading(self, x: np.ndarray, y: np.ndarray, where: CellIndex | None = None) -> np.ndarray:
+        """Lane direction (rad) at points (m), NaN off the normal lanes' interiors. ``where``: the points'
+        :func:`locate` when the caller has it."""
+        return self.cache.read(locate(self.cell, self.tile, x, y) if where is None else where)
 
 
 def via_chain(roadmap: RoadMap, via: str) -> tuple[str, ...]:
