@@ -29,6 +29,7 @@ MAX_TIME_S = 7 * 24 * 3600.0  # s, a bound on begin_s and timeout_s (a week)
 MAX_WARMUP_S = 3600.0
 MAX_DURATION_S = 3600.0
 MAX_SEED = 2**31 - 1  # SUMO's --seed is a signed 32-bit int (measured: sumo refuses --seed 2147483648)
+ROUTE_END_MARGIN_M = 3.0  # m: an episode is complete once the ego's front bumper is this close to its route's end
 MAX_NAME_CHARS = 100  # a name becomes part of file names (most file systems allow 255 bytes)
 MAX_TEXT_CHARS = 200  # planner names, tags, routes ids: one printable line
 MAX_LIST_ITEMS = 10_000  # seeds, scenes, ego entries, files: far above any real matrix

@@ -425,3 +425,19 @@ def test_boxes_inside_fast_path_agrees_with_the_exact_vertex_test_near_kerbs(nam
         if len(nearby):
             held = shapely.contains_xy(polys[:, None], nearby[None, :, 0], nearby[None, :, 1])
             assert not held.any()
+
+
+def test_a_plan_past_the_end_of_its_route_is_not_off_the_map():
+    """The map ends where the route leaves the network (x = 400 m here); the episode is complete
+    3 m before that, so a plan that runs on past it is not off_drivable (s19: ml+fallback braked to
+    a stop on the last 50 m of its route). A route that goes on past the map's edge still fails."""
+    from sncosim.geometry import polyline_arclength
+    from sncosim.types import Route
+
+    obs = ms.observation(v=10.0, x=370.0)
+    assert fails(obs, ms.constant(obs)) == set()
+    line = np.array([[-100.0, 0.0], [ms.JUNCTION_X, 0.0], [500.0, 0.0]])
+    longer = Route(edges=("e", "e2"), centerline=line, arclength=polyline_arclength(line),
+                   lane_ids=("e_0", ":j_0_0", "e2_0"))
+    on = ms.observation(v=10.0, x=370.0, route_=longer)
+    assert fails(on, ms.constant(on)) == {"off_drivable"}

@@ -22,7 +22,7 @@ from sncosim.fallback.checks import ALL_CAUSES, failed_checks
 from sncosim.fallback.collision import LazyCollisionCheck
 from sncosim.fallback.context import FallbackContext
 from sncosim.fallback.filters import screen_candidates
-from sncosim.fallback.legality import footprint_corners
+from sncosim.fallback.legality import bumper_travel, footprint_corners, past_route_end
 from sncosim.types import Decision, Observation, Trajectory
 
 # a proposal failing these has a bad path, not a bad speed: slowing down along it only stops short of
@@ -89,6 +89,9 @@ def enters_kerb_buffer(states: np.ndarray, observation: Observation, legality_ma
     if legality_map is None or legality_map.kerb_buffer is None or not np.isfinite(states).all():
         return False
     inside = legality_map.kerb_buffer.boxes_inside(footprint_corners(states[None], observation.vehicle))[0]
+    past = past_route_end(bumper_travel(states[None], observation.vehicle), observation)
+    if past is not None:
+        inside = inside | past[0]  # the map may end there (legality.past_route_end)
     if not inside.any():
         return False
     return bool((~inside[int(np.argmax(inside)):]).any())

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from sncosim.config import ROUTE_END_MARGIN_M
 from sncosim.fallback.legality_map import LegalityMap, locate, via_chain
 from sncosim.geometry import project_to_polyline, wrap_angle
 from sncosim.types import THETA, AgentKind, Observation, V, X, Y
@@ -310,9 +311,20 @@ def legality_failures(
     if legality_map is not None:
         if footprint_states is None:
             footprint_states = footprint_state_masks(s, footprint_corners(s, veh), legality_map)
+        past = past_route_end(travel, obs)
         for cause, bad in footprint_states.items():
-            out[cause] = enters_after_clear(bad)
+            out[cause] = enters_after_clear(bad & ~past if past is not None else bad)
     return out
+
+
+def past_route_end(travel: np.ndarray, obs: Observation) -> np.ndarray | None:
+    """(N, T) states whose front bumper is within ROUTE_END_MARGIN_M of the route's end or beyond it, or
+    None when no state gets there. The episode is complete there, and where the route leaves the
+    network (a fringe edge) the map ends: a plan running on past it is not off the road. Judged on
+    that, ml+fallback braked to a stop on the last 50 m of its route (dev intersection, s19)."""
+    end = float(obs.route.arclength[-1]) - ROUTE_END_MARGIN_M - obs.vehicle.front_from_rear_axle - obs.route_progress
+    past = travel >= end
+    return past if past.any() else None
 
 
 def footprint_state_masks(s: np.ndarray, corners: np.ndarray, legality_map: LegalityMap) -> dict[str, np.ndarray]:

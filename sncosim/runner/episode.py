@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from sncosim.config import MAX_WARMUP_S
+from sncosim.config import MAX_WARMUP_S, ROUTE_END_MARGIN_M
 from sncosim.control import VehicleState, step_vehicle, track
 from sncosim.planners.base import Planner, PlannerInit, PlannerOutput
 from sncosim.planners.expert import EXPERT_NAME
@@ -30,7 +30,6 @@ from sncosim.sumo.session import SumoConfig, SumoSession
 from sncosim.types import AgentTable, Decision, EpisodeLog, Observation, Route, VehicleParams
 
 INSERTION_TIMEOUT_S = 60.0  # s the ego may wait for a free insertion spot (simulated time)
-ROUTE_END_MARGIN_M = 3.0  # m before the route's end where the episode counts as completed
 LOG_RADIUS_M = 60.0  # agents logged within this distance of the ego
 # SUMO drives the freshly inserted ego this long before the planner takes over: insertion can
 # place it right behind a leader (2.3 m at 14 m/s seen on the arterial); 3 s lets SUMO's driver
