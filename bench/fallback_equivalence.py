@@ -131,33 +131,12 @@ def random_scene(rng: np.random.Generator):
     return obs, prop
 
 
-def sumo_observations(scenario: str) -> tuple[str, list]:
-    """(network file, observations) of every car with a route in the last frame of 3 s of a SUMO scene (as
-    bench/ml_plan.py builds them)."""
-    from sncosim.ml.record import RecordJob, frames_from_table, record_scene
-    from sncosim.sumo.network import load_roadmap
-    from sncosim.sumo.observe import build_observation
-    from sncosim.types import VehicleParams
-
-    _, table, meta = record_scene(RecordJob(scenario, 1, 3.0))
-    frames = frames_from_table(table)
-    roadmap = load_roadmap(meta["network"])
-    out = []
-    for vid, kind in zip(frames[-1].ids, frames[-1].kinds):
-        if kind == "car" and vid in meta["routes"]:
-            try:
-                route = roadmap.route(tuple(meta["routes"][vid]))
-            except ValueError:
-                continue
-            out.append(build_observation(frames[-11:], roadmap, vid, route, VehicleParams()))
-    return meta["network"], out
-
-
 def jobs(seeds: int, n: int, scenarios: list[str]) -> list[tuple[str, str, object, object, bool]]:
     """(map, config name, observation, proposal, decide again on the executed trajectory) per decision; the
     map is 'micro' (tests/junction_microscenes.py's roadmap), 'micro-surface' (the same with its drivable
     area as the road surface: the kerb rule and the kerb buffer) or a SUMO network file."""
     from bench.fallback import scene
+    from sncosim.ml.record import last_frame_observations
     from tests import junction_microscenes as ms
 
     out = []
@@ -174,7 +153,7 @@ def jobs(seeds: int, n: int, scenarios: list[str]) -> list[tuple[str, str, objec
                             bool(rng.random() < 0.3)))
     rng = np.random.default_rng(7)
     for scenario in scenarios:  # real kerbs: SUMO's cars' observations with straight, curving and braking proposals
-        network, observations = sumo_observations(scenario)
+        network, observations = last_frame_observations(scenario)
         for obs in observations:
             for kappa in (0.0, -0.03, 0.03, -0.1, 0.1):
                 out.append((network, str(rng.choice(("ctrv", "lane"))), obs, ms.constant(obs, kappa=kappa), True))

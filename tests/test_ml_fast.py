@@ -44,21 +44,9 @@ def _max_diff(model: SafetyNetModel, fast: FastControls, arrays) -> float:
 @pytest.fixture(scope="module")
 def sumo_observations():
     """Observations of every car at the last step of a 3 s grid scene (as bench/ml_plan.py)."""
-    from sncosim.ml.record import RecordJob, frames_from_table, record_scene
-    from sncosim.sumo.network import load_roadmap
-    from sncosim.sumo.observe import build_observation
+    from sncosim.ml.record import last_frame_observations
 
-    _, table, meta = record_scene(RecordJob("scenarios/grid.toml", 1, 3.0))
-    frames = frames_from_table(table)
-    roadmap = load_roadmap(meta["network"])
-    out = []
-    for vid, kind in zip(frames[-1].ids, frames[-1].kinds):
-        if kind == "car" and vid in meta["routes"]:
-            try:
-                route = roadmap.route(tuple(meta["routes"][vid]))
-            except ValueError:
-                continue
-            out.append(build_observation(frames[-11:], roadmap, vid, route, VehicleParams()))
+    _, out = last_frame_observations("scenarios/grid.toml")
     assert len(out) >= 20
     return out
 

@@ -319,4 +319,27 @@ def scene_index(data: str | os.PathLike) -> dict[str, dict]:
     return out
 
 
-__all__ = ["RecordJob", "RecordedScene", "DemoError", "record", "record_scene", "iter_scenes", "scene_index"]
+def last_frame_observations(scenario: str, seconds: float = 3.0, seed: int = 1) -> tuple[str, list]:
+    """(network file, Observations) of every car with a routable route in the last frame of a
+    ``seconds``-long recording of ``scenario`` (SUMO drives everyone): real inputs for benches and
+    equivalence checks of the planners and the fallback."""
+    from sncosim.sumo.network import load_roadmap
+    from sncosim.sumo.observe import build_observation
+    from sncosim.types import VehicleParams
+
+    _, table, meta = record_scene(RecordJob(scenario, seed, seconds))
+    frames = frames_from_table(table)
+    roadmap = load_roadmap(meta["network"])
+    out = []
+    for vid, kind in zip(frames[-1].ids, frames[-1].kinds):
+        if kind == "car" and vid in meta["routes"]:
+            try:
+                route = roadmap.route(tuple(meta["routes"][vid]))
+            except ValueError:
+                continue
+            out.append(build_observation(frames[-11:], roadmap, vid, route, VehicleParams()))
+    return meta["network"], out
+
+
+__all__ = ["RecordJob", "RecordedScene", "DemoError", "record", "record_scene", "iter_scenes", "scene_index",
+           "last_frame_observations"]
