@@ -119,10 +119,15 @@ def test_kill_9_of_a_worker_is_retried_on_resume(tmp_path, baseline):
     proc = _start(matrix, out)
     # once the first cell is in, the workers are busy with the next ones (a cell takes ~1 s, the gap
     # ~ms); both are killed, so at least one dies with a cell in hand. One caught idle between cells
-    # is replaced and its next cell runs on the new worker.
+    # is replaced and its next cell runs on the new worker; on a loaded machine both were once caught
+    # idle, so the replacements are killed too (three rounds, 0.3 s apart: each has a cell by then).
     _wait_for(lambda: _cells(out) >= 1 and _workers(proc.pid), "the first cell")
-    for pid in _workers(proc.pid):
-        os.kill(pid, signal.SIGKILL)
+    for _ in range(3):
+        for pid in _workers(proc.pid):
+            os.kill(pid, signal.SIGKILL)
+        time.sleep(0.3)
+        if proc.poll() is not None:
+            break
     code, err = _finish(proc)
     df = pd.read_parquet(out / "results.parquet")
     died = df[df["error"].str.startswith("worker died")]
