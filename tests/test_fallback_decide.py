@@ -210,3 +210,27 @@ def test_kerb_buffer_takes_over_only_with_a_comfortable_candidate():
     only_emergency = FallbackContext.build(rm, FallbackConfig(off=frozenset(CANDIDATE_FAMILIES)))
     assert decide(obs, near, only_emergency).label == "feasible"
     assert decide(obs, near, FallbackContext.build(rm, FallbackConfig(off=frozenset({"legality"})))).label == "feasible"
+
+
+def test_a_candidate_that_keeps_out_of_the_kerb_buffer_beats_a_closer_one_that_enters_it():
+    """s20, Monaco: a corner-cutting proposal failed for its braking alone; the closest candidate was
+    its own path re-timed (proposal_path), which came within the kerb buffer, and a step later no
+    candidate could get clear of the kerb. Within a tier, a collision-free candidate that keeps out
+    of the buffer now goes first: here one back towards the lane centre."""
+    import dataclasses
+
+    rm = dataclasses.replace(RM, road_surface=RM.drivable_area)  # the micro road's right kerb at y = -1.6 m
+    context = FallbackContext.build(rm)
+    obs = ms.observation(v=10.0)
+    near = _drifting_right(obs, -0.53)  # right side 12 cm from the kerb at the end
+    s = near.states.copy()
+    t = 0.1 * np.arange(len(s))
+    s[:, 4] = np.where(t > 0, -1.0, 0.0)  # a step to -1 m/s²: the jerk fails the comfort preset
+    s[:, 3] = obs.ego.v - 1.0 * t
+    s[:, 0] = np.concatenate([[0.0], np.cumsum((s[1:, 3] + s[:-1, 3]) / 2 * 0.1)])
+    braking = dataclasses.replace(near, states=s)
+    d = decide(obs, braking, context)
+    assert d.label == "fallback" and "infeasible_jerk" in d.failed_checks
+    assert "kerb_buffer" not in d.failed_checks and "off_drivable" not in d.failed_checks
+    assert d.candidate_family != "proposal_path"  # the old choice: its own path, to 12 cm from the kerb
+    assert d.executed.states[:, 1].min() > -0.3  # keeps well clear of the kerb

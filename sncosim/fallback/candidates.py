@@ -57,7 +57,14 @@ OFF_LANE_LONGER = 1.5  # a second, gentler off-lane return
 OFF_LANE_MAX_M = 150.0  # m, longest off-lane return tried
 PRIORITY_STATES = "GMO"
 REF_DS_M = 0.5  # m, reference-line resampling
-REF_SMOOTH_M = 4.0  # m, moving-average window on the reference heading
+REF_SMOOTH_M = 4.0  # m, moving-average window on the reference heading (the shortest)
+# s: at speed the window is this much travel (s20). A network's polyline kink of Δθ has, after both
+# passes, |dκ/ds| <= Δθ / W²; at v that is a curvature rate v Δθ / W². With 4 m, a 15° kink of an
+# OpenStreetMap street at 14 m/s needed 0.23 1/(m s) against the actuator's 0.153: every Werling
+# candidate failed physical feasibility and only the corner-cutting proposal's own path was left (Monaco,
+# idm+fallback: then the kerb). 0.5 s x v keeps kinks up to ~28° feasible at any speed; below 8 m/s the
+# window stays 4 m (tight junction turns, where a longer one made the heading lag the path).
+REF_SMOOTH_S = 0.5
 # The curvature (dθ/ds of that heading) is averaged over the same window once more: a lane-join kink
 # then has a triangle of curvature (continuous, |dκ/ds| <= Δθ / W²) instead of a box whose edges jump.
 # With the box a 0.1 rad join inside a junction gave κ 0.024 1/m ending within 1 m, so every candidate
@@ -95,8 +102,15 @@ class ReferenceLine:
                 np.interp(s, self.s, self.kappa))
 
 
-def reference_line(centerline: np.ndarray, arclength: np.ndarray, s_from: float, s_to: float) -> ReferenceLine:
-    """Centre line between arc lengths ``s_from`` and ``s_to`` (straight beyond its ends), smoothed heading."""
+def reference_smoothing_m(speed_mps: float) -> float:
+    """m: the reference line's smoothing window at the ego's speed (REF_SMOOTH_M, REF_SMOOTH_S)."""
+    return max(REF_SMOOTH_M, REF_SMOOTH_S * max(float(speed_mps), 0.0))
+
+
+def reference_line(centerline: np.ndarray, arclength: np.ndarray, s_from: float, s_to: float,
+                   smooth_m: float = REF_SMOOTH_M) -> ReferenceLine:
+    """Centre line between arc lengths ``s_from`` and ``s_to`` (straight beyond its ends); heading and
+    curvature each a moving average over ``smooth_m`` (m)."""
     s = np.arange(s_from, s_to + REF_DS_M, REF_DS_M)
     x = np.interp(s, arclength, centerline[:, 0])
     y = np.interp(s, arclength, centerline[:, 1])
@@ -110,7 +124,7 @@ def reference_line(centerline: np.ndarray, arclength: np.ndarray, s_from: float,
             x[beyond] = base[0] + u[0] * ds
             y[beyond] = base[1] + u[1] * ds
     th = np.unwrap(np.arctan2(_gradient(y), _gradient(x)))
-    w = max(int(REF_SMOOTH_M / REF_DS_M), 1)
+    w = max(int(round(smooth_m / REF_DS_M)), 1)
     if len(th) > w:
         th = _moving_average(th, w)
     kappa = _gradient(th, REF_DS_M)
@@ -338,7 +352,8 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
     v_lim = max(min(obs.speed_limit, veh.max_speed), 0.0)
     reach = max(ego.v, v_lim) * t[-1] + 0.5 * veh.max_accel * t[-1] ** 2 + 40.0
     s_guess = float(obs.route_progress)
-    ref = reference_line(route.centerline, route.arclength, s_guess - 10.0, s_guess + reach)
+    ref = reference_line(route.centerline, route.arclength, s_guess - 10.0, s_guess + reach,
+                         reference_smoothing_m(ego.v))
     s0, d0, _ = project_to_polyline(np.array([[ego.x, ego.y]]), route.centerline, route.arclength)
     s0, d0 = float(s0[0]), float(d0[0])
     th_r, k_r = float(np.interp(s0, ref.s, ref.theta)), float(np.interp(s0, ref.s, ref.kappa))

@@ -8,7 +8,8 @@
    and the proposal's own path re-timed (unless the proposal's path is what failed);
 4. cheap filters: comfort / physical feasibility and legality of every candidate (filters.py);
 5. select (eq. 6): the feasible candidate closest in L2 to the proposal, collision-checked lazily
-   (selection.py), labelled 'fallback';
+   (selection.py), labelled 'fallback'; within a tier one that keeps out of the kerb buffer (as
+   stage 2b asks of the proposal) goes before one that enters it;
 6. emergency: when none is feasible, the least-harmful stop (emergency.py), labelled 'emergency'.
 """
 
@@ -70,7 +71,11 @@ def decide(
                                     enabled=config.uses("collision"))
 
     # 5 select (eq. 6); a non-finite proposal is measured by its finite states (or the ego's path)
-    chosen = context.selector.select(finite_reference(proposal, observation), screen, collisions)
+    def kerb(rows: np.ndarray) -> np.ndarray:
+        return entering_kerb_buffer(candidates.states[rows], observation, legality_map)
+
+    chosen = context.selector.select(finite_reference(proposal, observation), screen, collisions,
+                                     kerb_entries=kerb if config.uses("legality") else None)
     if buffer_only and (chosen is None or not screen.comfort_ok[chosen]):
         return feasible
     if chosen is not None:
@@ -86,15 +91,23 @@ def enters_kerb_buffer(states: np.ndarray, observation: Observation, legality_ma
     """Stage 2b: the proposal (T, 7) comes within the kerb buffer (legality_map.kerb_buffer) after
     being clear of it: the layer takes over while candidates still have room. A proposal that starts
     within the buffer (a tight turn on the lane centre) answers to off_drivable's 5 cm only."""
-    if legality_map is None or legality_map.kerb_buffer is None or not np.isfinite(states).all():
+    if not np.isfinite(states).all():
         return False
-    inside = legality_map.kerb_buffer.boxes_inside(footprint_corners(states[None], observation.vehicle))[0]
-    past = past_route_end(bumper_travel(states[None], observation.vehicle), observation)
+    return bool(entering_kerb_buffer(states[None], observation, legality_map)[0])
+
+
+def entering_kerb_buffer(states: np.ndarray, observation: Observation, legality_map) -> np.ndarray:
+    """(N,) of plans (N, T, 7): the footprint comes within the kerb buffer after being clear of it
+    (stage 2b's rule; states past the route's end count as clear). All False without a buffer."""
+    if legality_map is None or legality_map.kerb_buffer is None:
+        return np.zeros(len(states), bool)
+    clear = legality_map.kerb_buffer.boxes_inside(footprint_corners(states, observation.vehicle))
+    past = past_route_end(bumper_travel(states, observation.vehicle), observation)
     if past is not None:
-        inside = inside | past[0]  # the map may end there (legality.past_route_end)
-    if not inside.any():
-        return False
-    return bool((~inside[int(np.argmax(inside)):]).any())
+        clear = clear | past  # the map may end there (legality.past_route_end)
+    first_clear = np.argmax(clear, axis=1)
+    after = np.arange(clear.shape[1])[None] >= first_clear[:, None]
+    return clear.any(axis=1) & (~clear & after).any(axis=1)
 
 
 def candidate_set(observation: Observation, proposal: Trajectory, config, path_ok: bool = True) -> Candidates:

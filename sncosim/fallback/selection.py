@@ -11,10 +11,18 @@ TTC dips below 1.5 s while it brakes beats a jerk-limited maximum-braking stop t
 (that is what made the layer emergency-brake at 2.5 m/s with 4 m to a queue). Emergency stops
 are kept for real emergencies: every candidate would collide, break a rule or exceed the physical
 limits, or no comfortable one is safe.
+
+Kerb buffer (s20): within a tier, a collision-free candidate whose footprint comes within the kerb
+buffer after being clear of it (``kerb_entries``, stage 2b's rule for the proposal) is taken only
+when no collision-free candidate of the tier keeps out of it. Closest-first alone handed a
+corner-cutting proposal's re-timed path (proposal_path) the wheel 1.5 cm inside the buffer; a step
+later no candidate could get clear of the kerb (Monaco, idm+fallback: an emergency stop and a kerb
+contact, where a lane-centre candidate 0.65 m from the kerb had passed every check).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,21 +49,32 @@ class ClosestFeasibleSelector:
 
     chunk_size: int = COLLISION_CHUNK
 
-    def select(self, proposal_states: np.ndarray, screen: CandidateScreen,
-               collisions: LazyCollisionCheck) -> int | None:
-        """Index of the chosen candidate (of ``collisions.states``), or None when none passes."""
+    def select(self, proposal_states: np.ndarray, screen: CandidateScreen, collisions: LazyCollisionCheck,
+               kerb_entries: Callable[[np.ndarray], np.ndarray] | None = None) -> int | None:
+        """Index of the chosen candidate (of ``collisions.states``), or None when none passes.
+        ``kerb_entries``: candidate indices (K,) -> (K,) bool, the candidate enters the kerb buffer."""
         distance = l2_distances(collisions.states, proposal_states)
         for feasible in (screen.comfort_ok, screen.physical_ok):
             order = np.flatnonzero(feasible & screen.legal_ok)
             order = order[np.argsort(distance[order], kind="stable")]
             start = 0
+            entering = None  # the closest collision-free candidate that enters the kerb buffer
             while start < len(order):
                 size = min(FIRST_COLLISION_CHUNK, self.chunk_size) if start == 0 else self.chunk_size
                 chunk, start = order[start : start + size], start + size
                 collisions.check(chunk)
                 collision_free = chunk[~collisions.collides[chunk]]
-                if len(collision_free):
+                if not len(collision_free):
+                    continue
+                if kerb_entries is None:
                     return int(collision_free[0])
+                clean = collision_free[~kerb_entries(collision_free)]
+                if len(clean):
+                    return int(clean[0])
+                if entering is None:
+                    entering = int(collision_free[0])
+            if entering is not None:
+                return entering
             # every candidate of this tier was collision-checked above: the closest that is safe
             # (boxes clear, RSS distance kept) though a close call (TTC or headway) beats a harder tier
             safe = order[~collisions.unsafe[order]]

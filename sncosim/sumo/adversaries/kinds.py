@@ -112,6 +112,7 @@ class Behaviour:
         self._seen: set[str] = set()
         self._asked: dict[str, float] = {}
         self._place: dict[str, tuple[str, float]] = {}  # vid -> (lane, front position m) once inserted
+        self._refused = False  # SUMO did not insert a spawned actor (Leader retries slower)
 
     def settle(self) -> None:
         """Actors inserted further ahead than wanted (SUMO refuses an insertion closer than the
@@ -228,20 +229,27 @@ class CrossingFoe(Behaviour):
                         or (front and s_front > pos - foe.lengths[0] - length - logic.SPAWN_CLEAR_M)):
                     continue
                 vid = self.actor_id()
-                self._spawn_actor(vid, foe, pos, cfg.speed_mps)
+                v0 = self._spawn_actor(vid, foe, pos, cfg.speed_mps)
                 self.actor = vid
                 log(vid, f"spawned {self.vclass} on {foe.in_lane} {foe.lengths[0] - pos:.1f} m before its line "
-                         f"at {cfg.speed_mps:.1f} m/s", False)
+                         f"at {v0:.1f} m/s", False)
                 self._release(foe, s_ego, s_foe, view, log)
                 return
         elif self.phase == "acting":
             self._follow(view, log)
 
-    def _spawn_actor(self, vid: str, foe: LanePath, pos: float, speed: float) -> None:
+    def _spawn_actor(self, vid: str, foe: LanePath, pos: float, speed: float) -> float:
+        """Spawn ``vid`` at ``pos`` (m) of the foe's in-lane; returns its depart speed (m/s): ``speed``,
+        or less where SUMO would refuse it (logic.insertable_speed before the foe's line; the release
+        then sets the speed it acts with)."""
         tid = CAR_TYPE if self.vclass == "passenger" else f"sncosim_adv_{self.vclass}_{self.cfg.length_m:.0f}"
         _ensure_type(tid, self.vclass, length=self.cfg.length_m)
         edges = [self.roadmap.lanes[foe.in_lane].edge_id, self.roadmap.lanes[foe.out_lane].edge_id]
+        ls = _ls()
+        speed = min(speed, logic.insertable_speed(foe.lengths[0] - pos, ls.vehicletype.getDecel(tid),
+                                                  ls.vehicletype.getTau(tid)))
         _spawn(vid, edges, self.roadmap.lanes[foe.in_lane].index, pos, speed, tid)
+        return speed
 
     def _release(self, foe: LanePath, s_ego: float, s_foe: float, view: EgoView, log) -> None:
         ls = _ls()
@@ -419,7 +427,11 @@ class Leader(Behaviour):
             ahead = pos + logic.LEADER_INSERT_AHEAD_S * view.speed  # m: where SUMO accepts it; moved back next step
             if ahead > lane_len - 1.0 or not _lane_free(view.lane, ahead, 5.0, clear=3.0):
                 return
-            _spawn(self.actor, _route_from(view), view.lane_index, ahead, view.speed, CAR_TYPE)
+            speed = view.speed
+            if self._refused:  # SUMO refused it at the ego's speed: as fast as it can stop at the lane's end
+                speed = min(speed, logic.insertable_speed(lane_len - ahead, ls.vehicletype.getDecel(CAR_TYPE),
+                                                          ls.vehicletype.getTau(CAR_TYPE)))
+            _spawn(self.actor, _route_from(view), view.lane_index, ahead, speed, CAR_TYPE)
             self._place[self.actor] = (view.lane, pos)
             ls.vehicle.setLaneChangeMode(self.actor, ego_mod.REFERENCE_LANE_CHANGE_MODE)  # stays in the ego's lane
             log(self.actor, f"spawned leader {want:.1f} m ahead of the ego on {view.lane}", False)
@@ -453,6 +465,7 @@ class SuddenBrakeLeader(Leader):
             self._place.pop(a, None)
             self.phase, self.actor = "waiting", ""
             self._asked.pop(a, None)
+            self._refused = True
             log(a, "was not inserted; trying again", False)
             return
         if self.phase == "done" or self.gone(a):

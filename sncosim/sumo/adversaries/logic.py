@@ -85,6 +85,23 @@ def fires(tta_s: float, trigger_tta_s: float) -> bool:
     return math.isfinite(tta_s) and tta_s <= trigger_tta_s
 
 
+# SUMO inserts a vehicle with a given departSpeed only if it could stop before every link ahead that
+# it may not pass (a red, or a link that never turns 'G'); otherwise it delays the insertion, or drops
+# the vehicle with "will not be able to depart ... never switches to 'G'". The default car type's
+# decel (m/s^2) and tau (s) in Krauss's safe stop speed; INSERTION_SPEED_MARGIN keeps clear of the edge.
+INSERTION_DECEL_MPS2 = 4.5
+INSERTION_TAU_S = 1.0
+INSERTION_SPEED_MARGIN = 0.9
+
+
+def insertable_speed(distance_m: float, decel_mps2: float = INSERTION_DECEL_MPS2,
+                     tau_s: float = INSERTION_TAU_S) -> float:
+    """m/s: the highest speed at which SUMO accepts an insertion ``distance_m`` before a link the
+    vehicle must stop at (Krauss's safe stop speed -b tau + sqrt((b tau)^2 + 2 b d), with a margin)."""
+    bt = decel_mps2 * tau_s
+    return INSERTION_SPEED_MARGIN * (-bt + math.sqrt(bt * bt + 2.0 * decel_mps2 * max(distance_m, 0.0)))
+
+
 def stop_decel(speed_mps: float, distance_m: float) -> float:
     """m/s^2 needed to stop from ``speed_mps`` within ``distance_m`` (inf at 0 m)."""
     return math.inf if distance_m <= 0.0 else speed_mps * speed_mps / (2.0 * distance_m)
