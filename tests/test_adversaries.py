@@ -160,8 +160,8 @@ def test_pedestrian_is_on_the_crosswalk_while_its_signal_is_red():
 def test_jaywalker_is_placed_on_an_edge_with_a_sidewalk():
     """Monaco (OSM): the ego's out-edge of this approach has no sidewalk; a person put there made
     SUMO end the whole simulation at the insertion ("could not find sidewalk", s19)."""
-    base = load_scenes(REPO / "scenarios" / "stress" / "monaco.toml")[46]
-    assert base.adversaries[0].kind == "jaywalker"
+    base = _monaco(["-1645#1", "-1645#0", "1745"], 117.5, "9424 -1645#0 left, early green, jaywalker@0.9",
+                   "jaywalker", 0.9, "9424")
     seen = []
 
     def probe(ls, ctrl):
@@ -169,8 +169,38 @@ def test_jaywalker_is_placed_on_an_edge_with_a_sidewalk():
         if pid and pid in ls.person.getIDList():
             seen.append(ls.person.getLaneID(pid))
 
-    ctrl = _run(replace(base, seed=1), probe)
+    ctrl = _run(base, probe)
     assert seen and any(e[4] for e in ctrl.events), ctrl.events
+
+
+def _monaco(route, warmup_s, label, kind, intensity, junction):
+    """A Monaco (OSM) scene written out (the generated stress file is regenerated from time to time)."""
+    return replace(load_scenes(REPO / "scenarios" / "stress" / "monaco.toml")[0], ego_route=tuple(route),
+                   warmup_s=warmup_s, label=label, seed=1,
+                   adversaries=(AdversarySpec(kind=kind, intensity=intensity, junction=junction),))
+
+
+def test_a_foe_spawned_close_to_a_permissive_line_is_inserted_and_acts():
+    """s20: the left-turner spawned 3 m before its permissive ('g', never 'G') line at 8.6 m/s could
+    not have stopped there, so SUMO dropped it ("will not be able to depart ... never switches to
+    'G'") and the adversary never acted (Monaco: left_turn_no_yield acted in 0 of 9 scenes). It now
+    departs at a speed SUMO accepts and is released from there."""
+    scene = _monaco(["-1325#2", "1345#1"], 71.1, "cluster_5604_5747 -1325#2 right, late green, "
+                    "left_turn_no_yield@0.9", "left_turn_no_yield", 0.9, "cluster_5604_5747")
+    present = []
+    ctrl = _run(scene, lambda ls, ctrl: present.append(ctrl.behaviours[0].actor in ls.vehicle.getIDList()),
+                steps=120)
+    assert any(present), ctrl.events
+    assert any(e[4] and "entered the junction" in e[3] for e in ctrl.events), ctrl.events
+
+
+def test_insertable_speed_is_krauss_safe_stop_speed():
+    """SUMO's insertion check: from insertable_speed (without the margin) a Krauss car stops within
+    the distance (v tau + v^2 / 2b = d)."""
+    for d in (0.0, 3.0, 10.0, 40.0):
+        v = logic.insertable_speed(d) / logic.INSERTION_SPEED_MARGIN
+        assert v * logic.INSERTION_TAU_S + v * v / (2 * logic.INSERTION_DECEL_MPS2) == pytest.approx(d, abs=1e-9)
+    assert logic.insertable_speed(3.0) < logic.insertable_speed(10.0)
 
 
 def test_sudden_brake_leader_decelerates_beyond_its_type_decel():

@@ -80,3 +80,42 @@ def test_stress_file_is_what_its_command_writes(path, tmp_path, capsys):
         assert (a.ego_route, a.warmup_s, a.label, a.adversaries, a.network) == \
             (b.ego_route, b.warmup_s, b.label, b.adversaries, b.network)
     assert load_scenario(path).tags == ("signalized", "stress")
+
+
+@pytest.mark.parametrize("path", GENERATED, ids=lambda p: p.stem)
+def test_every_generated_adversary_has_someone_to_act_with(path):
+    """s20: the generator crosses a kind only with approaches where it can act (a red-light runner
+    needs a crossing straight foe path of the ego's signal: in s19's Monaco file 7 of 8 had none,
+    so those scenes tested nothing)."""
+    from sncosim.roadmap import route_lane_sequence
+    from sncosim.sumo.adversaries import can_act
+    from sncosim.sumo.network import load_roadmap
+
+    scenes = load_scenes(path)
+    roadmap = load_roadmap(str(scenes[0].network))
+    for scene in scenes:
+        seq = route_lane_sequence(roadmap, scene.ego_route)
+        spec = scene.adversaries[0]
+        through = [(a, c.to_lane) for a in seq for c in roadmap.connections.get(a, ())
+                   if c.tls_id and c.via in seq and roadmap.edge_to_node.get(roadmap.lanes[a].edge_id) == spec.junction]
+        assert through, scene.label
+        assert any(can_act(spec.kind, roadmap, a, b) for a, b in through), scene.label
+
+
+def test_a_red_light_runner_needs_a_crossing_straight_foe():
+    """Monaco's signal 11141 has two approaches whose paths only merge: no red-light runner there;
+    the single intersection has one for each approach (its cross street)."""
+    from sncosim.sumo.adversaries import can_act
+    from sncosim.sumo.network import load_roadmap
+
+    monaco = load_roadmap(str(REPO / "networks" / "monaco" / "monaco.net.xml"))
+    assert not can_act("red_light_runner", monaco, "1459#0_0", "-427919#0_0")
+    assert can_act("jaywalker", monaco, "1459#0_0", "-427919#0_0")  # not a crossing foe: anywhere
+    assert not can_act("red_light_runner", monaco, "1459#0_0", "no_such_lane")
+    scene = load_scenes(REPO / "scenarios" / "intersection.toml")[0]
+    rm = load_roadmap(str(scene.network))
+    from sncosim.roadmap import route_lane_sequence
+
+    seq = route_lane_sequence(rm, ("W_in", "E_out"))
+    a, b = next((x, c.to_lane) for x in seq for c in rm.connections.get(x, ()) if c.tls_id and c.via in seq)
+    assert can_act("red_light_runner", rm, a, b)

@@ -89,6 +89,7 @@ def plan_entries(inputs: StressInputs, *, adversaries: tuple[str, ...] = (), int
     """The entries of a stress file, in (approach, timing, kind, intensity) order; at most
     ``max_entries`` of them (:func:`balanced_subset`). Raises ConfigError when the
     network has no signalized approach to time."""
+    from sncosim.sumo.adversaries import can_act  # noqa: PLC0415 - libsumo-free, but heavy
     from sncosim.sumo.network import load_roadmap  # noqa: PLC0415 - the one network reader
     from sncosim.sumo.programs import read_programs  # noqa: PLC0415
 
@@ -112,6 +113,14 @@ def plan_entries(inputs: StressInputs, *, adversaries: tuple[str, ...] = (), int
     advs = [((k, i),) for k in adversaries for i in intensities] or [()]
     entries = []
     for a in aps:
+        exit_lane = _exit_lane(roadmap, a)
+
+        def acts(kind: str, a=a, exit_lane=exit_lane) -> bool:
+            # a kind is crossed only with approaches where it has someone to act with (a red-light
+            # runner needs a crossing straight foe path: on Monaco 7 of 8 drawn entries had none)
+            return (a.direction in KIND_DIRECTIONS.get(kind, (a.direction,))
+                    and can_act(kind, roadmap, a.stop_lane, exit_lane))
+
         program = programs.get(a.tls_id)
         if program is None or program.type != "static":  # only static programs can be timed offline
             continue
@@ -120,14 +129,21 @@ def plan_entries(inputs: StressInputs, *, adversaries: tuple[str, ...] = (), int
                            base_warmup_s=inputs.base_warmup_s, step_s=inputs.step_s)
             if w is None:
                 continue
-            entries += [StressEntry(a, t, w, adv) for adv in advs
-                        if all(a.direction in KIND_DIRECTIONS.get(k, (a.direction,)) for k, _ in adv)]
+            entries += [StressEntry(a, t, w, adv) for adv in advs if all(acts(k) for k, _ in adv)]
     if not entries:
         raise ConfigError(f"{inputs.network}: no signalized approach with a static program to time "
                           f"({len(aps)} approaches)")
     if max_entries is not None and len(entries) > max_entries:
         entries = balanced_subset(entries, max_entries)
     return entries
+
+
+def _exit_lane(roadmap, a: Approach) -> str:
+    """The lane of ``a.out_edge`` that the ego's stop lane connects to through the signal ('' if none)."""
+    for c in roadmap.connections.get(a.stop_lane, ()):
+        if roadmap.lanes[c.to_lane].edge_id == a.out_edge and c.tls_id:
+            return c.to_lane
+    return ""
 
 
 def balanced_subset(entries: list[StressEntry], n: int) -> list[StressEntry]:

@@ -5,6 +5,7 @@ junction, one behaviour per kind of ``config.ADVERSARY_KINDS``, and the per-epis
     AdversaryController    made per episode from ``scene.adversaries``; ``step()`` once per SUMO
                            step (before it) in both rollouts; ``events`` is the log
     logic                  what intensity means in numbers, when a kind fires (pure)
+    can_act                whether a kind has a foe to act with at an approach (the network alone)
 
 An event is (time s, kind, actor id, what it did, acted); ``acted`` False for preparation
 (spawning, taking a vehicle over), True for misbehaviour.
@@ -18,7 +19,7 @@ import numpy as np
 
 from sncosim.roadmap import RoadMap
 from sncosim.sumo.adversaries import kinds
-from sncosim.sumo.adversaries.junction import JunctionTracker
+from sncosim.sumo.adversaries.junction import JunctionTracker, lane_path, network_foe_paths
 
 ADVERSARIES: dict[str, type[kinds.Behaviour]] = {
     "red_light_runner": kinds.RedLightRunner,
@@ -32,6 +33,22 @@ ADVERSARIES: dict[str, type[kinds.Behaviour]] = {
     "blocked_lane": kinds.BlockedLane,
     "inattentive_follower": kinds.InattentiveFollowers,
 }
+
+def can_act(kind: str, roadmap: RoadMap, in_lane: str, out_lane: str) -> bool:
+    """Whether adversary ``kind`` has someone to act with for an ego driving ``in_lane`` ->
+    ``out_lane`` through a signal, judged from the network: a crossing foe needs a foe path of its
+    sort (its ``pick_paths``) that meets the ego's (kinds.foe_conflicts); the other kinds act on the
+    ego's own lane, or with pedestrians, anywhere. False when the lanes are not connected by a signal."""
+    conn = [c for c in roadmap.connections.get(in_lane, ()) if c.to_lane == out_lane and c.tls_id]
+    if not conn:
+        return False
+    cls = ADVERSARIES[kind]
+    if not issubclass(cls, kinds.CrossingFoe):
+        return True
+    c = conn[0]
+    ego = lane_path(roadmap, in_lane, c.via, out_lane, c.tls_id, c.link_index)
+    return bool(cls.pick_paths(roadmap, ego, kinds.foe_conflicts(ego, network_foe_paths(roadmap, ego))))
+
 
 AdversaryEvent = tuple[float, str, str, str, bool]  # time s, kind, actor id, what it did, acted
 

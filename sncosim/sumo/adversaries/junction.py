@@ -80,6 +80,22 @@ def lane_path(roadmap: RoadMap, in_lane: str, via: str, out_lane: str, tls_id: s
                     tls_id=tls_id, link_index=link_index, direction=direction)
 
 
+def network_foe_paths(roadmap: RoadMap, ego: LanePath) -> list[LanePath]:
+    """JunctionTracker.foe_paths from the network file alone: every car connection of the ego's
+    signal (``ego.tls_id``) that does not start on the ego's edge (the scene generator's check)."""
+    ego_edge = roadmap.lanes[ego.in_lane].edge_id
+    out = []
+    for from_lane, cs in roadmap.connections.items():
+        lane = roadmap.lanes.get(from_lane)
+        if lane is None or lane.edge_id == ego_edge or not lane.allows_car or lane.is_internal:
+            continue
+        for c in cs:
+            if c.tls_id == ego.tls_id and c.link_index >= 0 and c.to_lane in roadmap.lanes \
+                    and roadmap.lanes[c.to_lane].allows_car:
+                out.append(lane_path(roadmap, from_lane, c.via, c.to_lane, c.tls_id, c.link_index))
+    return sorted(out, key=lambda p: p.link_index)
+
+
 def conflict(ego: LanePath, foe: LanePath) -> tuple[float, float] | None:
     """(s along the ego's path, s along the foe's) of the first point where the foe's path through
     the junction meets the ego's, past both stop lines; None when they do not meet."""

@@ -149,6 +149,20 @@ class Behaviour:
 # ------------------------------------------------------------------ crossing foes
 
 
+CONFLICT_PAST_JUNCTION_M = 20.0  # m: a foe path meeting the ego's this far past the junction still counts
+
+
+def foe_conflicts(ego: LanePath, foes: list[LanePath]) -> list[tuple[LanePath, float, float]]:
+    """(foe path, s along the ego's path, s along the foe's) of each foe path meeting the ego's within
+    the junction or CONFLICT_PAST_JUNCTION_M past it (junction.conflict)."""
+    out = []
+    for p in foes:
+        c = conflict(ego, p)
+        if c is not None and c[0] <= ego.junction_length + CONFLICT_PAST_JUNCTION_M:
+            out.append((p, *c))
+    return out
+
+
 class CrossingFoe(Behaviour):
     """A foe that crosses or merges into the ego's path through the junction, timed so that it
     reaches the conflict point ``offset_s`` after the ego (at the ego's speed now): a queued
@@ -158,7 +172,8 @@ class CrossingFoe(Behaviour):
 
     vclass = "passenger"
 
-    def pick_paths(self, ego: LanePath, foes: list[tuple[LanePath, float, float]]) -> list:
+    @classmethod
+    def pick_paths(cls, roadmap: RoadMap, ego: LanePath, foes: list[tuple[LanePath, float, float]]) -> list:
         """The candidate foe paths in order of preference (subclasses choose)."""
         raise NotImplementedError
 
@@ -170,12 +185,7 @@ class CrossingFoe(Behaviour):
         self.s_release = -math.inf
 
     def _candidates(self, ego: LanePath) -> list:
-        out = []
-        for p in self.tracker.foe_paths():
-            c = conflict(ego, p)
-            if c is not None and c[0] <= ego.junction_length + 20.0:
-                out.append((p, *c))
-        return self.pick_paths(ego, out)
+        return self.pick_paths(self.roadmap, ego, foe_conflicts(ego, self.tracker.foe_paths()))
 
     def _may_release(self, foe: LanePath) -> bool:
         return True
@@ -318,7 +328,8 @@ def _ranked(foes, key) -> list:
 class RedLightRunner(CrossingFoe):
     """A cross-street vehicle that drives straight into the junction on red while the ego has green."""
 
-    def pick_paths(self, ego, foes):
+    @classmethod
+    def pick_paths(cls, roadmap, ego, foes):
         h = ego.heading_at_line()
         cross = [f for f in foes if f[0].direction == "s"
                  and math.radians(45) < angle_between(h, f[0].heading_at_line())
@@ -332,7 +343,8 @@ class RedLightRunner(CrossingFoe):
 class LeftTurnNoYield(CrossingFoe):
     """An oncoming left-turner that takes the ego's right of way."""
 
-    def pick_paths(self, ego, foes):
+    @classmethod
+    def pick_paths(cls, roadmap, ego, foes):
         h = ego.heading_at_line()
         opp = [f for f in foes if f[0].direction in "lL" and _opposite(h, f[0])]
         return _ranked(opp, key=lambda f: f[1])
@@ -342,9 +354,10 @@ class GapTaker(CrossingFoe):
     """An impatient minor-road or right-turn-on-red driver that merges into the ego's exit or
     crosses its path in a short gap ahead of the ego."""
 
-    def pick_paths(self, ego, foes):
-        out_edge = self.roadmap.lanes[ego.out_lane].edge_id
-        merge = [f for f in foes if self.roadmap.lanes[f[0].out_lane].edge_id == out_edge and f[0].direction in "rR"]
+    @classmethod
+    def pick_paths(cls, roadmap, ego, foes):
+        out_edge = roadmap.lanes[ego.out_lane].edge_id
+        merge = [f for f in foes if roadmap.lanes[f[0].out_lane].edge_id == out_edge and f[0].direction in "rR"]
         rest = [f for f in foes if f not in merge and f[0].direction in "rRs"]
         return _ranked(merge, key=lambda f: f[1]) + _ranked(rest, key=lambda f: f[1])
 
@@ -366,7 +379,8 @@ class TurningTruck(CrossingFoe):
         super().__init__(*a, **kw)
         self.vclass = "bus" if self.rng.random() < 0.5 else "truck"
 
-    def pick_paths(self, ego, foes):
+    @classmethod
+    def pick_paths(cls, roadmap, ego, foes):
         h = ego.heading_at_line()
         opp = [f for f in foes if f[0].direction in "lL" and _opposite(h, f[0])]
         turns = [f for f in foes if f not in opp and f[0].direction in "lLrR"]
