@@ -194,6 +194,29 @@ def test_a_foe_spawned_close_to_a_permissive_line_is_inserted_and_acts():
     assert any(e[4] and "entered the junction" in e[3] for e in ctrl.events), ctrl.events
 
 
+@pytest.mark.parametrize("scene", ["intersection", "monaco"])
+def test_network_foe_paths_are_the_ones_sumo_reports(scene):
+    """The generator's check (adversaries.can_act) reads the foe paths from the network file; they
+    are the tracker's, which reads SUMO's controlled links of the ego's signal."""
+    from sncosim.sumo.adversaries.junction import network_foe_paths
+
+    if scene == "intersection":
+        base = _scene("red_light_runner")
+    else:
+        base = _monaco(["-1325#2", "1345#1"], 71.1, "m", "left_turn_no_yield", 0.9, "cluster_5604_5747")
+    found = []
+
+    def probe(ls, ctrl):
+        tr = ctrl.behaviours[0].tracker
+        if tr.path is not None and not found:
+            key = lambda p: (p.in_lane, p.out_lane, p.link_index)  # noqa: E731
+            found.append((sorted(map(key, tr.foe_paths())), sorted(map(key, network_foe_paths(tr.roadmap, tr.path)))))
+
+    _run(base, probe, steps=5)
+    (live, offline), = found
+    assert live and live == offline
+
+
 def test_insertable_speed_is_krauss_safe_stop_speed():
     """SUMO's insertion check: from insertable_speed (without the margin) a Krauss car stops within
     the distance (v tau + v^2 / 2b = d)."""
