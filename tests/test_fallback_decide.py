@@ -234,3 +234,23 @@ def test_a_candidate_that_keeps_out_of_the_kerb_buffer_beats_a_closer_one_that_e
     assert "kerb_buffer" not in d.failed_checks and "off_drivable" not in d.failed_checks
     assert d.candidate_family != "proposal_path"  # the old choice: its own path, to 12 cm from the kerb
     assert d.executed.states[:, 1].min() > -0.3  # keeps well clear of the kerb
+
+
+def test_a_leader_braking_hard_is_predicted_to_stop_and_the_base_plans_hard_braking_is_not_softened():
+    """s20, intersection stress scene: the leader 8 m ahead brakes at 7.2 m/s² from 13.6 m/s; the base
+    planner brakes hard too (fails the comfort preset only). With constant-speed prediction a comfortable
+    stop looked collision-free, replaced the hard braking and hit the leader. The braking leader is now
+    predicted to brake to rest (prediction.BRAKING_PREDICT_MPS2): the layer keeps a stop that ends clear
+    of where the leader really stops."""
+    from sncosim.types import VehicleParams
+
+    veh = VehicleParams()
+    gap0, v_lead, b_lead = 8.0, 13.6, 7.2
+    x_lead = veh.front_from_rear_axle + gap0 + 2.25  # the leader's box centre (4.5 m long)
+    obs = ms.observation(v=13.2, agents=[ms.agent("L", x_lead, 0.0, v=v_lead, a=-b_lead)])
+    proposal = ms.constant(obs, a0=-6.5)  # the base's hard braking: a jump to -6.5 m/s² (comfort fails)
+    d = decide(obs, proposal, CONTEXT)
+    assert d.label in ("fallback", "emergency") and "infeasible_jerk" in d.failed_checks
+    stop_lead = x_lead + v_lead**2 / (2 * b_lead)  # where the leader comes to rest
+    front_end = d.executed.states[:, 0].max() + veh.front_from_rear_axle
+    assert front_end < stop_lead - 2.25, (d.candidate_family, front_end, stop_lead - 2.25)

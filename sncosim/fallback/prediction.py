@@ -14,6 +14,11 @@ A predictor maps the observed agents to ``AgentForecast``: box-centre poses (M, 
   swept across the ego's approach lane 40 m away, 2.5 s ahead, and the layer braked the ego for one
   step at a time (idm+fallback's jerk below -5 m/s^3 at the intersection, s19).
 
+Speed along the predicted path: constant, except for a vehicle braking harder than
+BRAKING_PREDICT_MPS2, which keeps its deceleration until it stops (s20). With constant speed a leader
+braking at 7.2 m/s^2 was predicted to drive on: a comfortable stop looked collision-free, replaced
+the base planner's hard braking, and hit it (idm+fallback, sudden-brake leader, intersection).
+
 ``displacement_errors`` gives open-loop ADE/FDE (min over modes) against the actual future.
 """
 
@@ -35,6 +40,9 @@ MAX_BRANCHES = 4  # modes per agent at most
 LATERAL_FADE_S = 2.0  # s over which an agent's offset from the centre line fades to zero
 MAX_LANE_OFFSET_M = 2.5  # an agent further than this from its lane's centre line uses CTRV
 STATIC_AFTER_S = 2.0  # Observation.static_obstacles threshold
+# m/s^2: an agent decelerating harder than this is predicted to keep braking to a stop. Above SUMO's
+# dawdling (Krauss sigma 0.5 x accel 2.6 = 1.3 m/s^2) and ordinary slowing; below its normal decel 4.5.
+BRAKING_PREDICT_MPS2 = 3.0
 
 
 @dataclass(frozen=True)
@@ -86,9 +94,28 @@ def _yaw_rates(agents: tuple[AgentTrack, ...], dt: float) -> np.ndarray:
     return np.clip(w, -MAX_YAW_RATE, MAX_YAW_RATE)
 
 
+def braking_time(v: np.ndarray, a: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(tau s, speed m/s), each (A, T), of (A,) agents at speeds ``v`` (m/s) over times ``t`` (T,):
+    an agent covers v tau by time t. tau = t (constant speed), except for agents with ``a`` below
+    -BRAKING_PREDICT_MPS2, which brake at ``a`` to rest (tau = (v t_b - a t_b^2 / 2) / v, t_b = min(t, t_stop))."""
+    v = np.asarray(v, float)
+    a = np.asarray(a, float)
+    tau = np.broadcast_to(np.asarray(t, float)[None], (len(v), len(t))).copy()
+    speed = np.repeat(v[:, None], len(t), axis=1)
+    braking = (a < -BRAKING_PREDICT_MPS2) & (v > 0.0)
+    if braking.any():
+        b, vb = -a[braking][:, None], v[braking][:, None]
+        tb = np.minimum(np.asarray(t, float)[None], vb / b)
+        tau[braking] = tb - 0.5 * b * tb * tb / vb
+        speed[braking] = np.maximum(vb - b * np.asarray(t, float)[None], 0.0)
+    return tau, speed
+
+
 def _ctrv(x0, y0, th0, v, w, t):
-    """Constant speed / yaw rate poses for (A,) initial states at times (T,) -> (A, T) each."""
-    th = th0[:, None] + w[:, None] * t[None]
+    """Constant speed / yaw rate poses for (A,) initial states at times ``t`` (T,) or per agent
+    (A, T) (braking_time's tau) -> (A, T) each."""
+    tt = t if np.ndim(t) == 2 else t[None]
+    th = th0[:, None] + w[:, None] * tt
     straight = np.abs(w) < 1e-3
     ws = np.where(straight, 1.0, w)[:, None]
     xs = np.where(straight[:, None], x0[:, None] + v[:, None] * t * np.cos(th0)[:, None],
@@ -121,11 +148,12 @@ class ConstantVelocityTurnRate:
         x0, y0, th0, v = _agent_arrays(agents)
         static, ped = _meta(agents)
         v = np.where(static, 0.0, v)
-        xs, ys, th = _ctrv(x0, y0, th0, v, _yaw_rates(agents, dt), t)
+        tau, speed = braking_time(v, np.array([a.a for a in agents], float), t)
+        xs, ys, th = _ctrv(x0, y0, th0, v, _yaw_rates(agents, dt), tau)
         n = len(agents)
         return AgentForecast(
             agent_ids=tuple(a.id for a in agents), agent_index=np.arange(n), x=xs, y=ys, theta=th,
-            v=np.repeat(v[:, None], steps + 1, axis=1), length=np.array([a.length for a in agents], float),
+            v=speed, length=np.array([a.length for a in agents], float),
             width=np.array([a.width for a in agents], float), probability=np.ones(n), static=static,
             pedestrian=ped, dt=dt,
         )
@@ -174,6 +202,7 @@ class LaneFollowing:
             return AgentForecast.empty(steps, dt)
         base = self._fallback.predict(agents, steps, dt)
         t = dt * np.arange(steps + 1)
+        tau, _ = braking_time(np.array([max(a.v, 0.0) for a in agents]), np.array([a.a for a in agents]), t)
         fade = np.clip(1.0 - t / LATERAL_FADE_S, 0.0, 1.0)
         rows: list[tuple] = []
         for i, ag in enumerate(agents):
@@ -187,7 +216,7 @@ class LaneFollowing:
             if abs(d0[0]) > MAX_LANE_OFFSET_M:
                 rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0))
                 continue
-            s = s0[0] + max(ag.v, 0.0) * t
+            s = s0[0] + max(ag.v, 0.0) * tau[i]
             for pts, arc in paths:
                 seg = np.diff(pts, axis=0)
                 head = np.unwrap(np.arctan2(seg[:, 1], seg[:, 0]))
