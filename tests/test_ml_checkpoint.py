@@ -72,9 +72,10 @@ def _legacy_file(tmp_path):
     torch.manual_seed(5)
     m = SafetyNetModel(replace(TINY_MODEL, ego_dim=3)).eval()
     p = tmp_path / "legacy.pt"
-    save_checkpoint(p, m, replace(TINY_FEATURES, lane_relative=False))
+    save_checkpoint(p, m, replace(TINY_FEATURES, lane_relative=False, route_polylines=1))
     blob = torch.load(p, weights_only=True)
     del blob["feature_config"]["lane_relative"], blob["model_config"]["ego_dim"]
+    del blob["feature_config"]["route_polylines"]
     torch.save(blob, p)
     return p, m
 
@@ -83,6 +84,7 @@ def test_checkpoint_without_lane_relative_keys_loads_as_legacy(tmp_path):
     p, m = _legacy_file(tmp_path)
     m2, fcfg, _ = load_model(p)
     assert fcfg.lane_relative is False and fcfg.ego_dim == 3 and m2.cfg.ego_dim == 3
+    assert fcfg.route_polylines == 1  # one coarse route polyline, as before route_polylines existed
     b = _batch()
     b["ego"] = b["ego"][:, :3]
     assert torch.equal(m(*(b[k] for k in FEATURE_FIELDS)).states, m2(*(b[k] for k in FEATURE_FIELDS)).states)

@@ -72,3 +72,63 @@ def test_nearest_agents_kept_under_cap():
     f = extract_features(make_obs(n_agents=3, agent_ahead=20.0), cfg)
     a = cfg.slots()["agents"].start
     np.testing.assert_allclose(f.points[a, -1, :2], [20.0, 0.0], atol=1e-4)
+
+
+def _route_chord_error(cfg, line, arc, s0) -> float:
+    """Largest distance (m) of the true route within the feature window from the route polylines
+    the features hold (ego at the route point s0, heading along the route)."""
+    import dataclasses
+
+    import shapely
+
+    from sncosim.types import EgoState
+
+    obs = make_obs()
+    x, y = np.interp(s0, arc, line[:, 0]), np.interp(s0, arc, line[:, 1])
+    i = min(int(np.searchsorted(arc, s0)), len(line) - 1)
+    th = float(np.arctan2(*(line[i] - line[i - 1])[::-1]))
+    route = dataclasses.replace(obs.route, centerline=line, arclength=arc)
+    obs = dataclasses.replace(obs, ego=EgoState(10.0, x, y, th, 8.0), route=route, route_progress=s0)
+    f = extract_features(obs, cfg)
+    sl = cfg.slots()["route"]
+    c, s = np.cos(th), np.sin(th)
+    pieces = []
+    for k in range(sl.start, sl.stop):
+        if f.poly_mask[k]:
+            p = f.points[k, f.point_mask[k], :2].astype(float)
+            pieces.append(np.stack([x + c * p[:, 0] - s * p[:, 1], y + s * p[:, 0] + c * p[:, 1]], -1))
+    chords = shapely.MultiLineString(pieces)
+    true = shapely.LineString(line)
+    ss = np.arange(max(s0 - cfg.route_behind, 0), min(s0 + cfg.route_ahead, arc[-1]), 0.5)
+    return max(chords.distance(true.interpolate(v)) for v in ss)
+
+
+def test_route_pieces_follow_a_tight_turn_that_one_coarse_polyline_cuts():
+    """Arterial J1's right turn (the ml planner cut its inside onto the kerb in every evaluation
+    seed): one 10-point route polyline over 90 m cuts the turn by > 1.5 m, the 4 pieces by < 0.3 m."""
+    from pathlib import Path
+
+    from sncosim.roadmap import build_route
+    from sncosim.sumo.network import load_roadmap
+
+    net = Path(__file__).resolve().parent.parent / "networks" / "arterial" / "arterial.net.xml"
+    route = build_route(load_roadmap(net), ("J1S_J1", "J1_J2", "J2_J3"))
+    line, arc = np.asarray(route.centerline), np.asarray(route.arclength)
+    turn = 150.0  # m: the side street is 150 m long
+    coarse = max(_route_chord_error(FeatureConfig(route_polylines=1), line, arc, s) for s in (turn - 25, turn - 15, turn - 5))
+    fine = max(_route_chord_error(FeatureConfig(), line, arc, s) for s in np.arange(turn - 60, turn + 10, 5.0))
+    assert coarse > 1.5
+    assert fine < 0.3
+
+
+def test_route_pieces_stop_at_the_route_end():
+    cfg = FeatureConfig()
+    obs = make_obs()  # route 200 m, ego at 100 m: the window [90, 180] is inside
+    f = extract_features(obs, cfg)
+    sl = cfg.slots()["route"]
+    assert f.poly_mask[sl].all()
+    import dataclasses
+
+    near_end = dataclasses.replace(obs, route_progress=185.0)
+    g = extract_features(near_end, cfg)
+    assert g.poly_mask[sl].tolist() == [True, True, False, False]  # pieces [175, 197.5] [197.5, 200]

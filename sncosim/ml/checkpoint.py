@@ -98,6 +98,11 @@ def _legacy(data: dict, key: str, value) -> dict:
     return data if key in data else {**data, key: value}
 
 
+def _legacy_features(data: dict) -> dict:
+    """A stored feature config with the values of the keys added since (older checkpoints)."""
+    return _legacy(_legacy(data, "lane_relative", False), "route_polylines", 1)
+
+
 def _diff(a: dict, b: dict) -> list[str]:
     return [f"{k}={a.get(k)!r} (checkpoint {b.get(k)!r})" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
 
@@ -106,7 +111,7 @@ def load_model(path: str | os.PathLike) -> tuple[SafetyNetModel, FeatureConfig, 
     """Build the model a checkpoint describes and load its weights (eval mode, CPU)."""
     path = Path(path)
     blob = read_checkpoint(path)
-    fcfg = _config(FeatureConfig, _legacy(blob["feature_config"], "lane_relative", False), path, "feature config")
+    fcfg = _config(FeatureConfig, _legacy_features(blob["feature_config"]), path, "feature config")
     mcfg = _config(ModelConfig, _legacy(blob["model_config"], "ego_dim", EGO_DIM_LEGACY), path, "model config")
     model = SafetyNetModel(mcfg)
     _load_state(model, blob, path)
@@ -118,7 +123,7 @@ def load_into(path: str | os.PathLike, model: SafetyNetModel, feature_cfg: Featu
     """Load weights into an existing model; refuse when the configs differ. Returns the blob."""
     path = Path(path)
     blob = read_checkpoint(path)
-    d = _diff(feature_cfg.to_dict(), _legacy(blob["feature_config"], "lane_relative", False))
+    d = _diff(feature_cfg.to_dict(), _legacy_features(blob["feature_config"]))
     if d:
         raise CheckpointError(f"{path}: feature config differs from this model's: {', '.join(d)}")
     d = _diff(model.cfg.to_dict(), _legacy(blob["model_config"], "ego_dim", EGO_DIM_LEGACY))

@@ -80,7 +80,7 @@ def _train_config(args):
 
     return TrainConfig(
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, max_steps=args.max_steps,
-        time_budget_s=args.time_budget, device=args.device,
+        time_budget_s=args.time_budget, device=args.device, patience=args.patience,
     )
 
 
@@ -100,9 +100,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
             if not Path(path).is_file():
                 raise FileNotFoundError(f"{path}: samples file not found (--extra-samples)")
             extra.append(load_cache(Path(path)))
-            if extra[-1].features.ego.shape[1:] != ss.features.ego.shape[1:]:
-                raise ValueError(f"{path}: ego features {extra[-1].features.ego.shape[1:]} do not match the "
-                                 f"demonstrations' {ss.features.ego.shape[1:]} (--extra-samples: other FeatureConfig)")
+            for name in ("ego", "points"):
+                got, want = getattr(extra[-1].features, name).shape[1:], getattr(ss.features, name).shape[1:]
+                if got != want:
+                    raise ValueError(f"{path}: {name} features {got} do not match the demonstrations' {want} "
+                                     "(--extra-samples: other FeatureConfig)")
         ss = concat_samples(ss, *extra)
         meta["extra_samples"] = [f"{p} ({len(e)} samples)" for p, e in zip(args.extra_samples, extra)]
     if args.init:
@@ -170,6 +172,9 @@ def _common_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-budget", type=non_negative_seconds, default=0.0,
                    help="stop after this many seconds of training")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    p.add_argument("--patience", type=non_negative_int, default=0,
+                   help="stop at a validation plateau: this many epochs without a 1 %% drop of ADE@4s; "
+                        "the checkpoint keeps the best epoch (--epochs is then the most; default 0 = off)")
 
 
 def register(subparsers) -> None:

@@ -50,7 +50,9 @@ def dataset_size_study(
     hours: list[float],
     log=print,
 ) -> list[dict]:
-    """Train one model per amount of data (same step budget) and evaluate each on the held-out scenes."""
+    """Train one model per amount of data and evaluate each on the held-out scenes: with
+    ``tcfg.patience`` each to its validation plateau (at most ``tcfg.epochs``), else all with the
+    same budget of ``tcfg.max_steps`` optimiser steps."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     train_idx, val_idx = split_by_scene(samples, tcfg.val_fraction, tcfg.seed)
@@ -60,12 +62,16 @@ def dataset_size_study(
         t0 = time.perf_counter()
         ckpt = out_dir / f"study-{h:g}h.pt"
         spe = max(1, -(-len(idx) // tcfg.batch_size))
-        run_cfg = replace(tcfg, epochs=max(1, -(-tcfg.max_steps // spe)), eval_each_epoch=False)
+        if tcfg.patience:
+            run_cfg = tcfg
+        else:
+            run_cfg = replace(tcfg, epochs=max(1, -(-tcfg.max_steps // spe)), eval_each_epoch=False)
         m = train(samples, ckpt, fcfg, mcfg, run_cfg, train_idx=idx, val_idx=val_idx, meta={"demo_hours": got_h},
                   log=log, progress=False)
         row = {
             "demo_hours": round(got_h, 2),
             "train_samples": int(len(idx)),
+            "epochs": int(m.get("epoch", 0)),
             "wall_s": round(time.perf_counter() - t0, 1),
             **{k[4:]: round(v, 3) for k, v in m.items() if k.startswith("val_ade") or k == "val_fde_4s"},
         }

@@ -38,8 +38,9 @@ from sncosim.types import AgentKind, Observation
 
 POINT_DIM = 6
 # bump when extract_features computes something else for the same FeatureConfig: the dataset's
-# feature caches are keyed on it (2: ego lateral offset / heading error to the current lane)
-FEATURES_VERSION = 2
+# feature caches are keyed on it (2: ego lateral offset / heading error to the current lane;
+# 3: the route in route_polylines pieces)
+FEATURES_VERSION = 3
 # polyline element types
 ELEMENT_TYPES = ("ego", "agent", "lane", "crosswalk", "stop_line", "route")
 AGENT_KINDS = tuple(k.value for k in AgentKind)  # car bus truck cyclist motorcycle pedestrian
@@ -92,14 +93,20 @@ class FeatureConfig:
     route_behind: float = 10.0  # m
     route_ahead: float = 80.0  # m
     lane_relative: bool = True  # ego lateral offset / heading error inputs (False: checkpoints before them)
+    # route window split into this many polylines of points_per_polyline points each. One polyline
+    # spaces its points 10 m apart, and its chords cut a tight turn's inside by up to 1.7 m (arterial
+    # J1's right turn); 4 cut it by 0.26 m (docs/ml.md, "Route resolution"). 1: checkpoints before.
+    route_polylines: int = 4
 
     def __post_init__(self) -> None:
         if self.points_per_polyline < self.history_steps:
             raise ValueError("FeatureConfig: points_per_polyline must be >= history_steps")
+        if self.route_polylines < 1:
+            raise ValueError("FeatureConfig: route_polylines must be >= 1")
 
     @property
     def num_polylines(self) -> int:
-        return 1 + self.max_agents + self.max_lanes + self.max_crosswalks + self.max_stop_lines + 1
+        return 1 + self.max_agents + self.max_lanes + self.max_crosswalks + self.max_stop_lines + self.route_polylines
 
     def slots(self) -> dict[str, slice]:
         """Slot range of each polyline group."""
@@ -110,7 +117,7 @@ class FeatureConfig:
             ("lanes", self.max_lanes),
             ("crosswalks", self.max_crosswalks),
             ("stop_lines", self.max_stop_lines),
-            ("route", 1),
+            ("route", self.route_polylines),
         ):
             out[name] = slice(i, i + n)
             i += n
@@ -390,19 +397,25 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
             attrs[k, ATTR_ON_ROUTE] = 1.0
             attrs[k, ATTR_SIGNAL + signal_class(link.state)] = 1.0
 
-    # route ahead of the ego
+    # route around the ego, in route_polylines consecutive pieces (a piece past the route's end is
+    # left empty; the last real piece ends at the route's end)
     route = np.asarray(obs.route.centerline, dtype=float)
     if len(route) >= 2:
-        k = slots["route"].start
         arc = np.asarray(obs.route.arclength, dtype=float)
         if len(arc) != len(route):
             arc = polyline_arclength(route)
         s0 = float(obs.route_progress)
-        _fill_path(pts[k], pmask[k], fr.xy(_window(route, s0 - cfg.route_behind, s0 + cfg.route_ahead, N, arc)))
-        polymask[k] = True
-        attrs[k, ATTR_TYPE + 5] = 1.0
-        attrs[k, ATTR_ON_ROUTE] = 1.0
-        attrs[k, ATTR_SPEED_LIMIT] = obs.speed_limit
+        lo, hi = max(s0 - cfg.route_behind, 0.0), min(s0 + cfg.route_ahead, float(arc[-1]))
+        bounds = np.linspace(s0 - cfg.route_behind, s0 + cfg.route_ahead, cfg.route_polylines + 1)
+        for j, k in enumerate(range(slots["route"].start, slots["route"].stop)):
+            a, b = max(bounds[j], lo), min(bounds[j + 1], hi)
+            if b <= a and j > 0:
+                break
+            _fill_path(pts[k], pmask[k], fr.xy(_window(route, a, b, N, arc)))
+            polymask[k] = True
+            attrs[k, ATTR_TYPE + 5] = 1.0
+            attrs[k, ATTR_ON_ROUTE] = 1.0
+            attrs[k, ATTR_SPEED_LIMIT] = obs.speed_limit
 
     ego = [e.v, e.a, obs.speed_limit]
     if cfg.lane_relative:

@@ -59,6 +59,10 @@ class TrainConfig:
     time_budget_s: float = 0.0  # stop after this much wall time (0 = no limit)
     device: str = "auto"  # auto | cpu | cuda
     eval_each_epoch: bool = True  # False: validate only after the last epoch
+    # train to a validation plateau: stop once val ADE@4s has not fallen by plateau_min_drop
+    # (relative) for this many epochs in a row; the checkpoint then holds the best epoch (0 = off)
+    patience: int = 0
+    plateau_min_drop: float = 0.01
 
 
 def to_tensors(ss: SampleSet, idx: np.ndarray, device: torch.device) -> dict[str, torch.Tensor]:
@@ -247,6 +251,7 @@ def train(
     seen = 0
     t_train = 0.0
     stop = False
+    best_ade, best_metrics, stale = math.inf, None, 0
     for epoch in range(start_epoch, tcfg.epochs):
         model.train()
         gen = torch.Generator().manual_seed(tcfg.seed * 100_003 + epoch)
@@ -282,7 +287,8 @@ def train(
         t_train += dt_ep
         seen += ep_seen
         last = stop or epoch + 1 == tcfg.epochs
-        val = evaluate_ade(model, va) if len(val_idx) and (tcfg.eval_each_epoch or last) else {}
+        want_val = tcfg.eval_each_epoch or tcfg.patience > 0 or last
+        val = evaluate_ade(model, va) if len(val_idx) and want_val else {}
         metrics = {
             "epoch": epoch + 1,
             "step": step,
@@ -294,29 +300,42 @@ def train(
             f"epoch {epoch + 1}: loss {run_loss:.3f}, {metrics['samples_per_s']:.0f} samples/s, "
             + ", ".join(f"{k} {v:.3f}" for k, v in val.items() if k.startswith("ade"))
         )
+        save = True
+        if tcfg.patience > 0 and val:
+            stale = 0 if val["ade_4s"] < best_ade * (1.0 - tcfg.plateau_min_drop) else stale + 1
+            save = val["ade_4s"] < best_ade  # the checkpoint keeps the best epoch
+            if save:
+                best_ade, best_metrics = val["ade_4s"], dict(metrics)
+            if stale >= tcfg.patience:
+                log(f"validation plateau: ADE@4s fell by less than {100 * tcfg.plateau_min_drop:g} % for "
+                    f"{tcfg.patience} epochs; best epoch {best_metrics['epoch']} (ADE@4s {best_ade:.3f})")
+                stop = True
         train_state = {
             "optimizer": opt.state_dict(),
             "epoch": epoch + 1,
             "step": step,
             "train_config": asdict(tcfg),
         }
-        save_checkpoint(
-            out,
-            model,
-            fcfg,
-            train_state=train_state,
-            meta={
-                **(meta or {}),
-                "train_samples": int(n),
-                "val_samples": int(len(val_idx)),
-                "seed": tcfg.seed,
-                "train_wall_s": round(t_train, 1),
-                "samples_per_s": round(seen / max(t_train, 1e-9), 1),
-                **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in metrics.items()},
-            },
-        )
+        if save:
+            save_checkpoint(
+                out,
+                model,
+                fcfg,
+                train_state=train_state,
+                meta={
+                    **(meta or {}),
+                    "train_samples": int(n),
+                    "val_samples": int(len(val_idx)),
+                    "seed": tcfg.seed,
+                    "train_wall_s": round(t_train, 1),
+                    "samples_per_s": round(seen / max(t_train, 1e-9), 1),
+                    **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in metrics.items()},
+                },
+            )
         if stop:
             break
+    if best_metrics is not None:
+        metrics = {**best_metrics, "epochs_run": metrics["epoch"]}
     metrics["train_wall_s"] = t_train
     metrics["mean_samples_per_s"] = seen / max(t_train, 1e-9)
     metrics["params"] = count_parameters(model)

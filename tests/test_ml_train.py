@@ -1,0 +1,48 @@
+"""Training to a validation plateau (TrainConfig.patience) on a tiny synthetic sample set."""
+
+import numpy as np
+
+from sncosim.ml.checkpoint import read_checkpoint
+from sncosim.ml.dataset import SampleSet
+from sncosim.ml.features import Features, extract_features
+from sncosim.ml.train import TrainConfig, train
+from tests.test_ml_helpers import TINY_FEATURES, TINY_MODEL, make_obs
+
+
+def _samples(n_scenes: int = 4, per_scene: int = 8) -> SampleSet:
+    """Straight-road observations at different speeds; target: constant speed along +x."""
+    feats, targets, scene = [], [], []
+    T = TINY_MODEL.horizon
+    t = np.arange(1, T + 1) * TINY_MODEL.dt
+    for s in range(n_scenes):
+        for i in range(per_scene):
+            v = 3.0 + s + 0.5 * i
+            feats.append(extract_features(make_obs(v=v), TINY_FEATURES))
+            targets.append(np.stack([v * t, 0 * t, 0 * t, 0 * t + v], -1).astype(np.float32))
+            scene.append(s)
+    return SampleSet(Features.stack(feats), np.stack(targets), np.array(scene), [f"s{k}" for k in range(n_scenes)],
+                     [0.1] * n_scenes)
+
+
+def test_training_stops_at_the_validation_plateau_and_keeps_the_best_epoch(tmp_path):
+    ss = _samples()
+    logs: list[str] = []
+    # a drop of 99 % per epoch is never reached: every epoch after the first is stale
+    tcfg = TrainConfig(epochs=20, batch_size=8, lr=1e-3, perturb_prob=0.0, patience=2, plateau_min_drop=0.99,
+                       device="cpu")
+    idx = np.arange(len(ss))
+    m = train(ss, tmp_path / "m.pt", TINY_FEATURES, TINY_MODEL, tcfg, train_idx=idx[ss.scene < 3], val_idx=idx[ss.scene == 3],
+              log=logs.append, progress=False)
+    assert m["epochs_run"] == 3  # epoch 1 sets the mark, epochs 2 and 3 do not beat it by 99 %
+    assert any("validation plateau" in s for s in logs)
+    saved = read_checkpoint(tmp_path / "m.pt")["meta"]
+    assert saved["epoch"] == m["epoch"] <= 3 and saved["val_ade_4s"] == round(m["val_ade_4s"], 4)
+
+
+def test_without_patience_every_epoch_runs(tmp_path):
+    ss = _samples(n_scenes=2, per_scene=4)
+    idx = np.arange(len(ss))
+    tcfg = TrainConfig(epochs=3, batch_size=8, perturb_prob=0.0, device="cpu")
+    m = train(ss, tmp_path / "m.pt", TINY_FEATURES, TINY_MODEL, tcfg, train_idx=idx[ss.scene == 0],
+              val_idx=idx[ss.scene == 1], log=lambda s: None, progress=False)
+    assert m["epoch"] == 3 and "epochs_run" not in m
