@@ -84,7 +84,7 @@ def track(state: VehicleState, plan: Trajectory, vehicle: VehicleParams, dt: flo
     pts = s[:, :2].tolist()  # plain floats: this runs every step, numpy overhead dominates
     n = len(pts)
     # 1. where on the plan are we (nearest segment among the first few: plans start at the ego)
-    best, seg, along, frac = float("inf"), 0, 0.0, 0.0
+    best, seg, frac = float("inf"), 0, 0.0
     for i in range(min(n - 1, PROJECTION_WINDOW)):
         (x0, y0), (x1, y1) = pts[i], pts[i + 1]
         dx, dy = x1 - x0, y1 - y0
@@ -93,7 +93,7 @@ def track(state: VehicleState, plan: Trajectory, vehicle: VehicleParams, dt: flo
         fx, fy = x0 + u * dx - state.x, y0 + u * dy - state.y
         d2 = fx * fx + fy * fy
         if d2 < best:
-            best, seg, along, frac = d2, i, u * math.sqrt(l2), u
+            best, seg, frac = d2, i, u
     # 2. longitudinal: wanted acceleration at the end of the step = the plan's there + feedback on
     #    the speed error here; the command inverts the actuator lag so the executed one meets it
     t_here = seg + frac  # plan index of the projection (fractional)

@@ -260,7 +260,8 @@ class Decision:
     failed_checks: tuple[str, ...]
     executed: Trajectory
     proposal: Trajectory
-    candidate_family: str = ""  # '' or a family of fallback.candidates ('speed_keeping', ..., 'proposal_path', 'emergency_stop')
+    # '' or a family of fallback.candidates ('speed_keeping', ..., 'proposal_path', 'emergency_stop')
+    candidate_family: str = ""
 
 
 @dataclass(frozen=True)

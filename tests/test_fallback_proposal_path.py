@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import junction_microscenes as ms
 import numpy as np
 import pytest
 import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import junction_microscenes as ms
 from sncosim.fallback import FallbackConfig, FallbackContext, decide
 from sncosim.fallback.candidates import PROPOSAL_PATH, proposal_path_candidates
 from sncosim.fallback.decide import candidate_set

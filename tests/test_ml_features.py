@@ -115,7 +115,8 @@ def test_route_pieces_follow_a_tight_turn_that_one_coarse_polyline_cuts():
     route = build_route(load_roadmap(net), ("J1S_J1", "J1_J2", "J2_J3"))
     line, arc = np.asarray(route.centerline), np.asarray(route.arclength)
     turn = 150.0  # m: the side street is 150 m long
-    coarse = max(_route_chord_error(FeatureConfig(route_polylines=1), line, arc, s) for s in (turn - 25, turn - 15, turn - 5))
+    one = FeatureConfig(route_polylines=1)
+    coarse = max(_route_chord_error(one, line, arc, s) for s in (turn - 25, turn - 15, turn - 5))
     fine = max(_route_chord_error(FeatureConfig(), line, arc, s) for s in np.arange(turn - 60, turn + 10, 5.0))
     assert coarse > 1.5
     assert fine < 0.3

@@ -31,8 +31,8 @@ def test_training_stops_at_the_validation_plateau_and_keeps_the_best_epoch(tmp_p
     tcfg = TrainConfig(epochs=20, batch_size=8, lr=1e-3, perturb_prob=0.0, patience=2, plateau_min_drop=0.99,
                        device="cpu")
     idx = np.arange(len(ss))
-    m = train(ss, tmp_path / "m.pt", TINY_FEATURES, TINY_MODEL, tcfg, train_idx=idx[ss.scene < 3], val_idx=idx[ss.scene == 3],
-              log=logs.append, progress=False)
+    m = train(ss, tmp_path / "m.pt", TINY_FEATURES, TINY_MODEL, tcfg, train_idx=idx[ss.scene < 3],
+              val_idx=idx[ss.scene == 3], log=logs.append, progress=False)
     assert m["epochs_run"] == 3  # epoch 1 sets the mark, epochs 2 and 3 do not beat it by 99 %
     assert any("validation plateau" in s for s in logs)
     saved = read_checkpoint(tmp_path / "m.pt")["meta"]

@@ -512,5 +512,5 @@ def frenet_to_states(ref: ReferenceLine, s, sd, sdd, sddd, d, dp, dpp, at=None) 
     return np.stack([x, y, thr + dth, sd * g, sdd * g, kappa, sddd * g], axis=-1)
 
 
-__all__ = ["Candidates", "ReferenceLine", "generate_candidates", "proposal_path_candidates", "with_proposal_path", "reference_line", "quintic", "quartic_speed",
-           "emergency_profile", "frenet_to_states", "polyline_arclength"]
+__all__ = ["Candidates", "ReferenceLine", "generate_candidates", "proposal_path_candidates", "with_proposal_path",
+           "reference_line", "quintic", "quartic_speed", "emergency_profile", "frenet_to_states", "polyline_arclength"]

@@ -17,8 +17,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from sncosim.fallback.candidates import (EMERGENCY_STOP, PROPOSAL_PATH, Candidates, generate_candidates,
-                                         proposal_path_candidates, with_proposal_path)
+from sncosim.fallback.candidates import (
+    EMERGENCY_STOP,
+    PROPOSAL_PATH,
+    Candidates,
+    generate_candidates,
+    proposal_path_candidates,
+    with_proposal_path,
+)
 from sncosim.fallback.checks import ALL_CAUSES, failed_checks
 from sncosim.fallback.collision import LazyCollisionCheck
 from sncosim.fallback.context import FallbackContext
