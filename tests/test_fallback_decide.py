@@ -254,3 +254,15 @@ def test_a_leader_braking_hard_is_predicted_to_stop_and_the_base_plans_hard_brak
     stop_lead = x_lead + v_lead**2 / (2 * b_lead)  # where the leader comes to rest
     front_end = d.executed.states[:, 0].max() + veh.front_from_rear_axle
     assert front_end < stop_lead - 2.25, (d.candidate_family, front_end, stop_lead - 2.25)
+
+
+def test_nothing_feasible_and_nothing_in_the_way_is_a_comfortable_stop():
+    """Every candidate fails a path check (the ego turning off the road at 10 m/s) and no agent is
+    near: the least-harmful stop is a comfortable one (jerk 3 m/s^3), not maximum braking, which
+    avoids nothing and is itself discomfort braking (< -5 m/s^3)."""
+    obs = ms.observation(v=10, kappa=0.05)
+    d = decide(obs, ms.constant(obs, kappa=0.05), CONTEXT)
+    assert d.label == "emergency" and "off_drivable" in d.failed_checks
+    assert d.candidate_family == "comfort_stop"
+    assert d.executed.states[:, 6].min() > -5.0 and d.executed.states[:, 4].min() < -3.0
+    # with a car in the way the hardest braking still wins: test_emergency_when_nothing_is_feasible

@@ -10,7 +10,8 @@
 5. select (eq. 6): the feasible candidate closest in L2 to the proposal, collision-checked lazily
    (selection.py), labelled 'fallback'; within a tier one that keeps out of the kerb buffer (as
    stage 2b asks of the proposal) goes before one that enters it;
-6. emergency: when none is feasible, the least-harmful stop (emergency.py), labelled 'emergency'.
+6. emergency: when none is feasible, the least-harmful stop (emergency.py), labelled 'emergency': a
+   comfortable stop where nothing is in the way, else the jerk-limited maximum-braking stop.
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from __future__ import annotations
 import numpy as np
 
 from sncosim.fallback.candidates import (
-    EMERGENCY_STOP,
     PROPOSAL_PATH,
     Candidates,
     generate_candidates,
@@ -90,7 +90,8 @@ def decide(
 
     # 6 emergency
     chosen = context.emergency.choose(candidates, screen, collisions)
-    return Decision("emergency", failed, _executed(proposal, candidates.states[chosen]), proposal, EMERGENCY_STOP)
+    return Decision("emergency", failed, _executed(proposal, candidates.states[chosen]), proposal,
+                    str(candidates.family[chosen]))
 
 
 def enters_kerb_buffer(states: np.ndarray, observation: Observation, legality_map) -> bool:
