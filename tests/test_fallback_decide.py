@@ -266,3 +266,33 @@ def test_nothing_feasible_and_nothing_in_the_way_is_a_comfortable_stop():
     assert d.candidate_family == "comfort_stop"
     assert d.executed.states[:, 6].min() > -5.0 and d.executed.states[:, 4].min() < -3.0
     # with a car in the way the hardest braking still wins: test_emergency_when_nothing_is_feasible
+
+
+def test_physically_infeasible_stops_are_still_legality_checked_so_stage_6_can_compare_them():
+    """Stage 6 ranks the stops by the checks they fail. Legality used to be checked only on the
+    physically feasible candidates and the emergency stop; a physically infeasible comfortable stop
+    then counted every legality cause as failed and always lost to maximum braking (held-out
+    evaluation: an ML left turn at 5.5 m/s where every candidate broke the curvature rate)."""
+    from dataclasses import replace
+
+    from sncosim.fallback import FallbackConfig
+    from sncosim.fallback.collision import LazyCollisionCheck
+    from sncosim.fallback.decide import candidate_set
+    from sncosim.fallback.emergency import LeastHarmfulStop
+    from sncosim.fallback.filters import screen_candidates
+    from sncosim.fallback.limits import PHYSICAL
+
+    strict = FallbackConfig(physical=replace(PHYSICAL, max_decel=0.5))  # no stop is physically feasible
+    ctx = FallbackContext.build(RM, strict)
+    obs = ms.observation(v=8)
+    p = ms.constant(obs)
+    cands = candidate_set(obs, p, strict, path_ok=True)
+    screen = screen_candidates(cands, p.dt, obs, strict, ctx.legality_map)
+    stops = np.isin(cands.family, ["comfort_stop", "emergency_stop"])
+    assert not screen.physical_ok[stops].any()
+    assert screen.legal_ok[stops].all()  # checked, and legal on an empty straight road
+    assert (screen.failure_count[stops] <= 2).all()  # the deceleration (and jerk) only
+    pred = ctx.predictor.predict(obs.agents, len(p) - 1, p.dt)
+    collisions = LazyCollisionCheck(cands.states, obs.vehicle, pred, strict.collision)
+    chosen = LeastHarmfulStop().choose(cands, screen, collisions)
+    assert cands.family[chosen] == "comfort_stop"

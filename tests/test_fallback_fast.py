@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sncosim.fallback import FallbackConfig, FallbackContext, decide
-from sncosim.fallback.candidates import EMERGENCY_STOP, generate_candidates
+from sncosim.fallback.candidates import STOP_FAMILIES, generate_candidates
 from sncosim.fallback.checks import any_failure
 from sncosim.fallback.collision import LazyCollisionCheck, collision_failures
 from sncosim.fallback.decide import PATH_CAUSES, candidate_set, finite_reference
@@ -164,7 +164,7 @@ def test_fast_screen_and_collisions_match_per_candidate_references(scene):
     physical_ok = ~any_failure(reference_feasibility(states, obs.ego, PHYSICAL), len(states))
     assert (screen.physical_ok == physical_ok).all()
     # legality: each checked candidate alone, with its own footprint samples
-    rows = np.flatnonzero(physical_ok | (cands.family == EMERGENCY_STOP))
+    rows = np.flatnonzero(physical_ok | np.isin(cands.family, STOP_FAMILIES))  # the stops: stage 6 compares them
     batched = footprint_states_by_arc(cands, rows, lmap, obs.vehicle)
     own = reference_footprints(cands, rows, lmap, obs.vehicle)
     assert batched.keys() == own.keys() and all((batched[c] == own[c]).all() for c in own)

@@ -73,6 +73,8 @@ REF_SMOOTH_S = 0.5
 # tight turns (footprints turned against the kerb).
 EMERGENCY_MARGIN = 0.95  # jerk used below the limit: the Frenet -> Cartesian scaling adds a little
 EMERGENCY_STOP = "emergency_stop"  # the family name of the emergency stops
+COMFORT_STOP = "comfort_stop"  # the family name of the comfortable stops
+STOP_FAMILIES = (COMFORT_STOP, EMERGENCY_STOP)  # the stops stage 6 chooses from
 # Comfortable stops (family 'comfort_stop'): jerk-limited to rest at these decelerations (m/s²; the
 # last is 90 % of the nuPlan comfort bound 4.05), braking early and gently instead of late and hard.
 COMFORT_STOP_DECELS = (1.5, 2.5, 3.6)
@@ -394,12 +396,12 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
         ends = np.cumsum([0, *n_rows])
         lon += [(x[0], *(p[a:b] for p in profile)) for x, a, b in zip(poly, ends[:-1], ends[1:])]
     # the comfortable stops and the emergency stop (emergency_profile's) in one evaluation
-    n_comfort = len(COMFORT_STOP_DECELS) if "comfort_stop" not in off else 0
+    n_comfort = len(COMFORT_STOP_DECELS) if COMFORT_STOP not in off else 0
     stops = smooth_stops(s0, sd0, [sdd0] * n_comfort + [min(sdd0, PHYSICAL.max_accel)], t,
                          [COMFORT_STOP_JERK] * n_comfort + [EMERGENCY_MARGIN * PHYSICAL.max_lon_jerk],
                          [*COMFORT_STOP_DECELS[:n_comfort], PHYSICAL.max_decel])
     if n_comfort:
-        lon.append(("comfort_stop", *(x[:n_comfort] for x in stops)))
+        lon.append((COMFORT_STOP, *(x[:n_comfort] for x in stops)))
     lon.append((EMERGENCY_STOP, *(x[n_comfort:] for x in stops)))
 
     fam = np.concatenate([np.full(len(x[1]), x[0], dtype=object) for x in lon])

@@ -18,11 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sncosim.fallback.candidates import EMERGENCY_STOP, Candidates
+from sncosim.fallback.candidates import COMFORT_STOP, EMERGENCY_STOP, Candidates
 from sncosim.fallback.collision import LazyCollisionCheck
 from sncosim.fallback.filters import CandidateScreen
-
-COMFORT_STOP = "comfort_stop"  # candidates.py's family of comfortable stops
 
 
 @dataclass(frozen=True)

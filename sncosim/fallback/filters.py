@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sncosim.fallback.candidates import EMERGENCY_STOP, Candidates, _lateral
+from sncosim.fallback.candidates import STOP_FAMILIES, Candidates, _lateral
 from sncosim.fallback.checks import any_failure
 from sncosim.fallback.config import FallbackConfig
 from sncosim.fallback.feasibility import feasibility_failures_by_preset
@@ -111,7 +111,9 @@ def screen_candidates(candidates: Candidates, dt: float, observation: Observatio
     else:
         comfort_failures = physical_failures = {}
     physical_ok = ~any_failure(physical_failures, count)
-    checked = np.flatnonzero(physical_ok | (candidates.family == EMERGENCY_STOP))
+    # the stops are legality-checked even when physically infeasible: stage 6 (emergency.py) compares
+    # them by the checks they fail
+    checked = np.flatnonzero(physical_ok | np.isin(candidates.family, STOP_FAMILIES))
     legality_masks = {cause: np.ones(count, bool) for cause in LEGALITY_CAUSES}
     if config.uses("legality"):
         found = _legality_of(candidates, checked, dt, observation, config, legality_map, stopped_at)
