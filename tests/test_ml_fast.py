@@ -35,10 +35,15 @@ def _torch_controls(model: SafetyNetModel, arrays) -> tuple[np.ndarray, np.ndarr
 
 
 def _max_diff(model: SafetyNetModel, fast: FastControls, arrays) -> float:
+    """Largest difference in network units, relative to the outputs' size where they exceed 1: two
+    float32 summation orders differ by ~1e-7 of the magnitude (generated extreme inputs drive the
+    session-21 checkpoint's curvature head to ~100 units, 1.8e-5 apart)."""
     j0, k0 = _torch_controls(model, arrays)
     j1, k1 = fast(*arrays)
     assert j1.dtype == np.float32 and j1.shape == j0.shape and k1.shape == k0.shape
-    return max(float(np.abs(j1 - j0).max()), float(np.abs(k1 - k0).max()) / model.cfg.kappa_scale)
+    k0, k1 = k0 / model.cfg.kappa_scale, k1 / model.cfg.kappa_scale
+    scale = max(1.0, float(np.abs(j0).max()), float(np.abs(k0).max()))
+    return max(float(np.abs(j1 - j0).max()), float(np.abs(k1 - k0).max())) / scale
 
 
 @pytest.fixture(scope="module")
