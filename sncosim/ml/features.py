@@ -407,11 +407,12 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
         s0 = float(obs.route_progress)
         lo, hi = max(s0 - cfg.route_behind, 0.0), min(s0 + cfg.route_ahead, float(arc[-1]))
         bounds = np.linspace(s0 - cfg.route_behind, s0 + cfg.route_ahead, cfg.route_polylines + 1)
-        for j, k in enumerate(range(slots["route"].start, slots["route"].stop)):
-            a, b = max(bounds[j], lo), min(bounds[j + 1], hi)
-            if b <= a and j > 0:
-                break
-            _fill_path(pts[k], pmask[k], fr.xy(_window(route, a, b, N, arc)))
+        spans = [(max(bounds[j], lo), min(bounds[j + 1], hi)) for j in range(cfg.route_polylines)]
+        spans = spans[:1] + [(a, b) for a, b in spans[1:] if b > a]  # the first is kept (as _window does)
+        s = np.stack([np.linspace(a, max(a, b), N) for a, b in spans])  # (K, N): _window's samples, one interp
+        xy = fr.xy(np.stack([np.interp(s, arc, route[:, 0]), np.interp(s, arc, route[:, 1])], axis=-1))
+        for k, piece in zip(range(slots["route"].start, slots["route"].stop), xy):
+            _fill_path(pts[k], pmask[k], piece)
             polymask[k] = True
             attrs[k, ATTR_TYPE + 5] = 1.0
             attrs[k, ATTR_ON_ROUTE] = 1.0
