@@ -248,9 +248,9 @@ def test_a_leader_braking_hard_is_predicted_to_stop_and_the_base_plans_hard_brak
     gap0, v_lead, b_lead = 8.0, 13.6, 7.2
     x_lead = veh.front_from_rear_axle + gap0 + 2.25  # the leader's box centre (4.5 m long)
     obs = ms.observation(v=13.2, agents=[ms.agent("L", x_lead, 0.0, v=v_lead, a=-b_lead)])
-    proposal = ms.constant(obs, a0=-6.5)  # the base's hard braking: a jump to -6.5 m/s² (comfort fails)
+    proposal = ms.constant(obs, a0=-6.5)  # the base's hard braking at -6.5 m/s² (comfort's 4.05 fails)
     d = decide(obs, proposal, CONTEXT)
-    assert d.label in ("fallback", "emergency") and "infeasible_jerk" in d.failed_checks
+    assert d.label in ("fallback", "emergency") and "infeasible_accel" in d.failed_checks
     stop_lead = x_lead + v_lead**2 / (2 * b_lead)  # where the leader comes to rest
     front_end = d.executed.states[:, 0].max() + veh.front_from_rear_axle
     assert front_end < stop_lead - 2.25, (d.candidate_family, front_end, stop_lead - 2.25)

@@ -91,7 +91,10 @@ def reference_feasibility(states: np.ndarray, ego, limits) -> dict[str, np.ndarr
                                               or abs(s[0, V] - ego.v) > limits.start_speed_tol)
             out["infeasible_speed"][i] = any(x < -eps or x > limits.max_speed + eps for x in v)
             out["infeasible_accel"][i] = any(x > limits.max_accel + eps or x < -limits.max_decel - eps for x in a)
-            out["infeasible_jerk"][i] = any(abs(x) > limits.max_lon_jerk + eps for x in jerk)
+            # the step that arrives at rest while braking is not checked (feasibility.STANDSTILL_MPS)
+            out["infeasible_jerk"][i] = any(abs(x) > limits.max_lon_jerk + eps
+                                            and not (a[t] < 0 and v[t + 1] <= 1e-3 and abs(a[t + 1]) <= eps)
+                                            for t, x in enumerate(jerk))
             out["infeasible_curvature"][i] = any(abs(x) > limits.max_curvature + eps for x in k)
             out["infeasible_curvature_rate"][i] = any(abs(x) > limits.max_curvature_rate + eps for x in kdot)
             out["infeasible_lat_accel"][i] = any(abs(x * x * y) > limits.max_lat_accel + eps for x, y in zip(v, k))

@@ -100,3 +100,32 @@ def test_reversing_is_infeasible():
     traj = ms.constant(obs, steps=5)
     traj.states[3:, 3] = -0.5
     assert "infeasible_speed" in check_feasibility(traj, obs.ego, PHYSICAL)
+
+
+def _braking_to_rest(decel: float, v0: float = 0.3):
+    """Constant braking at ``decel`` (m/s²) from ``v0`` until the speed reaches 0, then at rest (a = 0)."""
+    obs = ms.observation(v=v0)
+    traj = ms.constant(obs, steps=20)
+    s = traj.states
+    v, x = v0, s[0, 0]
+    for i in range(len(s)):
+        s[i, 3], s[i, 4], s[i, 0] = v, (-decel if v > 0 else 0.0), x
+        x += v * traj.dt
+        v = max(v - decel * traj.dt, 0.0)
+    e = EgoState(**{**obs.ego.__dict__, "a": s[0, 4]})
+    return traj, e
+
+
+def test_coming_to_rest_while_braking_is_not_a_jerk():
+    # -0.6 m/s² to 0 in one 0.1 s step reads as 6 m/s³ (> 4.13), but the car stopped: nothing released the brake
+    traj, e = _braking_to_rest(0.6)
+    jumps = np.abs(np.diff(traj.states[:, 4])) / traj.dt
+    assert jumps.max() > COMFORT.max_lon_jerk  # the finite difference does exceed the bound
+    assert check_feasibility(traj, e, COMFORT) == ()
+
+
+def test_the_same_jump_while_still_moving_is_a_jerk():
+    traj, e = _braking_to_rest(0.6)
+    stop = int(np.argmax(traj.states[:, 3] <= 0))
+    traj.states[stop:, 3] = 0.05  # still rolling at 5 cm/s: the deceleration was released
+    assert check_feasibility(traj, e, COMFORT) == ("infeasible_jerk",)
