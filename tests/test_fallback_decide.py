@@ -154,6 +154,28 @@ def test_a_close_call_candidate_beats_an_emergency_stop_but_a_collision_does_not
     assert ClosestFeasibleSelector().select(proposal.states, screen, check) is None
 
 
+def test_a_gentle_candidate_goes_before_a_closer_one_that_brakes_in_hard():
+    """Within a tier, candidates that never plan a jerk below -GENTLE_JERK are tried first: the closest
+    one brakes in at 4 m/s³ (comfort-feasible, but about 6 m/s³ when executed: discomfort braking)."""
+    from sncosim.fallback.collision import LazyCollisionCheck
+    from sncosim.fallback.filters import CandidateScreen
+    from sncosim.fallback.selection import GENTLE_JERK, ClosestFeasibleSelector
+
+    obs = ms.observation(v=10)
+    proposal = ms.constant(obs)
+    states = np.stack([ms.constant(obs, a0=a).states for a in (0.0, -1.0, -2.0)])  # closest first
+    states[0, 1:5, 6] = -4.0  # the closest brakes in hard
+    states[1, 1:5, 6] = -GENTLE_JERK  # the next exactly at the bound
+    ok = np.ones(3, bool)
+    screen = CandidateScreen(comfort_ok=ok, physical_ok=ok, legal_ok=ok, failure_count=np.zeros(3, int))
+    check = LazyCollisionCheck(states, obs.vehicle, None, CONTEXT.config.collision, enabled=False)
+    assert ClosestFeasibleSelector().select(proposal.states, screen, check) == 1
+    states[1, 1:5, 6] = -GENTLE_JERK - 0.5  # none gentle but 2: it wins though farthest
+    assert ClosestFeasibleSelector().select(proposal.states, screen, check) == 2
+    states[2, 1:5, 6] = -5.0  # none gentle: closest first again
+    assert ClosestFeasibleSelector().select(proposal.states, screen, check) == 0
+
+
 def test_queue_at_walking_pace_is_a_comfortable_stop_not_an_emergency():
     """s16: 2.5 m/s with 4 m to a stopped car. Old: the jerk-limited maximum-braking stop (-9.5 m/s³,
     discomfort braking when executed) because a comfortable stop's TTC dips to 1.45 s on the way;

@@ -12,6 +12,13 @@ TTC dips below 1.5 s while it brakes beats a jerk-limited maximum-braking stop t
 are kept for real emergencies: every candidate would collide, break a rule or exceed the physical
 limits, or no comfortable one is safe.
 
+Gentle first (s22, the issue's hole 5): within a tier, candidates whose planned jerk never falls below
+-GENTLE_JERK (m/s³) are walked before the others, each group closest first. The tracker turns a
+planned braking onset into about 1.5x the jerk when executed (candidates.COMFORT_STOP_JERK), so a
+comfort-feasible candidate braking in at 4 m/s³ (nuPlan's bound 4.13) was executed as discomfort
+braking (< -5 m/s³) where a smoother one also passed every check (a one-step switch to
+distance_keeping in a development scene: -7.6 m/s³ executed).
+
 Kerb buffer (s20): within a tier, a collision-free candidate whose footprint comes within the kerb
 buffer after being clear of it (``kerb_entries``, stage 2b's rule for the proposal) is taken only
 when no collision-free candidate of the tier keeps out of it. Closest-first alone handed a
@@ -27,13 +34,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sncosim.fallback.candidates import COMFORT_STOP_JERK
 from sncosim.fallback.collision import LazyCollisionCheck
 from sncosim.fallback.filters import CandidateScreen
+from sncosim.types import JERK
 
 COLLISION_CHUNK = 16  # candidates per collision-check batch while searching for the closest feasible one
 # the first batch is smaller: the closest candidate is usually collision-free, and a collision check
 # costs about 0.3 ms + 0.035 ms per candidate (bench/fallback.py's scenes), so 4 then 16 at a time
 FIRST_COLLISION_CHUNK = 4
+GENTLE_JERK = COMFORT_STOP_JERK  # m/s³: candidates that never brake in harder than this are tried first
+
+
+def gentle(candidate_states: np.ndarray) -> np.ndarray:
+    """(N,) True where a candidate's planned jerk (JERK column) stays >= -GENTLE_JERK at every state."""
+    return np.fmin.reduce(candidate_states[:, :, JERK], axis=1, initial=np.inf) >= -GENTLE_JERK - 1e-6
 
 
 def l2_distances(candidate_states: np.ndarray, proposal_states: np.ndarray) -> np.ndarray:
@@ -45,7 +60,8 @@ def l2_distances(candidate_states: np.ndarray, proposal_states: np.ndarray) -> n
 
 @dataclass(frozen=True)
 class ClosestFeasibleSelector:
-    """Eq. 6: the closest candidate that passes every check, comfort tier before physical tier."""
+    """Eq. 6: the closest candidate that passes every check, comfort tier before physical tier (and in
+    each, the gentle candidates before the others)."""
 
     chunk_size: int = COLLISION_CHUNK
 
@@ -54,9 +70,10 @@ class ClosestFeasibleSelector:
         """Index of the chosen candidate (of ``collisions.states``), or None when none passes.
         ``kerb_entries``: candidate indices (K,) -> (K,) bool, the candidate enters the kerb buffer."""
         distance = l2_distances(collisions.states, proposal_states)
+        harsh = ~gentle(collisions.states)
         for feasible in (screen.comfort_ok, screen.physical_ok):
             order = np.flatnonzero(feasible & screen.legal_ok)
-            order = order[np.argsort(distance[order], kind="stable")]
+            order = order[np.lexsort((distance[order], harsh[order]))]  # gentle ones first, each closest first
             start = 0
             entering = None  # the closest collision-free candidate that enters the kerb buffer
             while start < len(order):
