@@ -46,3 +46,20 @@ def test_without_patience_every_epoch_runs(tmp_path):
     m = train(ss, tmp_path / "m.pt", TINY_FEATURES, TINY_MODEL, tcfg, train_idx=idx[ss.scene == 0],
               val_idx=idx[ss.scene == 1], log=lambda s: None, progress=False)
     assert m["epoch"] == 3 and "epochs_run" not in m
+
+
+def test_study_reports_the_ade_of_networks_not_in_training(tmp_path):
+    """--val-data: the plateau is found on held-out training scenes, the ADE reported is the other set's."""
+    from sncosim.ml.evaluate import dataset_size_study, eval_checkpoint
+
+    train_set = _samples(n_scenes=4, per_scene=4)
+    other = _samples(n_scenes=2, per_scene=4)  # stands in for demonstrations of unseen networks
+    other = SampleSet(other.features, other.target * 1.5, other.scene, ["v0", "v1"], other.scene_hours)
+    tcfg = TrainConfig(epochs=2, batch_size=8, perturb_prob=0.0, patience=1, device="cpu", val_fraction=0.25)
+    rows = dataset_size_study(train_set, tmp_path, TINY_FEATURES, TINY_MODEL, tcfg, [0.1, 0.3], log=lambda s: None,
+                              val=other)
+    assert [r["val_samples"] for r in rows] == [len(other)] * 2
+    for r, h in zip(rows, (0.1, 0.3)):
+        on_other = eval_checkpoint(tmp_path / f"study-{h:g}h.pt", other, np.arange(len(other)))
+        assert r["ade_4s"] == round(on_other["ade_4s"], 3) and "stop_ade_4s" in r
+        assert r["ade_4s"] != r["stop_ade_4s"]  # targets 1.5x as far: not the held-out training scenes' figure

@@ -140,8 +140,17 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             "train_samples", ""), **res}]), file=sys.stderr)
     if args.study:
         hours = list(args.study_hours)
+        val = None
+        if args.val_data:
+            from sncosim.ml.dataset import SampleOptions, build_samples
+            from sncosim.ml.record import shard_meta, shard_paths
+
+            for shard in shard_paths(args.val_data):
+                shard_meta(shard)
+            print(f"building validation samples from {args.val_data} ...", file=sys.stderr)
+            val = build_samples(args.val_data, fcfg, SampleOptions(stride_steps=args.stride), workers=args.workers)
         rows = dataset_size_study(ss, args.study, fcfg, ModelConfig(), tcfg, hours,
-                                  log=lambda s: print(s, file=sys.stderr))
+                                  log=lambda s: print(s, file=sys.stderr), val=val)
         out["study"] = rows
         print(markdown_table(rows), file=sys.stderr)
     if not out:
@@ -202,6 +211,8 @@ def register(subparsers) -> None:
     _common_data(p)
     p.add_argument("--checkpoint", default="", help="checkpoint to evaluate")
     p.add_argument("--study", default="", help="run the dataset-size study, writing its models here")
+    p.add_argument("--val-data", default="",
+                   help="study: demonstrations recorded on networks not in DATA; the ADE reported is theirs")
     p.add_argument("--study-hours", type=_hours_list, default=_hours_list("2.5,5,10,20"),
                    help="comma-separated demonstration hours")
     _common_train(p)

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from sncosim.ml.checkpoint import load_model
-from sncosim.ml.dataset import SampleSet, split_by_scene
+from sncosim.ml.dataset import SampleSet, concat_samples, split_by_scene
 from sncosim.ml.train import TrainConfig, evaluate_ade, to_tensors, train
 
 
@@ -49,13 +49,22 @@ def dataset_size_study(
     tcfg: TrainConfig,
     hours: list[float],
     log=print,
+    val: SampleSet | None = None,
 ) -> list[dict]:
     """Train one model per amount of data and evaluate each on the held-out scenes: with
     ``tcfg.patience`` each to its validation plateau (at most ``tcfg.epochs``), else all with the
-    same budget of ``tcfg.max_steps`` optimiser steps."""
+    same budget of ``tcfg.max_steps`` optimiser steps. A seeded share of ``samples``' scenes is held
+    out for that plateau (and reported without ``val``). ``val``: demonstrations recorded on
+    networks not in ``samples``; the ADE reported is then theirs (``stop_ade_4s`` the held-out
+    scenes'), so the plateau is not picked on the figures reported."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     train_idx, val_idx = split_by_scene(samples, tcfg.val_fraction, tcfg.seed)
+    report_idx = None
+    if val is not None:
+        n_train = len(samples)
+        samples = concat_samples(samples, val)
+        report_idx = np.arange(n_train, len(samples))
     rows = []
     for h, idx in zip(hours, scene_subsets(samples, train_idx, hours, tcfg.seed)):
         got_h = sum(samples.scene_hours[s] for s in set(samples.scene[idx].tolist()))
@@ -75,6 +84,10 @@ def dataset_size_study(
             "wall_s": round(time.perf_counter() - t0, 1),
             **{k[4:]: round(v, 3) for k, v in m.items() if k.startswith("val_ade") or k == "val_fde_4s"},
         }
+        if report_idx is not None:
+            row["stop_ade_4s"] = row.pop("ade_4s", float("nan"))
+            row.update({k: round(v, 3) for k, v in eval_checkpoint(ckpt, samples, report_idx).items()})
+            row["val_samples"] = int(len(report_idx))
         rows.append(row)
         log(json.dumps(row))
     (out_dir / "study.json").write_text(json.dumps(rows, indent=2) + "\n")
