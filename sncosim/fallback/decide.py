@@ -8,8 +8,9 @@
    and the proposal's own path re-timed (unless the proposal's path is what failed);
 4. cheap filters: comfort / physical feasibility and legality of every candidate (filters.py);
 5. select (eq. 6): the feasible candidate closest in L2 to the proposal, collision-checked lazily
-   (selection.py), labelled 'fallback'; within a tier one that keeps out of the kerb buffer (as
-   stage 2b asks of the proposal) goes before one that enters it;
+   (selection.py), labelled 'fallback'; within a tier the gentle candidates (never braking in
+   harder than 3 m/s³) go first, and one that keeps out of the kerb buffer (as stage 2b asks of the
+   proposal) before one that enters it;
 6. emergency: when none is feasible, the least-harmful stop (emergency.py), labelled 'emergency': a
    comfortable stop where nothing is in the way, else the jerk-limited maximum-braking stop.
 """

@@ -8,7 +8,9 @@ builds every network of :data:`TRAIN_SPECS`, :data:`VAL_SPECS` (picks the checkp
 signalized / priority / all-way-stop, with or without sidewalks and crossings, randomTrips demand)
 and, with ``--record``, records demonstrations (``sncosim record``) from the training networks plus
 the shipped scenarios of :data:`SHIPPED_TRAIN_SCENARIOS`. Validation and test networks are never
-recorded; the three lists share no seed and are written in the model card.
+recorded for training (the open-loop study records the validation networks separately, as the set
+its ADE is reported on: ``sncosim eval-open-loop ... --study DIR --val-data VALDEMOS``); the three
+lists share no seed and are written in the model card.
 """
 
 from __future__ import annotations
