@@ -29,7 +29,7 @@ def test_training_stops_at_the_validation_plateau_and_keeps_the_best_epoch(tmp_p
     logs: list[str] = []
     # a drop of 99 % per epoch is never reached: every epoch after the first is stale
     tcfg = TrainConfig(epochs=20, batch_size=8, lr=1e-3, perturb_prob=0.0, patience=2, plateau_min_drop=0.99,
-                       device="cpu")
+                       plateau_lr_drops=0, device="cpu")
     idx = np.arange(len(ss))
     m = train(ss, tmp_path / "m.pt", TINY_FEATURES, TINY_MODEL, tcfg, train_idx=idx[ss.scene < 3],
               val_idx=idx[ss.scene == 3], log=logs.append, progress=False)
@@ -63,3 +63,18 @@ def test_study_reports_the_ade_of_networks_not_in_training(tmp_path):
         on_other = eval_checkpoint(tmp_path / f"study-{h:g}h.pt", other, np.arange(len(other)))
         assert r["ade_4s"] == round(on_other["ade_4s"], 3) and "stop_ade_4s" in r
         assert r["ade_4s"] != r["stop_ade_4s"]  # targets 1.5x as far: not the held-out training scenes' figure
+
+
+def test_each_plateau_cuts_the_learning_rate_until_the_cuts_are_spent(tmp_path):
+    ss = _samples()
+    logs: list[str] = []
+    tcfg = TrainConfig(epochs=20, batch_size=8, lr=1e-3, perturb_prob=0.0, patience=2, plateau_min_drop=0.99,
+                       plateau_lr_drops=2, plateau_lr_factor=0.1, device="cpu")
+    idx = np.arange(len(ss))
+    m = train(ss, tmp_path / "m.pt", TINY_FEATURES, TINY_MODEL, tcfg, train_idx=idx[ss.scene < 3],
+              val_idx=idx[ss.scene == 3], log=logs.append, progress=False)
+    # 1 + 2 stale epochs, a cut, 2 stale, a cut, 2 stale: stop
+    assert m["epochs_run"] == 7
+    assert [s.split(":")[0] for s in logs if "learning rate x" in s] == ["validation plateau 1", "validation plateau 2"]
+    assert [s.split("-> ")[1] for s in logs if "learning rate x" in s] == ["1.00e-04", "1.00e-05"]
+    assert any("after 2 learning-rate cuts" in s for s in logs)

@@ -59,10 +59,16 @@ class TrainConfig:
     time_budget_s: float = 0.0  # stop after this much wall time (0 = no limit)
     device: str = "auto"  # auto | cpu | cuda
     eval_each_epoch: bool = True  # False: validate only after the last epoch
-    # train to a validation plateau: stop once val ADE@4s has not fallen by plateau_min_drop
-    # (relative) for this many epochs in a row; the checkpoint then holds the best epoch (0 = off)
+    # train to a validation plateau: the learning rate is held constant (no cosine), and whenever val
+    # ADE@4s has not fallen by plateau_min_drop (relative) for this many epochs in a row it is cut by
+    # plateau_lr_factor, at most plateau_lr_drops times; the next plateau stops the run and the
+    # checkpoint holds the best epoch (0 = off). Without the cuts, a run stopped at its first plateau
+    # was stopped by the noise of a high learning rate, not by the data (s22: 5.3 h of demonstrations
+    # stopped after 7 of 30 cosine epochs, worse than 2.5 h after 22)
     patience: int = 0
     plateau_min_drop: float = 0.01
+    plateau_lr_drops: int = 2
+    plateau_lr_factor: float = 0.3
 
 
 def to_tensors(ss: SampleSet, idx: np.ndarray, device: torch.device) -> dict[str, torch.Tensor]:
@@ -240,9 +246,14 @@ def train(
     total_steps = tcfg.epochs * steps_per_epoch
     if tcfg.max_steps:
         total_steps = min(total_steps, tcfg.max_steps)
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda k: 0.5 * (1 + math.cos(math.pi * min(k, total_steps) / max(total_steps, 1)))
-    )
+    lr_scale = [1.0]  # to a plateau: constant, cut at each plateau (below)
+
+    def lr_factor(k: int) -> float:
+        if tcfg.patience > 0:
+            return lr_scale[0]
+        return 0.5 * (1 + math.cos(math.pi * min(k, total_steps) / max(total_steps, 1)))
+
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
     for _ in range(step):
         sched.step()
     log(f"training {count_parameters(model):,} parameters on {n} samples ({len(val_idx)} validation) on {device}")
@@ -251,7 +262,7 @@ def train(
     seen = 0
     t_train = 0.0
     stop = False
-    best_ade, best_metrics, stale = math.inf, None, 0
+    best_ade, best_metrics, stale, lr_drops = math.inf, None, 0, 0
     for epoch in range(start_epoch, tcfg.epochs):
         model.train()
         gen = torch.Generator().manual_seed(tcfg.seed * 100_003 + epoch)
@@ -306,9 +317,17 @@ def train(
             save = val["ade_4s"] < best_ade  # the checkpoint keeps the best epoch
             if save:
                 best_ade, best_metrics = val["ade_4s"], dict(metrics)
-            if stale >= tcfg.patience:
+            if stale >= tcfg.patience and lr_drops < tcfg.plateau_lr_drops:
+                lr_drops, stale = lr_drops + 1, 0
+                lr_scale[0] *= tcfg.plateau_lr_factor
+                for group in opt.param_groups:  # from the next optimiser step on (lr_factor agrees)
+                    group["lr"] = tcfg.lr * lr_scale[0]
+                log(f"validation plateau {lr_drops}: learning rate x{tcfg.plateau_lr_factor:g} "
+                    f"-> {tcfg.lr * lr_scale[0]:.2e}")
+            elif stale >= tcfg.patience:
                 log(f"validation plateau: ADE@4s fell by less than {100 * tcfg.plateau_min_drop:g} % for "
-                    f"{tcfg.patience} epochs; best epoch {best_metrics['epoch']} (ADE@4s {best_ade:.3f})")
+                    f"{tcfg.patience} epochs after {lr_drops} learning-rate cuts; best epoch "
+                    f"{best_metrics['epoch']} (ADE@4s {best_ade:.3f})")
                 stop = True
         train_state = {
             "optimizer": opt.state_dict(),
