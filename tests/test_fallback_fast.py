@@ -27,7 +27,7 @@ from sncosim.fallback.feasibility import feasibility_failures, feasibility_failu
 from sncosim.fallback.filters import ARC_STEP_M, footprint_states_by_arc, screen_candidates
 from sncosim.fallback.legality import LegalityConfig, footprint_corners, footprint_state_masks, legality_failures
 from sncosim.fallback.limits import COMFORT, PHYSICAL
-from sncosim.fallback.selection import l2_distances
+from sncosim.fallback.selection import GENTLE_JERK, l2_distances
 from sncosim.geometry import wrap_angle
 from sncosim.types import KAPPA, THETA, A, AgentKind, V, X, Y
 from tests import junction_microscenes as ms
@@ -196,11 +196,13 @@ def test_fast_screen_and_collisions_match_per_candidate_references(scene):
 
 
 def reference_choice(proposal_states, cands, screen, collides, unsafe) -> int | None:
-    """Eq. 6 over fully checked candidates: the closest collision-free one of the comfort tier, else
-    its closest safe one, then the same in the physical tier."""
+    """Eq. 6 over fully checked candidates: the closest collision-free one of the comfort tier (the
+    gentle ones first, selection.GENTLE_JERK), else its closest safe one, then the same in the physical tier."""
     distance = l2_distances(cands.states, proposal_states)
+    harsh = [bool(np.nanmin(c[:, 6]) < -GENTLE_JERK - 1e-6) for c in cands.states]
     for feasible in (screen.comfort_ok, screen.physical_ok):
-        order = [int(i) for i in np.argsort(distance, kind="stable") if feasible[i] and screen.legal_ok[i]]
+        ranked = sorted(range(len(distance)), key=lambda i: (harsh[i], distance[i], i))
+        order = [i for i in ranked if feasible[i] and screen.legal_ok[i]]
         for i in order:
             if not collides[i]:
                 return i
