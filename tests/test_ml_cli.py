@@ -37,3 +37,12 @@ def test_missing_scenario_exits_2(tmp_path, capsys):
         _run(["record", str(tmp_path / "x.toml"), "--out", str(tmp_path / "d"), "--hours", "1"])
     assert e.value.code == 2
     assert "x.toml" in capsys.readouterr().err
+
+
+def test_missing_validation_demonstrations_exit_2_before_any_work(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        _run(["eval-open-loop", str(tmp_path), "--study", str(tmp_path / "s"), "--val-data", str(tmp_path / "nope")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("sncosim: error:") and "\n" not in err and "nope" in err
+    assert not (tmp_path / "s").exists()

@@ -63,16 +63,18 @@ def _cmd_record(args: argparse.Namespace) -> int:
     return 0
 
 
-def _samples(args):
+def _samples(args, folder: str = ""):
+    """(FeatureConfig, SampleSet) of the demonstrations in ``folder`` (default ``args.data``)."""
     from sncosim.ml.dataset import SampleOptions, build_samples
     from sncosim.ml.features import FeatureConfig
     from sncosim.ml.record import shard_meta, shard_paths
 
+    folder = folder or args.data
     fcfg = FeatureConfig()
-    for shard in shard_paths(args.data):  # fail fast on a missing folder or a foreign file
+    for shard in shard_paths(folder):  # fail fast on a missing folder or a foreign file
         shard_meta(shard)
-    print(f"building samples from {args.data} ...", file=sys.stderr)
-    return fcfg, build_samples(args.data, fcfg, SampleOptions(stride_steps=args.stride), workers=args.workers)
+    print(f"building samples from {folder} ...", file=sys.stderr)
+    return fcfg, build_samples(folder, fcfg, SampleOptions(stride_steps=args.stride), workers=args.workers)
 
 
 def _train_config(args):
@@ -124,6 +126,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     _threads(args.threads)
     if args.checkpoint:
         load_model(args.checkpoint)  # fail fast on a bad checkpoint
+    if args.val_data:
+        from sncosim.ml.record import shard_meta, shard_paths
+
+        for shard in shard_paths(args.val_data):  # fail fast, before the (long) sample building
+            shard_meta(shard)
     fcfg, ss = _samples(args)
     tcfg = _train_config(args)
     out: dict = {}
@@ -140,15 +147,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             "train_samples", ""), **res}]), file=sys.stderr)
     if args.study:
         hours = list(args.study_hours)
-        val = None
-        if args.val_data:
-            from sncosim.ml.dataset import SampleOptions, build_samples
-            from sncosim.ml.record import shard_meta, shard_paths
-
-            for shard in shard_paths(args.val_data):
-                shard_meta(shard)
-            print(f"building validation samples from {args.val_data} ...", file=sys.stderr)
-            val = build_samples(args.val_data, fcfg, SampleOptions(stride_steps=args.stride), workers=args.workers)
+        val = _samples(args, args.val_data)[1] if args.val_data else None
         rows = dataset_size_study(ss, args.study, fcfg, ModelConfig(), tcfg, hours,
                                   log=lambda s: print(s, file=sys.stderr), val=val)
         out["study"] = rows

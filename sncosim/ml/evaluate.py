@@ -86,8 +86,9 @@ def dataset_size_study(
         }
         if report_idx is not None:
             row["stop_ade_4s"] = row.pop("ade_4s", float("nan"))
-            row.update({k: round(v, 3) for k, v in eval_checkpoint(ckpt, samples, report_idx).items()})
-            row["val_samples"] = int(len(report_idx))
+            reported = eval_checkpoint(ckpt, samples, report_idx)
+            row["val_samples"] = int(reported.pop("samples", len(report_idx)))
+            row.update({k: round(v, 3) for k, v in reported.items()})
         rows.append(row)
         log(json.dumps(row))
     (out_dir / "study.json").write_text(json.dumps(rows, indent=2) + "\n")
