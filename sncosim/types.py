@@ -262,6 +262,8 @@ class Decision:
     proposal: Trajectory
     # '' or a family of fallback.candidates ('speed_keeping', ..., 'proposal_path', 'emergency_stop')
     candidate_family: str = ""
+    # stage 7: a comfortable stop runs while the harsh braking chosen waits one step for confirmation
+    confirming: bool = False
 
 
 @dataclass(frozen=True)

@@ -318,3 +318,31 @@ def test_physically_infeasible_stops_are_still_legality_checked_so_stage_6_can_c
     collisions = LazyCollisionCheck(cands.states, obs.vehicle, pred, strict.collision)
     chosen = LeastHarmfulStop().choose(cands, screen, collisions)
     assert cands.family[chosen] == "comfort_stop"
+
+
+def _stopped_car_ahead(gap: float, v: float = 15.0):
+    from sncosim.types import VehicleParams
+
+    return ms.observation(v=v, agents=[ms.agent("S", VehicleParams().front_from_rear_axle + gap + 2.25, 0.0)])
+
+
+def test_harsh_braking_waits_one_step_when_the_threat_is_not_imminent():
+    """Stage 7: 15 m/s, a stopped car 30 m ahead. A comfortable stop would touch it ~2.5 s from now,
+    maximum braking stops short. Right after gentle driving the firmest comfortable stop runs for one
+    step (confirming); a step later (harsh_before) the harsh choice stands."""
+    from sncosim.fallback.decide import CONFIRM_AFTER_S
+    from sncosim.fallback.selection import GENTLE_JERK
+
+    obs = _stopped_car_ahead(30.0)
+    now = decide(obs, ms.constant(obs), CONTEXT, harsh_before=False)
+    assert now.confirming and now.candidate_family == "comfort_stop"
+    assert (np.diff(now.executed.states[:, 4]) / 0.1).min() >= -GENTLE_JERK - 1e-6
+    then = decide(obs, ms.constant(obs), CONTEXT, harsh_before=True)
+    assert not then.confirming and (np.diff(then.executed.states[:, 4]) / 0.1).min() < -GENTLE_JERK
+    assert CONFIRM_AFTER_S == 2.0
+
+
+def test_an_imminent_threat_brakes_hard_at_once():
+    obs = _stopped_car_ahead(12.0)  # a comfortable stop touches it within a second and a half
+    d = decide(obs, ms.constant(obs), CONTEXT, harsh_before=False)
+    assert not d.confirming and d.executed.states[:, 4].min() < -4.05

@@ -91,3 +91,14 @@ def test_a_matrix_selects_ablations_by_planner_name(tmp_path):
     spec = parse_matrix(raw, tmp_path / "m.toml", tmp_path)
     assert spec.planners == ("ml+fallback", "ml+fallback[no-collision]")
     assert planner_takes_model("ml+fallback[no-collision]", ("ml",))
+
+
+def test_fallback_planner_confirms_harsh_braking_once_and_then_brakes():
+    """Stage 7 defers a change to harsh braking by one step, never two: the wrapper remembers that
+    the previous step wanted it (a stopped car 30 m ahead at 15 m/s, the same observation twice)."""
+    fp = FallbackPlanner(_Constant())
+    fp.initialize(PlannerInit(route=ms.route(), roadmap=RM, vehicle=ms.VehicleParams(), dt=0.1, seed=0))
+    obs = ms.observation(v=15.0, agents=[ms.agent("S", ms.VehicleParams().front_from_rear_axle + 32.25, 0.0)])
+    first, second = fp.plan(obs), fp.plan(obs)
+    assert first.decision.confirming and first.decision.candidate_family == "comfort_stop"
+    assert not second.decision.confirming and second.trajectory.states[:, 4].min() < -4.05

@@ -13,6 +13,13 @@
    proposal) before one that enters it;
 6. emergency: when none is feasible, the least-harmful stop (emergency.py), labelled 'emergency': a
    comfortable stop where nothing is in the way, else the jerk-limited maximum-braking stop.
+7. confirm harsh braking: a choice that brakes in harder than the gentle bound (selection.GENTLE_JERK)
+   right after a step that did not is replaced, for this one step, by the firmest comfortable stop
+   when that stop is legal and its first predicted contact is at least CONFIRM_AFTER_S away (or
+   none): the threat must still be there 0.1 s later. One-step threats (a forecast or a footprint
+   that flickers for a single step) were half of ml+fallback's discomfort braking in the held-out
+   evaluation (session 22: 5 of the first half's 10 scenes: feasible or a gentle candidate, one
+   step of maximum braking, then feasible again).
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from sncosim.fallback.candidates import (
+    COMFORT_STOP,
     PROPOSAL_PATH,
     Candidates,
     generate_candidates,
@@ -31,6 +39,7 @@ from sncosim.fallback.collision import LazyCollisionCheck
 from sncosim.fallback.context import FallbackContext
 from sncosim.fallback.filters import screen_candidates
 from sncosim.fallback.legality import bumper_travel, footprint_corners, past_route_end
+from sncosim.fallback.selection import gentle
 from sncosim.types import Decision, Observation, Trajectory
 
 # a proposal failing these has a bad path, not a bad speed: slowing down along it only stops short of
@@ -39,6 +48,7 @@ from sncosim.types import Decision, Observation, Trajectory
 # the cause tables (Fig. 6) do not count it as an off_drivable failure, which it is not.
 KERB_BUFFER = "kerb_buffer"
 PATH_CAUSES = frozenset({"off_drivable", "wrong_way", KERB_BUFFER})
+CONFIRM_AFTER_S = 2.0  # s: a threat predicted this far ahead or later can wait one step for confirmation
 
 
 def decide(
@@ -47,9 +57,12 @@ def decide(
     context: FallbackContext,
     *,
     stopped_at: frozenset[str] = frozenset(),
+    harsh_before: bool = True,
 ) -> Decision:
     """The layer's decision on ``proposal`` (see the module docstring). ``stopped_at``: from-lanes of
-    stop links where the ego already made its full stop (remembered by the caller across steps)."""
+    stop links where the ego already made its full stop (remembered by the caller across steps);
+    ``harsh_before``: the plan executed at the previous step braked in harder than the gentle bound
+    (stage 7 confirms only a change to harsh braking; True, the default, switches stage 7 off)."""
     config, legality_map = context.config, context.legality_map
     steps = max(len(proposal) - 1, 1)
     dt = proposal.dt
@@ -85,14 +98,32 @@ def decide(
                                      kerb_entries=kerb if config.uses("legality") else None)
     if buffer_only and (chosen is None or not screen.comfort_ok[chosen]):
         return feasible
-    if chosen is not None:
-        return Decision("fallback", failed, _executed(proposal, candidates.states[chosen]), proposal,
-                        str(candidates.family[chosen]))
+    label = "fallback"
+    if chosen is None:
+        # 6 emergency
+        label, chosen = "emergency", context.emergency.choose(candidates, screen, collisions)
 
-    # 6 emergency
-    chosen = context.emergency.choose(candidates, screen, collisions)
-    return Decision("emergency", failed, _executed(proposal, candidates.states[chosen]), proposal,
-                    str(candidates.family[chosen]))
+    # 7 confirm harsh braking
+    waiting = False
+    if not harsh_before and not gentle(candidates.states[chosen][None])[0]:
+        wait = waiting_stop(candidates, screen, collisions, dt)
+        if wait is not None:
+            chosen, waiting = wait, True
+    return Decision(label, failed, _executed(proposal, candidates.states[chosen]), proposal,
+                    str(candidates.family[chosen]), confirming=waiting)
+
+
+def waiting_stop(candidates: Candidates, screen, collisions: LazyCollisionCheck, dt: float) -> int | None:
+    """Stage 7: the firmest comfortable stop, if it is legal and collides with nothing predicted
+    before CONFIRM_AFTER_S (s); else None (the harsh choice stands)."""
+    stops = np.flatnonzero((candidates.family == COMFORT_STOP) & screen.legal_ok)
+    if not len(stops):
+        return None
+    firmest = int(stops[np.argmin(candidates.states[stops, :, 4].min(axis=1))])
+    collisions.check(np.array([firmest]))
+    if collisions.collides[firmest] and collisions.first_hit[firmest] * dt < CONFIRM_AFTER_S:
+        return None
+    return firmest
 
 
 def enters_kerb_buffer(states: np.ndarray, observation: Observation, legality_map) -> bool:

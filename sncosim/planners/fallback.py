@@ -1,8 +1,9 @@
 """``<base>+fallback``: any planner whose every trajectory passes through the fallback layer.
 
 The wrapper builds the layer's ``FallbackContext`` once per episode in ``initialize`` and keeps
-the one piece of state the layer needs across steps: where the ego has already made its full
-stop at a stop sign (the observation holds only 1 s of history).
+the two pieces of state the layer needs across steps: where the ego has already made its full
+stop at a stop sign (the observation holds only 1 s of history), and whether the previous step
+braked hard or wanted to (decide's stage 7 confirms a change to harsh braking).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 from sncosim.fallback import FallbackConfig, FallbackContext, decide
 from sncosim.fallback.config import DEFAULT_CONFIG
 from sncosim.fallback.legality import FULL_STOP_SPEED, STOP_STATES
+from sncosim.fallback.selection import gentle
 from sncosim.planners.base import Planner, PlannerInit, PlannerOutput
 from sncosim.types import Observation
 
@@ -63,14 +65,19 @@ class FallbackPlanner:
         self.name = f"{base.name}{FALLBACK_SUFFIX}" + (f"[{ablated}]" if ablated else "")
         self.context: FallbackContext | None = None
         self.stop_memory = StopMemory()
+        self.harsh_before = False
 
     def initialize(self, init: PlannerInit) -> None:
         self.base.initialize(init)
         self.context = FallbackContext.build(init.roadmap, self.config)
         self.stop_memory = StopMemory()
+        self.harsh_before = False
 
     def plan(self, observation: Observation) -> PlannerOutput:
         out = self.base.plan(observation)
         self.stop_memory = self.stop_memory.after(observation, self.config.legality.stop_zone)
-        decision = decide(observation, out.trajectory, self.context, stopped_at=self.stop_memory.lanes)
+        decision = decide(observation, out.trajectory, self.context, stopped_at=self.stop_memory.lanes,
+                          harsh_before=self.harsh_before)
+        # what braked hard, or wanted to and waits for confirmation (decide's stage 7)
+        self.harsh_before = decision.confirming or not gentle(decision.executed.states[None])[0]
         return PlannerOutput(trajectory=decision.executed, decision=decision)
