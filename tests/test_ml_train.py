@@ -78,3 +78,34 @@ def test_each_plateau_cuts_the_learning_rate_until_the_cuts_are_spent(tmp_path):
     assert [s.split(":")[0] for s in logs if "learning rate x" in s] == ["validation plateau 1", "validation plateau 2"]
     assert [s.split("-> ")[1] for s in logs if "learning rate x" in s] == ["1.00e-04", "1.00e-05"]
     assert any("after 2 learning-rate cuts" in s for s in logs)
+
+
+def test_a_resumed_plateau_run_ends_where_the_uninterrupted_one_does(tmp_path):
+    """--resume keeps the plateau search's state (best ADE, stale epochs, learning-rate cuts): without it a
+    resumed run counted its first epoch as a new best and trained at the uncut learning rate."""
+    ss = _samples()
+    idx = np.arange(len(ss))
+    split = {"train_idx": idx[ss.scene < 3], "val_idx": idx[ss.scene == 3]}
+    common = dict(epochs=20, batch_size=8, lr=1e-3, perturb_prob=0.0, patience=2, plateau_min_drop=0.99,
+                  plateau_lr_drops=2, plateau_lr_factor=0.1, device="cpu")
+    whole_log: list[str] = []
+    whole = train(ss, tmp_path / "whole.pt", TINY_FEATURES, TINY_MODEL, TrainConfig(**common), **split,
+                  log=whole_log.append, progress=False)
+    # 24 training samples, 3 steps an epoch: 12 steps stop the first part after epoch 4, past the first cut
+    part_log: list[str] = []
+    train(ss, tmp_path / "part.pt", TINY_FEATURES, TINY_MODEL, TrainConfig(**common, max_steps=12), **split,
+          log=part_log.append, progress=False)
+    assert any("validation plateau 1" in s for s in part_log)
+    resumed = train(ss, tmp_path / "part.pt", TINY_FEATURES, TINY_MODEL, TrainConfig(**common), **split,
+                    resume=True, log=part_log.append, progress=False)
+    assert resumed["epochs_run"] == whole["epochs_run"] == 7
+    assert resumed["epoch"] == whole["epoch"] and resumed["val_ade_4s"] == whole["val_ade_4s"]
+    cuts = [s.split("-> ")[1] for s in whole_log if "learning rate x" in s]
+    assert cuts == ["1.00e-04", "1.00e-05"]
+    start = part_log.index(next(s for s in part_log if s.startswith("resumed")))
+    resumed_cuts = [s.split("-> ")[1] for s in part_log[start:] if "learning rate x" in s]
+    assert resumed_cuts and cuts[-len(resumed_cuts):] == resumed_cuts  # goes on from the saved epoch's cuts
+    # a finished run resumed again replays the epochs after its best one and stops at the same plateau
+    again = train(ss, tmp_path / "part.pt", TINY_FEATURES, TINY_MODEL, TrainConfig(**common), **split, resume=True,
+                  log=lambda s: None, progress=False)
+    assert (again["epochs_run"], again["epoch"], again["val_ade_4s"]) == (7, whole["epoch"], whole["val_ade_4s"])

@@ -64,7 +64,9 @@ class TrainConfig:
     # plateau_lr_factor, at most plateau_lr_drops times; the next plateau stops the run and the
     # checkpoint holds the best epoch (0 = off). Without the cuts, a run stopped at its first plateau
     # was stopped by the noise of a high learning rate, not by the data (s22: 5.3 h of demonstrations
-    # stopped after 7 of 30 cosine epochs, worse than 2.5 h after 22)
+    # stopped after 7 of 30 cosine epochs, worse than 2.5 h after 22). The checkpoint keeps the search's
+    # state (best ADE, stale epochs, cuts made): --resume goes on from the best epoch with it and runs
+    # the epochs after that again, with the same shuffles, so it ends where the uninterrupted run does
     patience: int = 0
     plateau_min_drop: float = 0.01
     plateau_lr_drops: int = 2
@@ -231,6 +233,8 @@ def train(
         log(f"initialised from {init}" + (f" (left as initialised: {', '.join(left)})" if left else ""))
     opt = torch.optim.AdamW(model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     start_epoch, step = 0, 0
+    # the plateau search's state (patience > 0), kept in the checkpoint so a resumed run goes on with it
+    plateau = {"best_ade": math.inf, "best_metrics": None, "stale": 0, "lr_drops": 0, "lr_scale": 1.0}
     out = Path(out)
     if resume and out.is_file():
         blob = load_into(out, model, fcfg)
@@ -238,6 +242,7 @@ def train(
         if ts.get("optimizer"):
             opt.load_state_dict(ts["optimizer"])
         start_epoch, step = int(ts.get("epoch", 0)), int(ts.get("step", 0))
+        plateau = ts.get("plateau") or plateau
         log(f"resumed {out} at epoch {start_epoch}, step {step}")
     tr = to_tensors(samples, train_idx, device)
     va = to_tensors(samples, val_idx, device)
@@ -246,7 +251,7 @@ def train(
     total_steps = tcfg.epochs * steps_per_epoch
     if tcfg.max_steps:
         total_steps = min(total_steps, tcfg.max_steps)
-    lr_scale = [1.0]  # to a plateau: constant, cut at each plateau (below)
+    lr_scale = [float(plateau["lr_scale"])]  # to a plateau: constant, cut at each plateau (below)
 
     def lr_factor(k: int) -> float:
         if tcfg.patience > 0:
@@ -262,7 +267,8 @@ def train(
     seen = 0
     t_train = 0.0
     stop = False
-    best_ade, best_metrics, stale, lr_drops = math.inf, None, 0, 0
+    best_ade, best_metrics = float(plateau["best_ade"]), plateau["best_metrics"]
+    stale, lr_drops = int(plateau["stale"]), int(plateau["lr_drops"])
     for epoch in range(start_epoch, tcfg.epochs):
         model.train()
         gen = torch.Generator().manual_seed(tcfg.seed * 100_003 + epoch)
@@ -334,6 +340,8 @@ def train(
             "epoch": epoch + 1,
             "step": step,
             "train_config": asdict(tcfg),
+            "plateau": {"best_ade": best_ade, "best_metrics": best_metrics, "stale": stale, "lr_drops": lr_drops,
+                        "lr_scale": lr_scale[0]},
         }
         if save:
             save_checkpoint(
