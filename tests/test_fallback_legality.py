@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from sncosim.fallback.candidates import comfortable_stop_distance
 from sncosim.fallback.legality import OFF_DRIVABLE_TOL_M, legality_failures
 from sncosim.fallback.legality_map import LegalityMap
 from sncosim.types import AgentKind, Observation, Trajectory
@@ -62,6 +63,38 @@ def test_yellow_with_room_to_stop_is_red():
 def test_yellow_without_room_to_stop_may_go():
     obs = ms.with_stop_line(ms.observation(v=10), "Y", 14.0)  # 10.2 m < 12.3 m
     assert fails(obs, ms.constant(obs)) == set()
+
+
+def test_yellow_that_only_a_harsh_stop_could_make_may_go():
+    """s23: 16 m ahead at 10 m/s the ideal stop (12.3 m) fits, but the firmest comfortable stop (jerk
+    3 m/s³ into 3.6 m/s²) needs 19.9 m: going on is legal, so no harsh stop is forced."""
+    obs = ms.with_stop_line(ms.observation(v=10), "y", 16.0 + ms.observation(v=10).vehicle.front_from_rear_axle)
+    assert fails(obs, ms.constant(obs)) == set()
+
+
+@pytest.mark.parametrize("v", [3.0, 6.0, 9.3, 13.9])
+@pytest.mark.parametrize("a0", [-1.5, 0.0, 0.4])
+def test_at_yellow_a_comfortable_stop_is_legal_exactly_when_going_on_is_not(v, a0):
+    """The yellow rule and the comfort_stop candidates agree: where the rule says stop, the firmest
+    comfortable stop is legal; where it says go, no comfortable stop stays short of the line."""
+    from sncosim.fallback.candidates import COMFORT_STOP, generate_candidates
+    from sncosim.fallback.legality import LegalityConfig, must_stop_at_yellow
+
+    base = ms.observation(v=v, a=a0)
+    stop_len = comfortable_stop_distance(v, a0)
+    for gap in (0.5 * stop_len, stop_len - 0.5, stop_len + 0.5, stop_len + 1.5):
+        if gap <= 0.5:
+            continue
+        obs = ms.with_stop_line(base, "y", gap + base.vehicle.front_from_rear_axle)
+        stop_line = obs.links_ahead[0].distance
+        must = must_stop_at_yellow(stop_line, v, a0, LegalityConfig())
+        cands, _ = generate_candidates(obs, 60, 0.1)
+        stops = cands.states[cands.family == COMFORT_STOP]
+        legal = ~legality_failures(stops, 0.1, obs, RM_LEGALITY)["red_light"]
+        going = ~legality_failures(ms.constant(obs, a0=0.0).states, 0.1, obs, RM_LEGALITY)["red_light"][0]  # on at v
+        assert going is not must, (gap, must)
+        if must:
+            assert legal[-1], gap  # the firmest comfortable stop (the last decel) is legal
 
 
 def test_green_is_legal():

@@ -258,6 +258,15 @@ def smooth_stops(s0: float, v0: float, a0, t: np.ndarray, jerk, decels) -> tuple
     return s0 + s, np.maximum(v, 0.0), a, jk
 
 
+def comfortable_stop_distance(v0: float, a0: float) -> float:
+    """m the ego travels to rest in the firmest comfortable stop (family ``comfort_stop``: COMFORT_STOP_JERK
+    to the last of COMFORT_STOP_DECELS, released as the speed reaches 0) from speed ``v0`` (m/s) and
+    acceleration ``a0`` (m/s²); the shortest stop the layer has without braking in harshly."""
+    s, _, _, _ = smooth_stops(0.0, max(float(v0), 0.0), float(a0), np.array([0.0, 1e4]), COMFORT_STOP_JERK,
+                              [COMFORT_STOP_DECELS[-1]])
+    return float(s[0, -1])
+
+
 @dataclass(frozen=True)
 class Candidates:
     """N candidate trajectories (N, T, 7) with their family names (N,)."""
@@ -514,5 +523,6 @@ def frenet_to_states(ref: ReferenceLine, s, sd, sdd, sddd, d, dp, dpp, at=None) 
     return np.stack([x, y, thr + dth, sd * g, sdd * g, kappa, sddd * g], axis=-1)
 
 
-__all__ = ["Candidates", "ReferenceLine", "generate_candidates", "proposal_path_candidates", "with_proposal_path",
-           "reference_line", "quintic", "quartic_speed", "emergency_profile", "frenet_to_states", "polyline_arclength"]
+__all__ = ["Candidates", "ReferenceLine", "comfortable_stop_distance", "generate_candidates",
+           "proposal_path_candidates", "with_proposal_path", "reference_line", "quintic", "quartic_speed",
+           "emergency_profile", "frenet_to_states", "polyline_arclength"]

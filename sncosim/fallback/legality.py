@@ -4,8 +4,9 @@ Batch functions over ``states`` (N, T, 7). "Crossing" a stop line means the fron
 travelled path length exceeds ``LinkAhead.distance`` (both measured along the ego's path from
 the front bumper now). Rules (SUMO link letters, docs/sumo.md):
 
-- red_light: crossing a link in state 'r' / 'u', or 'y' / 'Y' while a comfortable stop was still
-  possible (distance > v²/(2 b_comfort)); a plan that ends still moving with less than
+- red_light: crossing a link in state 'r' / 'u', or 'y' / 'Y' while a comfortable stop is still
+  possible (the layer's firmest comfortable stop, jerk-limited, comes to rest ``red_line_margin``
+  short of the line: :func:`must_stop_at_yellow`); a plan that ends still moving with less than
   v_end²/(2 b_comfort) left to the line counts as crossing (it can no longer stop comfortably);
   an ego at rest (< 0.1 m/s) within STOP_ZONE_M of a red line that rolls on by more than 5 cm
   counts as crossing too (no creeping up to the line on red). At a line it must stop for, the
@@ -43,6 +44,7 @@ import numpy as np
 import shapely
 
 from sncosim.config import ROUTE_END_MARGIN_M
+from sncosim.fallback.candidates import comfortable_stop_distance
 from sncosim.fallback.legality_map import LegalityMap, locate, via_chain
 from sncosim.geometry import project_to_polyline, wrap_angle
 from sncosim.types import THETA, AgentKind, Observation, V, X, Y
@@ -275,7 +277,7 @@ def legality_failures(
         if not overrun.any():
             continue
         st = lk.state
-        if st in RED_STATES or (st in YELLOW_STATES and lk.distance > v0 * v0 / (2 * config.comfort_decel)):
+        if st in RED_STATES or (st in YELLOW_STATES and must_stop_at_yellow(lk.distance, obs.ego.v, obs.ego.a, config)):
             out["red_light"] |= overrun
         if st in STOP_STATES:
             stopped = lk.from_lane in stopped_at or (v0 < FULL_STOP_SPEED and lk.distance <= config.stop_zone)
@@ -367,6 +369,15 @@ def enters_after_clear(bad: np.ndarray) -> np.ndarray:
     first_clear = np.where(clear.any(1), np.argmax(clear, axis=1), bad.shape[1])
     after = np.arange(bad.shape[1])[None] > first_clear[:, None]
     return (bad & after).any(1) | ~clear.any(1)
+
+
+def must_stop_at_yellow(distance: float, v0: float, a0: float, config: LegalityConfig) -> bool:
+    """Whether a yellow line ``distance`` m ahead of the front bumper is one to stop at: the layer's firmest
+    comfortable stop from (v0 m/s, a0 m/s²) comes to rest ``config.red_line_margin`` short of it (else going
+    on is legal). The ideal v0² / (2 comfort_decel) ignored the jerk-limited onset: at 9.3 m/s 17 m from a
+    line turning yellow it said "stop" where every comfortable stop overran, so only stops braking in at
+    6-7 m/s³ were legal (s23, held-out evaluation, ml+fallback: a discomfort-braking event)."""
+    return comfortable_stop_distance(v0, a0) <= distance - config.red_line_margin
 
 
 def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_v, foe_a, config) -> np.ndarray:
