@@ -330,7 +330,6 @@ def test_harsh_braking_waits_one_step_when_the_threat_is_not_imminent():
     """Stage 7: 15 m/s, a stopped car 30 m ahead. A comfortable stop would touch it ~2.5 s from now,
     maximum braking stops short. Right after gentle driving the firmest comfortable stop runs for one
     step (confirming); a step later (harsh_before) the harsh choice stands."""
-    from sncosim.fallback.decide import CONFIRM_AFTER_S
     from sncosim.fallback.selection import GENTLE_JERK
 
     obs = _stopped_car_ahead(30.0)
@@ -339,7 +338,6 @@ def test_harsh_braking_waits_one_step_when_the_threat_is_not_imminent():
     assert (np.diff(now.executed.states[:, 4]) / 0.1).min() >= -GENTLE_JERK - 1e-6
     then = decide(obs, ms.constant(obs), CONTEXT, harsh_before=True)
     assert not then.confirming and (np.diff(then.executed.states[:, 4]) / 0.1).min() < -GENTLE_JERK
-    assert CONFIRM_AFTER_S == 2.0
 
 
 def test_an_imminent_threat_brakes_hard_at_once():

@@ -68,7 +68,8 @@ def test_yellow_without_room_to_stop_may_go():
 def test_yellow_that_only_a_harsh_stop_could_make_may_go():
     """s23: 16 m ahead at 10 m/s the ideal stop (12.3 m) fits, but the firmest comfortable stop (jerk
     3 m/s³ into 3.6 m/s²) needs 19.9 m: going on is legal, so no harsh stop is forced."""
-    obs = ms.with_stop_line(ms.observation(v=10), "y", 16.0 + ms.observation(v=10).vehicle.front_from_rear_axle)
+    ego = ms.observation(v=10)
+    obs = ms.with_stop_line(ego, "y", 16.0 + ego.vehicle.front_from_rear_axle)
     assert fails(obs, ms.constant(obs)) == set()
 
 

@@ -40,7 +40,7 @@ from sncosim.fallback.context import FallbackContext
 from sncosim.fallback.filters import screen_candidates
 from sncosim.fallback.legality import bumper_travel, footprint_corners, past_route_end
 from sncosim.fallback.selection import gentle
-from sncosim.types import Decision, Observation, Trajectory
+from sncosim.types import A, Decision, Observation, Trajectory
 
 # a proposal failing these has a bad path, not a bad speed: slowing down along it only stops short of
 # the kerb or in the oncoming lane, so the proposal_path family is not generated
@@ -119,7 +119,7 @@ def waiting_stop(candidates: Candidates, screen, collisions: LazyCollisionCheck,
     stops = np.flatnonzero((candidates.family == COMFORT_STOP) & screen.legal_ok)
     if not len(stops):
         return None
-    firmest = int(stops[np.argmin(candidates.states[stops, :, 4].min(axis=1))])
+    firmest = int(stops[np.argmin(candidates.states[stops, :, A].min(axis=1))])
     collisions.check(np.array([firmest]))
     if collisions.collides[firmest] and collisions.first_hit[firmest] * dt < CONFIRM_AFTER_S:
         return None

@@ -277,7 +277,7 @@ def legality_failures(
         if not overrun.any():
             continue
         st = lk.state
-        if st in RED_STATES or (st in YELLOW_STATES and must_stop_at_yellow(lk.distance, obs.ego.v, obs.ego.a, config)):
+        if st in RED_STATES or (st in YELLOW_STATES and must_stop_at_yellow(lk.distance, v0, obs.ego.a, config)):
             out["red_light"] |= overrun
         if st in STOP_STATES:
             stopped = lk.from_lane in stopped_at or (v0 < FULL_STOP_SPEED and lk.distance <= config.stop_zone)
