@@ -234,6 +234,30 @@ def test_kerb_buffer_takes_over_only_with_a_comfortable_candidate():
     assert decide(obs, near, FallbackContext.build(rm, FallbackConfig(off=frozenset({"legality"})))).label == "feasible"
 
 
+def test_the_kerb_buffer_widens_with_speed():
+    """s24: at 14 m/s through intersection's W->E lane shift the ML proposal promised 0.2-0.45 m from
+    the exit's kerb corner and re-planned a tighter line every step; inside 15 cm no candidate could
+    get clear any more (all 5 of ml+fallback's kerb grazes in session 23's held-out run). The buffer
+    is now 10 cm below 3.3 m/s and grows 5 cm per 3.3 m/s to 30 cm at 13.3 m/s (at most 35 cm)."""
+    import dataclasses
+
+    from sncosim.fallback.legality_map import proposal_kerb_buffer_m
+
+    widths = [proposal_kerb_buffer_m(v) for v in (0.0, 3.0, 3.4, 6.7, 10.0, 13.3, 14.0, 17.0, 40.0)]
+    assert widths == [0.10, 0.10, 0.15, 0.20, 0.25, 0.25, 0.30, 0.35, 0.35]
+    rm = dataclasses.replace(RM, road_surface=RM.drivable_area)  # the micro road's right kerb at y = -1.6 m
+    context = FallbackContext.build(rm)
+    # the right side comes within 24 cm (14 m/s, y_end -0.4) and 22.5 cm (3 m/s, -0.3) of the kerb
+    for v, y_end, label in ((14.0, -0.40, "fallback"), (3.0, -0.30, "feasible")):
+        obs = ms.observation(v=v)
+        near = _drifting_right(obs, y_end)
+        d = decide(obs, near, context)
+        assert d.label == label, v
+        if label == "fallback":
+            assert d.failed_checks == ("kerb_buffer",) and d.executed.states[:, 1].min() > -0.3
+    assert 0.3 in context.legality_map.wider_kerb_buffers  # one raster per width used, built on first use
+
+
 def test_a_candidate_that_keeps_out_of_the_kerb_buffer_beats_a_closer_one_that_enters_it():
     """s20, Monaco: a corner-cutting proposal failed for its braking alone; the closest candidate was
     its own path re-timed (proposal_path), which came within the kerb buffer, and a step later no

@@ -127,7 +127,7 @@ def waiting_stop(candidates: Candidates, screen, collisions: LazyCollisionCheck,
 
 
 def enters_kerb_buffer(states: np.ndarray, observation: Observation, legality_map) -> bool:
-    """Stage 2b: the proposal (T, 7) comes within the kerb buffer (legality_map.kerb_buffer) after
+    """Stage 2b: the proposal (T, 7) comes within the kerb buffer (legality_map.kerb_buffer_at the ego's speed) after
     being clear of it: the layer takes over while candidates still have room. A proposal that starts
     within the buffer (a tight turn on the lane centre) answers to off_drivable's 5 cm only."""
     if not np.isfinite(states).all():
@@ -136,11 +136,13 @@ def enters_kerb_buffer(states: np.ndarray, observation: Observation, legality_ma
 
 
 def entering_kerb_buffer(states: np.ndarray, observation: Observation, legality_map) -> np.ndarray:
-    """(N,) of plans (N, T, 7): the footprint comes within the kerb buffer after being clear of it
+    """(N,) of plans (N, T, 7): the footprint comes within the kerb buffer of the ego's speed
+    (legality_map.proposal_kerb_buffer_m: 10 cm below 3.3 m/s, 30 cm at 13.3-16.7 m/s) after being clear of it
     (stage 2b's rule; states past the route's end count as clear). All False without a buffer."""
-    if legality_map is None or legality_map.kerb_buffer is None:
+    buffer = None if legality_map is None else legality_map.kerb_buffer_at(observation.ego.v)
+    if buffer is None:
         return np.zeros(len(states), bool)
-    clear = legality_map.kerb_buffer.boxes_inside(footprint_corners(states, observation.vehicle))
+    clear = buffer.boxes_inside(footprint_corners(states, observation.vehicle))
     past = past_route_end(bumper_travel(states, observation.vehicle), observation)
     if past is not None:
         clear = clear | past  # the map may end there (legality.past_route_end)

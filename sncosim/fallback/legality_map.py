@@ -15,7 +15,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
@@ -32,6 +33,14 @@ SHARED_END_M = 0.5  # m: centre lines meeting this close to both ends merge or d
 # 6 cm from the kerb in a tight turn passed, the next one went over it, and from 6 cm with the heading
 # towards the kerb no candidate could get clear any more (ml+fallback at arterial J1, s18)
 PROPOSAL_KERB_BUFFER_M = 0.10
+# s: m of buffer per m/s of the ego's speed on top, rounded down to KERB_BUFFER_STEP_M, at most
+# MAX_PROPOSAL_KERB_BUFFER_M (s24): at 14 m/s through intersection's W->E lane shift the ML
+# proposal promised 0.2-0.45 m from the exit's kerb corner 1-1.7 s ahead and re-planned a tighter
+# line every step; when it came within 10 cm no candidate could get clear any more (an emergency
+# stop, then a kerb graze: all 5 of ml+fallback's kerb collisions in session 23's held-out run)
+KERB_BUFFER_PER_MPS_S = 0.015
+KERB_BUFFER_STEP_M = 0.05
+MAX_PROPOSAL_KERB_BUFFER_M = 0.35
 MAX_CHAIN_LANES = 4  # junction-internal lanes followed after a via lane (SUMO splits left turns at internal junctions)
 
 
@@ -415,8 +424,22 @@ class LegalityMap:
     drivable: DrivableRaster | None
     crossings: LaneCrossings
     directions: LaneDirectionRaster | None = None
-    # the road surface shrunk by PROPOSAL_KERB_BUFFER_M more: what a proposal must keep clear of
+    # the road surface shrunk by PROPOSAL_KERB_BUFFER_M more: what a proposal must keep clear of at rest
     kerb_buffer: DrivableRaster | None = None
+    kerb_margin: float = COLLISION_DISTANCE_M  # m: the surface shrink of ``drivable``
+    # the wider buffers of faster egos (proposal_kerb_buffer_m -> raster), built on first use
+    wider_kerb_buffers: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def kerb_buffer_at(self, speed: float) -> DrivableRaster | None:
+        """The kerb buffer a proposal must keep clear of with the ego at ``speed`` (m/s), or None."""
+        if self.kerb_buffer is None:
+            return None
+        width = proposal_kerb_buffer_m(speed)
+        if width <= PROPOSAL_KERB_BUFFER_M:
+            return self.kerb_buffer
+        if width not in self.wider_kerb_buffers:
+            self.wider_kerb_buffers[width] = DrivableRaster(self.kerb_buffer.area, -self.kerb_margin - width)
+        return self.wider_kerb_buffers[width]
 
     @staticmethod
     def build(roadmap: RoadMap, off_drivable_tol: float, kerb_margin: float = COLLISION_DISTANCE_M) -> LegalityMap:
@@ -431,4 +454,15 @@ class LegalityMap:
         else:
             drivable = DrivableRaster(area, off_drivable_tol) if area is not None else None
         return LegalityMap(roadmap=roadmap, drivable=drivable, crossings=LaneCrossings(roadmap),
-                           directions=LaneDirectionRaster(roadmap, off_drivable_tol), kerb_buffer=buffer)
+                           directions=LaneDirectionRaster(roadmap, off_drivable_tol), kerb_buffer=buffer,
+                           kerb_margin=kerb_margin)
+
+
+def proposal_kerb_buffer_m(speed: float) -> float:
+    """The kerb buffer (m beyond the 5 cm kerb margin) a proposal must keep clear of with the ego at
+    ``speed`` (m/s): PROPOSAL_KERB_BUFFER_M plus KERB_BUFFER_PER_MPS_S per m/s, rounded
+    down to KERB_BUFFER_STEP_M (a few rasters per map), at most MAX_PROPOSAL_KERB_BUFFER_M: 10 cm
+    below 3.3 m/s, 30 cm at 13.3-16.7 m/s."""
+    extra = KERB_BUFFER_PER_MPS_S * max(float(speed), 0.0)
+    steps = math.floor(round(extra / KERB_BUFFER_STEP_M, 9))
+    return round(min(PROPOSAL_KERB_BUFFER_M + steps * KERB_BUFFER_STEP_M, MAX_PROPOSAL_KERB_BUFFER_M), 3)
