@@ -17,7 +17,9 @@ runner's own functions:
 Ego-miles per core-hour of a planner = its cells' miles / (its cells' time + its share of the
 scene references it used, split evenly among the cells that read the scene's reference). It also
 runs the bare SUMO step (plain simulationStep over the closed-loop window, SUMO driving the ego,
-nothing read) of every scene in the same run and prints the whole ml+fallback step / bare step.
+nothing read) of every scene in the same run and prints the whole ml+fallback step / bare step,
+and the ceiling: the miles per core-hour a planner's cells would reach if planning, the fallback,
+control, scoring and writing cost nothing (its SUMO steps, observation, start and warm-up only).
 """
 
 from __future__ import annotations
@@ -258,6 +260,20 @@ def main() -> int:
     print(f"{'part':<40}" + "".join(f"{p:>13}" for p in args.planners))
     for x in parts:
         print(f"{x:<40}" + "".join(f"{totals[(p, x)]:>13.2f}" for p in args.planners))
+
+    # what no planner or fallback speed-up can beat: the cell's SUMO work (closed-loop steps with
+    # the ego moved by the harness, observation, start and warm-up) at zero planning cost
+    print("\nceiling at zero planning, fallback, control, scoring and writing cost (mi/core-h)")
+    print(f"{'':<40}" + "".join(f"{p:>13}" for p in args.planners))
+    sumo_parts = ("sumo", "observe", "startup: SUMO start", "startup: SUMO close")
+    for label, extra in (("SUMO steps + observation + warm-up", ("startup: warm-up + insertion + lead-in",)),
+                         ("the same with the warm-up shared (free)", ())):
+        row = f"{label:<40}"
+        for p in args.planners:
+            secs = sum(totals[(p, x)] for x in (*sumo_parts, *extra))
+            miles = float(df.loc[df["planner"] == p, "miles"].sum())
+            row += f"{miles / (secs / 3600):>13.0f}" if secs > 0 else f"{'-':>13}"
+        print(row)
 
     if not args.no_bare:
         from dataclasses import replace

@@ -2,8 +2,8 @@
 
 1. predict the agents (the context's predictor);
 2. check the proposal: dynamic feasibility (COMFORT), legality, collision likelihood; if it passes
-   it runs unchanged ('feasible'), unless it comes within the kerb buffer (10 cm more than the
-   candidates must keep) and a comfort-tier candidate of stage 5 keeps clear of it;
+   it runs unchanged ('feasible'), unless it comes within the kerb buffer (10-35 cm, widening with
+   speed, more than the candidates must keep) and a comfort-tier candidate of stage 5 keeps clear of it;
 3. generate candidates from the ego's state (candidates.py): Werling's in the route's Frenet frame,
    and the proposal's own path re-timed (unless the proposal's path is what failed);
 4. cheap filters: comfort / physical feasibility and legality of every candidate (filters.py);
