@@ -166,16 +166,17 @@ def test_agents_running_into_a_stopped_ego_are_not_its_collision_or_ttc():
 
 def test_creeping_into_a_car_that_stands_still_is_the_egos_collision():
     """Below MIN_SPEED the ego is at rest for being hit, not for what it runs into: speed keeping at
-    0.05 m/s crept into the stopped car ahead (s23: 10 of ml+fallback's 16 held-out collisions)."""
+    0.05 m/s crept into the stopped car ahead (s23: 10 of ml+fallback's 16 held-out collisions).
+    Creeping closer than 25 cm (the box margin) fails; holding still where it is never does."""
     front = 1.4 + 2.4 + 2.25  # m: the ego's front bumper (rear axle at 0) plus the car's half length
     for stopped_for in (0.5, 30.0):  # a car that just stopped (an agent) and a static obstacle
-        queue = ms.agent("Q", front + 0.15, 0.0, v=0.0, stopped_for_s=stopped_for)
+        queue = ms.agent("Q", front + 0.40, 0.0, v=0.0, stopped_for_s=stopped_for)
         obs = ms.observation(v=0.05, agents=(queue,))
         assert obs.vehicle.length == 4.8 and obs.vehicle.center_from_rear_axle == 1.4 and queue.length == 4.5
-        causes, first = fails(obs, ms.constant(obs))  # 0.2 m in 4 s: within 10 cm after 0.05 m
-        assert causes & {"collision_agent", "collision_static"} and first <= 12
-        # the same creep ending 15 cm short passes, and so does holding still 3 cm behind the car
-        far = ms.observation(v=0.05, agents=(dataclasses.replace(queue, x=front + 0.35),))
+        causes, first = fails(obs, ms.constant(obs))  # 0.2 m in 4 s: within 25 cm after 0.15 m, at 3 s
+        assert causes & {"collision_agent", "collision_static"} and 25 <= first <= 35
+        # the same creep that ends 30 cm short passes, and so does holding still 3 cm behind the car
+        far = ms.observation(v=0.05, agents=(dataclasses.replace(queue, x=front + 0.50),))
         assert fails(far, ms.constant(far))[0] == set()
         close = ms.observation(v=0.0, agents=(dataclasses.replace(queue, x=front + 0.03),))
         assert fails(close, ms.constant(close))[0] == set()

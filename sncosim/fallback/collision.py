@@ -10,7 +10,7 @@ metric's (SUMO SSM's) following encounters only: a vehicle within 45 deg of the 
 the band of half widths + 0.2 m, headway above 0.5 m/s (sncosim.metrics.footprints). State 0 (now) is
 not checked (no plan can change it); being run into from behind by a same-direction agent, or
 while at rest by a moving one, is not the ego's fault (nuPlan's at-fault rule) and does not count
-(creeping at rest speed towards an agent that stands still does: CREEP_MARGIN_M), and TTC is
+(creeping at rest speed closer to an agent that stands still does), and TTC is
 only defined while the ego moves; a longitudinal metric fails only where it is both
 below its threshold and worse than at state 0, so a plan that resolves a cut-in passes.
 """
@@ -31,7 +31,6 @@ from sncosim.metrics.footprints import (
     LEADER_LATERAL_MARGIN_M,
     MIN_CLOSING_SPEED_MPS,
 )
-from sncosim.paper import COLLISION_DISTANCE_M
 from sncosim.types import KAPPA, THETA, A, V, VehicleParams, X, Y
 
 CAUSES = ("collision_agent", "collision_static", "unsafe_distance", "ttc", "headway")
@@ -39,12 +38,13 @@ CORRIDOR_MARGIN_M = 0.3  # m added to the half widths when deciding "in the ego'
 LEADER_RANGE_M = 80.0  # m, agents further ahead are not leaders
 SAME_DIRECTION_COS = 0.5  # |heading difference| < 60 deg: a leader for RSS
 MIN_SPEED = 0.1  # m/s, below this the ego is at rest (no TTC, not at fault when hit)
-# m a plan creeping below MIN_SPEED keeps from an agent that stands still (< MIN_SPEED): twice the
-# paper's contact distance. Exempting every state below MIN_SPEED let speed keeping creep the ego at
-# 0.01-0.09 m/s into the stopped car ahead over seconds: 10 of ml+fallback's 16 collisions in the
-# held-out evaluation (s23), all typed stopped_ego by nuPlan's rule, and counted by the paper's.
-CREEP_MARGIN_M = 2 * COLLISION_DISTANCE_M
-STILL_M = 1e-3  # m: a state this close to the ego's position now has not moved (holding still is never at fault)
+# Creeping is not rest (s24): exempting every state below MIN_SPEED let speed keeping creep the ego at
+# 0.01-0.09 m/s into the stopped car ahead over seconds (10 of ml+fallback's 16 collisions in the
+# held-out evaluation, s23, all typed stopped_ego by nuPlan's rule and counted by the paper's). A
+# state at rest is box-checked (the same margin) against agents that stand still (< MIN_SPEED), and
+# a contact counts where the ego has come closer to the agent than it is now (centre distance,
+# by more than STILL_M): holding still, or backing off, is never the ego's collision.
+STILL_M = 1e-3  # m of approach below which a state at rest has not come closer
 # TTC and headway are the close-call metric's (sncosim.metrics.footprints.agent_encounters, SUMO's
 # SSM device): a FOLLOWING encounter is a vehicle ahead heading within 45 deg of the ego, inside
 # the band of half widths + 0.2 m; TTC = gap / closing speed, headway = gap / v_ego above 0.5 m/s.
@@ -130,14 +130,14 @@ def collision_failures(
     fail_gap = max(config.headway_s * v_max, config.ttc_s * (v_max + va_max),
                    float(rss_safe_distance(v_max, 0.0, config.rss, accel_rear=float(s[..., A].max()))))
     long_range = min(LEADER_RANGE_M, fail_gap + vehicle.length + float(pred.length.max()))
-    reach = max(long_range, float(r_e + r_a.max() + max(config.margin, CREEP_MARGIN_M)))
+    reach = max(long_range, float(r_e + r_a.max() + config.margin))
     b2 = bx * bx + by * by
     keep_m = (b2 < reach**2).any(1)
     # of those, only the modes that can matter: near enough for a box contact, or a non-pedestrian
     # heading within 60 deg of some ego state (RSS, TTC and headway read no other; the corridor below
     # runs on these only); the others' triples would change no output
     if prefilter:
-        box_m = (b2 < (r_e + r_a[:, None] + max(config.margin, CREEP_MARGIN_M) + BOX_REACH_PAD_M) ** 2).any(1)
+        box_m = (b2 < (r_e + r_a[:, None] + config.margin + BOX_REACH_PAD_M) ** 2).any(1)
         lon_m = ~pred.pedestrian & _heading_compatible(pred.theta[:, :t], eth)
         keep_m &= box_m | lon_m
     if not keep_m.any():
@@ -154,22 +154,21 @@ def collision_failures(
     dx = (ax - ox).T.astype(f4)[None] - (ex - ox).astype(f4)[..., None]
     dy = (ay - oy).T.astype(f4)[None] - (ey - oy).astype(f4)[..., None]
     d2 = dx * dx + dy * dy
-    near = d2 < (r_e + r_a + max(config.margin, CREEP_MARGIN_M)) ** 2
+    near = d2 < (r_e + r_a + config.margin) ** 2
     near[:, 0, :] = False
-    # at rest the ego is not at fault when a moving agent runs into it (below): no SAT needed. Creeping
-    # below MIN_SPEED towards an agent that stands still is the ego's own doing: those pairs keep
-    # CREEP_MARGIN_M, unless the ego has not moved from where it is now (a plan that holds still)
+    # at rest the ego is not at fault when a moving agent runs into it (below): those need no SAT; an
+    # agent that stands still is checked at rest too (creeping into it is the ego's doing)
     moving = s[..., V] >= MIN_SPEED  # (N, T)
-    travel2 = (ex - ex[:, :1]) ** 2 + (ey - ey[:, :1]) ** 2
-    creeping = ~moving & (travel2 > STILL_M**2)
-    near &= moving[..., None] | (creeping[..., None] & (p_v < MIN_SPEED).T[None])
+    near &= moving[..., None] | (p_v < MIN_SPEED).T[None]
     ni, ti, mi = np.nonzero(near)
     if len(ni):
-        margin = np.where(moving[ni, ti], config.margin, CREEP_MARGIN_M)
         hit = boxes_overlap(
             ex[ni, ti], ey[ni, ti], eth[ni, ti], 0.5 * vehicle.length, 0.5 * vehicle.width,
-            ax[mi, ti], ay[mi, ti], ath[mi, ti], 0.5 * p_len[mi], 0.5 * p_wid[mi], margin,
+            ax[mi, ti], ay[mi, ti], ath[mi, ti], 0.5 * p_len[mi], 0.5 * p_wid[mi], config.margin,
         )
+        rest = ~moving[ni, ti]
+        if rest.any():  # at rest: only where the ego has come closer than it is now
+            hit &= ~rest | (np.sqrt(d2[ni, ti, mi]) < np.sqrt(d2[ni, 0, mi]) - STILL_M)
         # not at fault (nuPlan's convention): a same-direction agent whose centre is behind the ego's
         # runs into the ego's rear; the ego cannot avoid it by braking, so it does not count
         # (classified at the pair's first contact: CTRV drives such a follower on through the ego);
