@@ -15,6 +15,8 @@ def test_evaluation_seeds_are_not_development_seeds():
     dev = load_matrix(MATRICES / "fallback_dev.matrix.toml")
     ev = load_matrix(MATRICES / "fallback_eval.matrix.toml")
     assert len(ev.seeds) * 12 >= 600 and not set(dev.seeds) & set(ev.seeds)
+    fresh = load_matrix(MATRICES / "fallback_fresh.matrix.toml")  # the second set (s24): disjoint from both
+    assert fresh.scenarios == ev.scenarios and not set(fresh.seeds) & (set(dev.seeds) | set(ev.seeds))
 
 
 def test_ablation_matrix_switches_off_every_family_once_on_evaluation_scenes():
