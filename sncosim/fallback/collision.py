@@ -172,7 +172,8 @@ def collision_failures(
         # not at fault (nuPlan's convention): a same-direction agent whose centre is behind the ego's
         # runs into the ego's rear; the ego cannot avoid it by braking, so it does not count
         # (classified at the pair's first contact: CTRV drives such a follower on through the ego);
-        # nor is being hit while at rest (nuPlan's at-fault rule; those states are out of ``near``)
+        # nor is being hit while at rest (nuPlan's at-fault rule: at rest only agents that stand still are
+        # in ``near``, and only contacts the ego approached are kept above)
         ni, ti, mi = ni[hit], ti[hit], mi[hit]
         if len(ni):
             rel_lon = dx[ni, ti, mi] * np.cos(eth[ni, ti]) + dy[ni, ti, mi] * np.sin(eth[ni, ti])
