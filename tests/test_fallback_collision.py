@@ -58,7 +58,7 @@ def test_lane_following_branches_at_junctions():
 
 def test_junction_lanes_follows_a_turning_vehicle_inside_the_junction_only():
     """A car turning left inside the junction at 1 rad/s: CTRV circles it back across the road it
-    came from; ctrv_junction keeps it on its connection to n2_0. On a normal lane it is CTRV's."""
+    came from; ctrv_junction keeps it on its connection to n2_0. On a normal lane, within its edge, it is CTRV's."""
     jx = ms.JUNCTION_X
     hist = np.array([[jx - 3.0, 0.4, 0.1 * k - 0.4, 8.0] for k in range(5)])  # (x, y, theta, v), 1 rad/s
     turning = dataclasses.replace(ms.agent("T", jx - 3.0, 0.4, theta=0.0, v=8.0, lane_id=":j_2_0"), history=hist)
@@ -70,9 +70,49 @@ def test_junction_lanes_follows_a_turning_vehicle_inside_the_junction_only():
     assert p.x[0, -1] == pytest.approx(jx + ms.LANE_W / 2, abs=0.05) and p.y[0, -1] > 20.0  # north on n2_0
     assert p.theta[0, -1] == pytest.approx(np.pi / 2, abs=1e-6) and c.theta[0, -1] == pytest.approx(4.0)
     assert np.hypot(c.x[0, -1] - p.x[0, -1], c.y[0, -1] - p.y[0, -1]) > 15.0
-    on_road = dataclasses.replace(turning, lane_id="e_0", x=jx - 30.0, y=0.0)
-    q, r = junction.predict((on_road,), 40, 0.1), CTRV.predict((on_road,), 40, 0.1)
+    drifting = dataclasses.replace(turning, lane_id="e_0", x=jx - 50.0, y=0.0,
+                                   history=np.array([[jx - 50.0, 0.0, 0.0005 * k, 8.0] for k in range(5)]))
+    q, r = junction.predict((drifting,), 40, 0.1), CTRV.predict((drifting,), 40, 0.1)
     assert np.array_equal(q.x, r.x) and np.array_equal(q.y, r.y) and np.array_equal(q.theta, r.theta)
+
+
+def _yawing(agent_id, x, y, theta, yaw_rate, v, lane_id):
+    """A vehicle at (x, y) whose last 0.4 s of heading history turn at ``yaw_rate`` rad/s."""
+    hist = np.array([[x, y, theta + yaw_rate * 0.1 * (k - 4), v] for k in range(5)])
+    return dataclasses.replace(ms.agent(agent_id, x, y, theta=theta, v=v, lane_id=lane_id), history=hist)
+
+
+def test_a_lane_change_is_predicted_on_its_own_edge_not_into_the_oncoming_lane():
+    """s25, arterial J3: CTRV carried an oncoming car's move into its leftmost lane on across the centre
+    line into the ego's lane 3 s ahead (the layer slowed the ego from 8 to 4 m/s); SUMO never moves a
+    vehicle off its edge between junctions, so ctrv_junction keeps the box on the edge, at the lane's heading."""
+    oncoming = _yawing("O", 250.0, ms.LANE_W, np.pi, 0.15, 10.0, "w_0")  # westbound on w, turning towards e
+    q, r = make_predictor("ctrv_junction", RM).predict((oncoming,), 40, 0.1), CTRV.predict((oncoming,), 40, 0.1)
+    assert r.y[0, -1] < 0.0  # CTRV: in the ego's lane
+    inside = ms.LANE_W - ms.LANE_W / 2 + oncoming.width / 2  # the box's edge on the centre line
+    assert q.y[0].min() == pytest.approx(inside) and np.all(q.y[0] >= inside - 1e-9)
+    assert q.theta[0, -1] == pytest.approx(np.pi)
+    ego = ms.observation(v=10.0, x=200.0).ego
+    plan = np.array([[200.0 + 10.0 * 0.1 * k, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0] for k in range(41)])
+    vehicle = ms.observation().vehicle
+    assert ego.y == 0.0
+    assert collision_failures(plan[None], vehicle, r)[0]["collision_agent"][0]
+    assert not collision_failures(plan[None], vehicle, q)[0]["collision_agent"][0]
+
+
+def test_a_cut_in_within_the_edge_is_still_predicted():
+    """A car on the left lane of a two-lane edge turning right keeps CTRV's path into the right lane
+    (the ego's); only beyond the edge's right side is it held back."""
+    two = dataclasses.replace(RM, lanes={**RM.lanes, "e_1": Lane("e_1", "e", 1, np.array([(-100.0, ms.LANE_W), (ms.JUNCTION_X - 10.0, ms.LANE_W)]),
+                                                                 ms.LANE_W, 13.89, True, False, 150.0)},
+                              edge_lanes={**RM.edge_lanes, "e": ("e_0", "e_1")})
+    cut_in = _yawing("C", -50.0, ms.LANE_W, 0.0, -0.1, 10.0, "e_1")
+    q, r = make_predictor("ctrv_junction", two).predict((cut_in,), 40, 0.1), CTRV.predict((cut_in,), 40, 0.1)
+    kept = r.y[0] - cut_in.width / 2 >= -ms.LANE_W / 2  # CTRV's box still on the edge
+    assert kept[:25].all() and not kept.all()
+    assert np.allclose(q.x[0, kept], r.x[0, kept]) and np.allclose(q.y[0, kept], r.y[0, kept])
+    assert q.y[0, 24] < ms.LANE_W / 2  # in the right lane 2.4 s ahead: the cut-in is predicted
+    assert np.all(q.y[0] >= -ms.LANE_W / 2 + cut_in.width / 2 - 1e-9)
 
 
 def test_lane_predictor_falls_back_to_ctrv_for_pedestrians():

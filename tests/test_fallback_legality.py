@@ -475,3 +475,31 @@ def test_a_plan_past_the_end_of_its_route_is_not_off_the_map():
                    lane_ids=("e_0", ":j_0_0", "e2_0"))
     on = ms.observation(v=10.0, x=370.0, route_=longer)
     assert fails(on, ms.constant(on)) == {"off_drivable"}
+
+
+def test_an_ego_standing_across_a_foes_path_must_leave_before_the_foe_comes():
+    """s25, arterial J3: stopped 2.7 m into the near oncoming lane's conflict zone, the ego waited for a car
+    100 m away to come up and brake for it; standing there does not yield, leaving in time does."""
+    foe = ms.agent("F", ms.JUNCTION_X + 1.6, -80.0, theta=np.pi / 2, v=10.0, lane_id="n_0")
+    obs = ms.observation(v=0.0, x=10.0, agents=(foe,), history_v=0.0,
+                         junction_foes=(ms.junction_foe("F", ego_distance=-2.7, foe_distance=80.0, size=8.0),))
+    assert fails(obs, ms.constant(obs)) == {"right_of_way"}  # standing in its way until it arrives
+    assert fails(obs, ms.constant(obs, a0=2.0)) == set()  # out of the zone within 2 s, the foe 8 s away
+    near = _with(obs, junction_foes=(ms.junction_foe("F", ego_distance=-2.7, foe_distance=15.0, size=8.0),))
+    assert fails(near, ms.constant(near, a0=2.0)) == {"right_of_way"}  # 1.5 s away: too late to leave
+    edge = _with(obs, junction_foes=(ms.junction_foe("F", ego_distance=-0.5, foe_distance=80.0, size=8.0),))
+    assert fails(edge, ms.constant(edge)) == set()  # at the zone's edge, short of the foe's path: a waiting place
+
+
+def test_a_plan_still_moving_at_its_horizon_is_taken_on_to_clear_the_zone():
+    """s25, arterial J3: a plan at 3 m/s that could not clear its zone within its 4 s 'never' left it,
+    so the ego crept towards a permissive left behind a foe 95 m away; at its last speed it clears in time."""
+    foe = ms.agent("F", ms.JUNCTION_X + 1.6, -80.0, theta=np.pi / 2, v=10.0, lane_id="n_0")
+    obs = ms.observation(v=3.0, x=10.0, agents=(foe,))
+    exit_m = 5.0 + 12.0 + obs.vehicle.length  # the rear clears the zone
+    assert 12.0 < exit_m < 3.0 * 8.0  # beyond the 4 s horizon at 3 m/s, within 8 s
+    far = _with(obs, junction_foes=(ms.junction_foe("F", ego_distance=5.0, foe_distance=95.0, size=12.0),))
+    assert fails(far, ms.constant(far)) == set()  # out after < 8 s, the foe due after 9.5 s
+    near = _with(obs, junction_foes=(ms.junction_foe("F", ego_distance=5.0, foe_distance=75.0, size=12.0),))
+    assert fails(near, ms.constant(near)) == {"right_of_way"}  # due after 7.5 s: within the 1 s gap
+    assert fails(far, braking(far, 0.6)) == {"right_of_way"}  # comes to rest inside the zone (7.5 m on)

@@ -22,7 +22,9 @@ the front bumper now). Rules (SUMO link letters, docs/sumo.md):
   'y' / 'Y' when the foe can no longer stop comfortably: a foe at red does not come). Lanes are
   followed through the junction as chains of internal lanes (SUMO splits a left turn at an
   internal junction, where it crosses the oncoming lanes), and the check goes on while the ego is
-  already inside the junction on an internal lane (its link is then no longer ahead).
+  already inside the junction on an internal lane (its link is then no longer ahead). An ego whose
+  bumper is already across a foe's path (BLOCKING_M into its zone) must leave before the foe
+  arrives (plus the gap): standing there is no way of yielding.
 - pedestrian_crosswalk: the ego's footprint on a crosswalk while one of its pedestrians
   (constant velocity) is within PED_CLEARANCE_M of the footprint.
 - off_drivable: any part of the footprint within the paper's 5 cm of the collision metric's kerb
@@ -64,6 +66,12 @@ STOP_ZONE_M = 5.0  # m: a stop within one car length of the line counts (SUMO st
 # SUMO jmTimegapMinor default: 1 s, the minimum gap a minor-road vehicle keeps ahead of a priority one.
 MINOR_TIME_GAP_S = 1.0
 MOVE_ON_M = 0.1  # m of travel that counts as moving on (below: standing, with numerical noise)
+# m past a conflict zone's entry beyond which the ego's front bumper is across the foe's path (a geometric
+# zone starts CONFLICT_HALF_M before the crossing point: 1 m before it). An ego there is in the way: a plan
+# that keeps it there until a priority foe arrives is a violation too, moving or not. Without this rule
+# the ego, stopped (an emergency) 0.2 m past the crossing of the near oncoming lane of a permissive left,
+# waited 7.5 s for a car 100 m away to come up and brake for it (ml+fallback, arterial J3, held-out s24).
+BLOCKING_M = 1.5
 CONFLICT_HALF_M = 2.5  # m, half length of a geometric conflict zone (a lane width plus slack)
 PED_CLEARANCE_M = 2.0  # m, pedestrian to ego footprint while the ego is on the crosswalk
 # SUMO's own vehicles touch the naive lane+junction union in turns but (off turnarounds) never
@@ -380,6 +388,23 @@ def must_stop_at_yellow(distance: float, v0: float, a0: float, config: LegalityC
     return comfortable_stop_distance(v0, a0) <= distance - config.red_line_margin
 
 
+def _exit_time(travel: np.ndarray, dist: float, times: np.ndarray) -> np.ndarray:
+    """Time (N,) at which ``travel`` (N, T) first reaches ``dist`` m; a plan that ends short of it still
+    moving (its last step's bumper speed above FULL_STOP_SPEED) is taken on at that speed past its
+    horizon (inf for one that ends at rest). Judged on its horizon alone, a
+    plan at 3 m/s that could not clear a zone 20 m long within 4 s 'never' left it, and the ego crept
+    towards a permissive left for 6 s behind a foe 95 m (8.7 s) away (ml+fallback, arterial J3, s24)."""
+    t = _first_reach(travel, dist, times)
+    if len(times) < 2:
+        return t
+    dt = times[1] - times[0]
+    v_end = (travel[:, -1] - travel[:, -2]) / dt
+    on = ~np.isfinite(t) & (v_end > FULL_STOP_SPEED)
+    if on.any():
+        t[on] = times[-1] + (dist - travel[on, -1]) / v_end[on]
+    return t
+
+
 def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_v, foe_a, config) -> np.ndarray:
     """(N,) the ego enters the conflict zone while a priority foe is there or due within the gap.
 
@@ -387,13 +412,17 @@ def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_
     vehicle's own length (its rear must clear), so SUMO's exit distances get it added."""
     # an ego already at the zone's edge (waiting at an internal junction) enters it only by moving on
     t_in_e = _first_reach(travel, max(ego_dist, MOVE_ON_M), times)
-    t_out_e = _first_reach(travel, ego_exit, times)
+    t_out_e = _exit_time(travel, ego_exit, times)
     f_in = _arrival_time(foe_dist, foe_v, foe_a)
     f_out = _arrival_time(foe_exit, foe_v, foe_a) if foe_exit > 0 else 0.0
     if foe_exit > 0 and foe_dist <= 0 and foe_v < 0.1 and foe_a <= 0:
         f_out = np.inf  # standing inside the conflict area
     enters = np.isfinite(t_in_e)
-    return enters & (f_in < t_out_e + config.minor_time_gap) & (f_out > t_in_e)
+    late = f_in < t_out_e + config.minor_time_gap
+    if ego_dist < -BLOCKING_M and ego_exit > 0 and f_in > 0:
+        # already across the foe's path: standing still does not give way, only leaving in time does
+        return late
+    return enters & late & (f_out > t_in_e)
 
 
 @functools.lru_cache(maxsize=256)

@@ -12,7 +12,12 @@ A predictor maps the observed agents to ``AgentForecast``: box-centre poses (M, 
   junction-internal lane follows that lane (it is committed to its connection). CTRV drives a
   turning vehicle on along its current yaw rate: an oncoming car turning inside the junction was
   swept across the ego's approach lane 40 m away, 2.5 s ahead, and the layer braked the ego for one
-  step at a time (idm+fallback's jerk below -5 m/s^3 at the intersection, s19).
+  step at a time (idm+fallback's jerk below -5 m/s^3 at the intersection, s19). A vehicle on a
+  normal lane keeps CTRV's path only within its own edge (s25, ``bound_to_edge``): SUMO never moves
+  a vehicle sideways off its edge between junctions, but CTRV carried an oncoming car's lane change
+  into its leftmost lane on across the centre line into the ego's lane 3 s ahead, and the layer
+  slowed the ego from 8 to 4 m/s behind a turn it had already made (ml+fallback passiveness,
+  arterial J3, held-out evaluation: 4 of 8 scenes).
 
 Speed along the predicted path: constant, except for a vehicle braking harder than
 BRAKING_PREDICT_MPS2, which keeps its deceleration until it stops (s20). With constant speed a leader
@@ -235,12 +240,87 @@ class LaneFollowing:
         )
 
 
+def edge_band(roadmap: RoadMap, lane_id: str) -> tuple[float, float]:
+    """(right, left) lateral offsets (m, + to the left) of the edges of the run of car lanes of
+    ``lane_id``'s edge that holds it, from ``lane_id``'s centre line (a sidewalk or a lane closed
+    to cars ends the run)."""
+    lanes = roadmap.lanes
+    lane = lanes[lane_id]
+    ids = roadmap.edge_lanes.get(lane.edge_id, (lane_id,))
+    by_index = {lanes[i].index: lanes[i] for i in ids if i in lanes}
+    right = left = 0.5 * lane.width
+    k = lane.index - 1
+    while k in by_index and by_index[k].allows_car:
+        right += by_index[k].width
+        k -= 1
+    k = lane.index + 1
+    while k in by_index and by_index[k].allows_car:
+        left += by_index[k].width
+        k += 1
+    return -right, left
+
+
+def bound_to_edge(x, y, theta, lane_line: np.ndarray, band: tuple[float, float], half_length: float,
+                  half_width: float):
+    """One agent's predicted box centres (T+1,) each kept on its edge: where the box (at its predicted
+    heading) would reach past ``band`` (edge_band's offsets from ``lane_line``, the agent's lane), the
+    centre moves back to half a width inside the band and the heading to the lane's. Poses beyond the
+    lane's end (in the junction) and the pose now stay as they are; a band that does not hold the
+    agent's centre now is widened to it. Returns (x, y, theta)."""
+    pts = np.stack([x, y], axis=1)
+    arc = polyline_arclength(lane_line)
+    s, d, k = project_to_polyline(pts, lane_line, arc)
+    seg = np.diff(lane_line, axis=0)[k]
+    seg_len = np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-9)
+    ux, uy = seg[:, 0] / seg_len, seg[:, 1] / seg_len
+    lane_heading = np.arctan2(uy, ux)
+    rel = wrap_angle(theta - lane_heading)
+    reach = half_width * np.abs(np.cos(rel)) + half_length * np.abs(np.sin(rel))
+    lo, hi = min(band[0] + half_width, d[0]), max(band[1] - half_width, d[0])
+    if lo > hi:
+        lo = hi = 0.5 * (lo + hi)
+    on_lane = s < arc[-1] - 1e-6
+    out = on_lane & ((d - reach < band[0]) | (d + reach > band[1]))
+    out &= (d < lo) | (d > hi) | (reach > half_width + 1e-9)
+    out[0] = False  # the agent's pose now
+    if not out.any():
+        return x, y, theta
+    dc = np.clip(d, lo, hi)
+    foot_x = lane_line[k, 0] + (s - arc[k]) * ux
+    foot_y = lane_line[k, 1] + (s - arc[k]) * uy
+    x = np.where(out, foot_x - uy * dc, x)
+    y = np.where(out, foot_y + ux * dc, y)
+    theta = np.where(out, lane_heading, theta)
+    return x, y, theta
+
+
 class JunctionLanes(LaneFollowing):
     """CTRV for every agent except vehicles on a junction-internal lane: those follow their lane
-    and its successors (LaneFollowing's path, offset fading over LATERAL_FADE_S)."""
+    and its successors (LaneFollowing's path, offset fading over LATERAL_FADE_S). A moving vehicle
+    on a normal lane keeps to its edge (``bound_to_edge``)."""
 
     name = "ctrv_junction"
     internal_only = True
+
+    def __init__(self, roadmap: RoadMap) -> None:
+        super().__init__(roadmap)
+        self._bands: dict[str, tuple[float, float]] = {}
+
+    def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> AgentForecast:
+        forecast = super().predict(agents, steps, dt)
+        lanes, bands = self.roadmap.lanes, self._bands
+        for m, i in enumerate(forecast.agent_index):
+            ag = agents[i]
+            lane = lanes.get(ag.lane_id)
+            if (lane is None or lane.is_internal or not lane.allows_car or ag.kind == AgentKind.PEDESTRIAN
+                    or forecast.static[m] or ag.v <= 0.0):
+                continue
+            if ag.lane_id not in bands:
+                bands[ag.lane_id] = edge_band(self.roadmap, ag.lane_id)
+            forecast.x[m], forecast.y[m], forecast.theta[m] = bound_to_edge(
+                forecast.x[m], forecast.y[m], forecast.theta[m], np.asarray(lane.centerline, float),
+                bands[ag.lane_id], 0.5 * ag.length, 0.5 * ag.width)
+        return forecast
 
 
 PREDICTORS = {"ctrv": ConstantVelocityTurnRate, "lane": LaneFollowing, "ctrv_junction": JunctionLanes}
