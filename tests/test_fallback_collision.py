@@ -4,6 +4,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sncosim.fallback.collision import CollisionConfig, collision_failures, rss_safe_distance
 from sncosim.fallback.limits import RssParams
@@ -11,7 +13,9 @@ from sncosim.fallback.prediction import (
     ConstantVelocityTurnRate,
     JunctionLanes,
     LaneFollowing,
+    bound_to_edge,
     displacement_errors,
+    edge_band,
     make_predictor,
 )
 from sncosim.types import Lane
@@ -224,3 +228,20 @@ def test_creeping_into_a_car_that_stands_still_is_the_egos_collision():
     oncoming = ms.agent("O", 20.0, 0.0, theta=np.pi, v=8.0)
     obs = ms.observation(v=0.05, agents=(oncoming,))
     assert not fails(obs, ms.constant(obs))[0] & {"collision_agent", "collision_static"}
+
+
+@settings(max_examples=60, deadline=None)
+@given(y=st.floats(-1.0, 1.0), theta=st.floats(-0.3, 0.3), yaw=st.floats(-0.4, 0.4), v=st.floats(0.5, 25.0),
+       length=st.floats(3.0, 14.0), curved=st.booleans())
+def test_edge_bounding_on_straight_lanes_in_one_pass_is_bound_to_edge(y, theta, yaw, v, length, curved):
+    """The one-pass path for straight lanes gives bound_to_edge's poses (the per-agent reference, which
+    projects onto the polyline); a lane bent at one vertex takes the reference path itself."""
+    line = np.array([(-100.0, 0.0), (0.0, 0.0), (100.0, 8.0 if curved else 0.0)])
+    lane = Lane("e_0", "e", 0, line, ms.LANE_W, 13.89, True, False, 200.0)
+    rm = dataclasses.replace(RM, lanes={**RM.lanes, "e_0": lane})
+    agent = dataclasses.replace(_yawing("A", -40.0, y, theta, yaw, v, "e_0"), length=length)
+    got = make_predictor("ctrv_junction", rm).predict((agent,), 40, 0.1)
+    ref = CTRV.predict((agent,), 40, 0.1)
+    x, yy, th = bound_to_edge(ref.x[0], ref.y[0], ref.theta[0], line, edge_band(rm, "e_0"), length / 2, agent.width / 2)
+    assert np.allclose(got.x[0], x, atol=1e-9) and np.allclose(got.y[0], yy, atol=1e-9)
+    assert np.allclose(np.cos(got.theta[0] - th), 1.0, atol=1e-12)

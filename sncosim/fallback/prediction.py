@@ -260,6 +260,21 @@ def edge_band(roadmap: RoadMap, lane_id: str) -> tuple[float, float]:
     return -right, left
 
 
+def _edge_clamp(s, d, theta, lane_heading, lane_length, band_lo, band_hi, half_length, half_width):
+    """The rule of ``bound_to_edge`` on lane-frame coordinates, rows of agents (A, T+1) and their (A, 1)
+    lane data: (out, d clamped) with ``out`` (A, T+1) the poses to move."""
+    rel = wrap_angle(theta - lane_heading)
+    reach = half_width * np.abs(np.cos(rel)) + half_length * np.abs(np.sin(rel))
+    lo = np.minimum(band_lo + half_width, d[:, :1])
+    hi = np.maximum(band_hi - half_width, d[:, :1])
+    mid = 0.5 * (lo + hi)
+    lo, hi = np.where(lo > hi, mid, lo), np.where(lo > hi, mid, hi)
+    out = (s < lane_length - 1e-6) & ((d - reach < band_lo) | (d + reach > band_hi))
+    out &= (d < lo) | (d > hi) | (reach > half_width + 1e-9)
+    out[:, 0] = False  # the agent's pose now
+    return out, np.clip(d, lo, hi)
+
+
 def bound_to_edge(x, y, theta, lane_line: np.ndarray, band: tuple[float, float], half_length: float,
                   half_width: float):
     """One agent's predicted box centres (T+1,) each kept on its edge: where the box (at its predicted
@@ -267,60 +282,101 @@ def bound_to_edge(x, y, theta, lane_line: np.ndarray, band: tuple[float, float],
     centre moves back to half a width inside the band and the heading to the lane's. Poses beyond the
     lane's end (in the junction) and the pose now stay as they are; a band that does not hold the
     agent's centre now is widened to it. Returns (x, y, theta)."""
-    pts = np.stack([x, y], axis=1)
     arc = polyline_arclength(lane_line)
-    s, d, k = project_to_polyline(pts, lane_line, arc)
+    s, d, k = project_to_polyline(np.stack([x, y], axis=1), lane_line, arc)
     seg = np.diff(lane_line, axis=0)[k]
     seg_len = np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-9)
     ux, uy = seg[:, 0] / seg_len, seg[:, 1] / seg_len
     lane_heading = np.arctan2(uy, ux)
-    rel = wrap_angle(theta - lane_heading)
-    reach = half_width * np.abs(np.cos(rel)) + half_length * np.abs(np.sin(rel))
-    lo, hi = min(band[0] + half_width, d[0]), max(band[1] - half_width, d[0])
-    if lo > hi:
-        lo = hi = 0.5 * (lo + hi)
-    on_lane = s < arc[-1] - 1e-6
-    out = on_lane & ((d - reach < band[0]) | (d + reach > band[1]))
-    out &= (d < lo) | (d > hi) | (reach > half_width + 1e-9)
-    out[0] = False  # the agent's pose now
+    out, dc = _edge_clamp(s[None], d[None], np.asarray(theta)[None], lane_heading[None], arc[-1],
+                          band[0], band[1], half_length, half_width)
+    out, dc = out[0], dc[0]
     if not out.any():
         return x, y, theta
-    dc = np.clip(d, lo, hi)
     foot_x = lane_line[k, 0] + (s - arc[k]) * ux
     foot_y = lane_line[k, 1] + (s - arc[k]) * uy
-    x = np.where(out, foot_x - uy * dc, x)
-    y = np.where(out, foot_y + ux * dc, y)
-    theta = np.where(out, lane_heading, theta)
-    return x, y, theta
+    return (np.where(out, foot_x - uy * dc, x), np.where(out, foot_y + ux * dc, y),
+            np.where(out, lane_heading, theta))
+
+
+@dataclass(frozen=True)
+class _EdgeLane:
+    """A normal lane's data for ``bound_to_edge``: its centre line, the edge band, and for a straight
+    lane (every segment within 1e-6 rad of the first) its start and unit direction."""
+
+    line: np.ndarray
+    band: tuple[float, float]
+    straight: bool
+    start: tuple[float, float]
+    direction: tuple[float, float]
+    length: float  # m along the centre line
+
+
+def _edge_lane(roadmap: RoadMap, lane_id: str) -> _EdgeLane:
+    line = np.asarray(roadmap.lanes[lane_id].centerline, float)
+    seg = np.diff(line, axis=0)
+    seg = seg[np.hypot(seg[:, 0], seg[:, 1]) > 1e-9]
+    heading = np.arctan2(seg[:, 1], seg[:, 0]) if len(seg) else np.zeros(1)
+    straight = bool(len(seg)) and bool(np.all(np.abs(wrap_angle(heading - heading[0])) < 1e-6))
+    total = float(polyline_arclength(line)[-1]) if len(line) >= 2 else 0.0
+    return _EdgeLane(line, edge_band(roadmap, lane_id), straight, (float(line[0, 0]), float(line[0, 1])),
+                     (float(np.cos(heading[0])), float(np.sin(heading[0]))), total)
 
 
 class JunctionLanes(LaneFollowing):
     """CTRV for every agent except vehicles on a junction-internal lane: those follow their lane
     and its successors (LaneFollowing's path, offset fading over LATERAL_FADE_S). A moving vehicle
-    on a normal lane keeps to its edge (``bound_to_edge``)."""
+    on a normal lane keeps to its edge (``bound_to_edge``; on straight lanes in one array pass)."""
 
     name = "ctrv_junction"
     internal_only = True
 
     def __init__(self, roadmap: RoadMap) -> None:
         super().__init__(roadmap)
-        self._bands: dict[str, tuple[float, float]] = {}
+        self._edge_lanes: dict[str, _EdgeLane] = {}
 
     def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> AgentForecast:
         forecast = super().predict(agents, steps, dt)
-        lanes, bands = self.roadmap.lanes, self._bands
+        lanes, cache = self.roadmap.lanes, self._edge_lanes
+        straight: list[tuple[int, AgentTrack, _EdgeLane]] = []
         for m, i in enumerate(forecast.agent_index):
             ag = agents[i]
             lane = lanes.get(ag.lane_id)
             if (lane is None or lane.is_internal or not lane.allows_car or ag.kind == AgentKind.PEDESTRIAN
-                    or forecast.static[m] or ag.v <= 0.0):
+                    or forecast.static[m] or ag.v <= 0.0 or len(lane.centerline) < 2):
                 continue
-            if ag.lane_id not in bands:
-                bands[ag.lane_id] = edge_band(self.roadmap, ag.lane_id)
-            forecast.x[m], forecast.y[m], forecast.theta[m] = bound_to_edge(
-                forecast.x[m], forecast.y[m], forecast.theta[m], np.asarray(lane.centerline, float),
-                bands[ag.lane_id], 0.5 * ag.length, 0.5 * ag.width)
+            if ag.lane_id not in cache:
+                cache[ag.lane_id] = _edge_lane(self.roadmap, ag.lane_id)
+            el = cache[ag.lane_id]
+            if el.straight:
+                straight.append((m, ag, el))
+            else:
+                forecast.x[m], forecast.y[m], forecast.theta[m] = bound_to_edge(
+                    forecast.x[m], forecast.y[m], forecast.theta[m], el.line, el.band, 0.5 * ag.length,
+                    0.5 * ag.width)
+        if straight:
+            self._bound_straight(forecast, straight)
         return forecast
+
+    @staticmethod
+    def _bound_straight(forecast: AgentForecast, rows: list[tuple[int, AgentTrack, _EdgeLane]]) -> None:
+        """``bound_to_edge`` for agents on straight lanes, all at once (lane frame by dot products)."""
+        m = np.array([r[0] for r in rows])
+        col = lambda values: np.array(values, float)[:, None]  # noqa: E731
+        px, py = col([r[2].start[0] for r in rows]), col([r[2].start[1] for r in rows])
+        ux, uy = col([r[2].direction[0] for r in rows]), col([r[2].direction[1] for r in rows])
+        x, y, theta = forecast.x[m], forecast.y[m], forecast.theta[m]
+        rx, ry = x - px, y - py
+        s, d = ux * rx + uy * ry, -uy * rx + ux * ry
+        heading = np.arctan2(uy, ux)
+        out, dc = _edge_clamp(s, d, theta, heading, col([r[2].length for r in rows]),
+                              col([r[2].band[0] for r in rows]), col([r[2].band[1] for r in rows]),
+                              col([0.5 * r[1].length for r in rows]), col([0.5 * r[1].width for r in rows]))
+        if not out.any():
+            return
+        forecast.x[m] = np.where(out, px + ux * s - uy * dc, x)
+        forecast.y[m] = np.where(out, py + uy * s + ux * dc, y)
+        forecast.theta[m] = np.where(out, np.broadcast_to(heading, theta.shape), theta)
 
 
 PREDICTORS = {"ctrv": ConstantVelocityTurnRate, "lane": LaneFollowing, "ctrv_junction": JunctionLanes}
