@@ -1,6 +1,7 @@
 """Fallback decision latency on one core: p50 / p99 (ms) with >= 30 agents, >= 50 candidates, 4 s at 0.1 s.
 
-Run: ``python bench/fallback.py [--n 300] [--predictor ctrv|lane]``. Threads are pinned to 1
+Run: ``python bench/fallback.py [--n 300] [--predictor ctrv_junction|ctrv|lane]`` (default the shipped
+``ctrv_junction``). Threads are pinned to 1
 before numpy / torch load. Scenes are micro-scenes (tests/junction_microscenes.py) with 30
 agents within 60 m (a leader, queued and parked cars, oncoming and crossing traffic,
 pedestrians on a crosswalk) and a red light ahead, so the proposal fails and every candidate is
@@ -144,7 +145,8 @@ def side_by_side(rev: str, rounds: int, n: int, predictor: str) -> dict[str, dic
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=300)
-    ap.add_argument("--predictor", default="ctrv", choices=("ctrv", "lane"))
+    ap.add_argument("--predictor", default="ctrv_junction", choices=("ctrv_junction", "ctrv", "lane"),
+                    help="the layer's predictor (default: the shipped one, FallbackConfig's)")
     ap.add_argument("--baseline", help="git revision whose layer is timed side by side")
     ap.add_argument("--rounds", type=int, default=3, help="baseline / working-tree process pairs")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
