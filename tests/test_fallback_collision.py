@@ -96,12 +96,10 @@ def test_a_lane_change_is_predicted_on_its_own_edge_not_into_the_oncoming_lane()
     inside = ms.LANE_W - ms.LANE_W / 2 + oncoming.width / 2  # the box's edge on the centre line
     assert q.y[0].min() == pytest.approx(inside) and np.all(q.y[0] >= inside - 1e-9)
     assert q.theta[0, -1] == pytest.approx(np.pi)
-    ego = ms.observation(v=10.0, x=200.0).ego
-    plan = np.array([[200.0 + 10.0 * 0.1 * k, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0] for k in range(41)])
-    vehicle = ms.observation().vehicle
-    assert ego.y == 0.0
-    assert collision_failures(plan[None], vehicle, r)[0]["collision_agent"][0]
-    assert not collision_failures(plan[None], vehicle, q)[0]["collision_agent"][0]
+    obs = ms.observation(v=10.0, x=200.0)  # the ego eastbound on e_0, meeting it
+    plan = ms.constant(obs).states
+    assert collision_failures(plan[None], obs.vehicle, r)[0]["collision_agent"][0]
+    assert not collision_failures(plan[None], obs.vehicle, q)[0]["collision_agent"][0]
 
 
 def test_a_cut_in_within_the_edge_is_still_predicted():
