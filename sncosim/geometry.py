@@ -88,6 +88,34 @@ def project_to_polyline(points: np.ndarray, line: np.ndarray, arclength: np.ndar
     return s, d, k
 
 
+def project_to_extended_polyline(points: np.ndarray, line: np.ndarray, arclength: np.ndarray | None = None):
+    """project_to_polyline on the polyline extended straight beyond both ends: a point whose foot
+    falls before the first vertex (after the last) is measured along the first (last) segment, s < 0
+    (s > length) and d its perpendicular offset, not the distance to the end point. Returns (s, d, k)."""
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    line = np.asarray(line, dtype=float)
+    if arclength is None:
+        arclength = polyline_arclength(line)
+    s, d, k = project_to_polyline(points, line, arclength)
+    if len(line) < 2:
+        return s, d, k
+    for end, (a, b, k_end, s_end) in enumerate(((line[0], line[1], 0, 0.0),
+                                                (line[-2], line[-1], len(line) - 2, float(arclength[-1])))):
+        seg = b - a
+        length = float(np.hypot(*seg))
+        if length < 1e-9:
+            continue
+        ux, uy = seg / length
+        rel = points - (a if end == 0 else b)
+        along = rel[:, 0] * ux + rel[:, 1] * uy
+        beyond = (along < 0.0) & (s <= s_end + 1e-9) if end == 0 else (along > 0.0) & (s >= s_end - 1e-9)
+        if beyond.any():
+            s = np.where(beyond, s_end + along, s)
+            d = np.where(beyond, ux * rel[:, 1] - uy * rel[:, 0], d)
+            k = np.where(beyond, k_end, k)
+    return s, d, k
+
+
 def interpolate_polyline(line: np.ndarray, arclength: np.ndarray, s: np.ndarray):
     """Points (M, 2) and headings (M,) at arc lengths ``s`` along a polyline (clamped to its ends,
     extrapolated straight beyond them)."""

@@ -10,14 +10,17 @@ from hypothesis import strategies as st
 from sncosim.fallback.collision import CollisionConfig, collision_failures, rss_safe_distance
 from sncosim.fallback.limits import RssParams
 from sncosim.fallback.prediction import (
+    ACCEL_PREDICT_S,
     ConstantVelocityTurnRate,
     JunctionLanes,
     LaneFollowing,
     bound_to_edge,
+    braking_time,
     displacement_errors,
     edge_band,
     make_predictor,
 )
+from sncosim.geometry import project_to_extended_polyline
 from sncosim.types import Lane
 from tests import junction_microscenes as ms
 
@@ -115,6 +118,65 @@ def test_a_cut_in_within_the_edge_is_still_predicted():
     assert np.allclose(q.x[0, kept], r.x[0, kept]) and np.allclose(q.y[0, kept], r.y[0, kept])
     assert q.y[0, 24] < ms.LANE_W / 2  # in the right lane 2.4 s ahead: the cut-in is predicted
     assert np.all(q.y[0] >= -ms.LANE_W / 2 + cut_in.width / 2 - 1e-9)
+
+
+def _two_lane_edge():
+    e_1 = Lane("e_1", "e", 1, np.array([(-100.0, ms.LANE_W), (ms.JUNCTION_X - 10.0, ms.LANE_W)]), ms.LANE_W, 13.89,
+               True, False, 150.0)
+    return dataclasses.replace(RM, lanes={**RM.lanes, "e_1": e_1}, edge_lanes={**RM.edge_lanes, "e": ("e_0", "e_1")})
+
+
+def test_a_vehicle_realigning_in_its_lane_is_not_predicted_into_the_next_one():
+    """s26, intersection W_in: a truck 0.2 m left of its lane's centre drifting back to it (SUMO's
+    sublane alignment, heading -0.016 rad) was carried by CTRV's yaw rate 1.1 m into the ego's lane
+    1.7 s ahead, and the layer braked the ego from 13.6 m/s into discomfort braking. Heading back towards
+    its centre line, it is kept between its offset and the centre line."""
+    two = _two_lane_edge()
+    truck = dataclasses.replace(_yawing("T", -90.0, ms.LANE_W + 0.2, -0.016, -0.04, 14.0, "e_1"), length=7.1, width=2.4)
+    q, r = make_predictor("ctrv_junction", two).predict((truck,), 40, 0.1), CTRV.predict((truck,), 40, 0.1)
+    assert r.y[0, 17] - truck.width / 2 < ms.LANE_W / 2  # CTRV: over the lane line into e_0 1.7 s ahead
+    assert np.all(q.y[0] >= ms.LANE_W - 1e-9) and np.all(q.y[0] <= ms.LANE_W + 0.2 + 1e-9)
+    assert q.y[0, -1] == pytest.approx(ms.LANE_W) and q.theta[0, -1] == pytest.approx(0.0)
+
+
+def test_a_lane_change_moving_away_from_its_centre_line_is_still_predicted():
+    """The realigning rule holds only vehicles heading back to their own centre line: one right of its
+    centre line moving further right (a lane change under way) keeps CTRV's path into the next lane."""
+    two = _two_lane_edge()
+    changing = _yawing("C", -50.0, ms.LANE_W - 0.5, -0.08, 0.0, 10.0, "e_1")
+    q, r = make_predictor("ctrv_junction", two).predict((changing,), 40, 0.1), CTRV.predict((changing,), 40, 0.1)
+    assert np.allclose(q.y[0, :20], r.y[0, :20]) and q.y[0, 19] < ms.LANE_W / 2
+
+
+def test_a_vehicle_pulling_away_is_predicted_to_accelerate_for_a_while():
+    """s26, grid B1: a left-turner pulling away at 2 m/s^2 from 0.8 m/s in the junction ahead was predicted
+    at 0.8 m/s for 4 s (in the ego's path throughout). It keeps its acceleration for ACCEL_PREDICT_S."""
+    t = 0.1 * np.arange(41)
+    tau, speed = braking_time(np.array([0.8, 0.8, 0.0]), np.array([2.0, 0.5, 2.0]), t)
+    ta = ACCEL_PREDICT_S
+    assert 0.8 * tau[0, -1] == pytest.approx(0.8 * 4.0 + 2.0 * ta * (4.0 - ta / 2))
+    assert speed[0, -1] == pytest.approx(0.8 + 2.0 * ta) and speed[0, 5] == pytest.approx(0.8 + 2.0 * 0.5)
+    assert np.allclose(tau[1], t) and np.allclose(speed[1], 0.8)  # ordinary slow changes: constant speed
+    assert np.allclose(speed[2], 0.0)  # a standing vehicle stays put until it moves
+    assert np.all(np.diff(0.8 * tau[0]) > 0)
+
+
+def test_a_vehicle_whose_centre_is_behind_its_junction_lane_is_predicted_along_it():
+    """s26, arterial J3: SUMO reports a vehicle on the junction lane its front is on while its box
+    centre is still behind that lane's start. Projected onto the lane it was 1.4 m off it (the distance to
+    the start point) and predicted 1.3 m sideways into the ego beside it 0.1 s ahead: a one-step
+    emergency stop. Measured along the lane's first segment, its offset is zero."""
+    jx, h = ms.JUNCTION_X, 2 * ms.LANE_W
+    entering = ms.agent("E", jx - h - 1.4, 0.0, theta=0.0, v=11.4, lane_id=":j_0_0")
+    q = make_predictor("ctrv_junction", RM).predict((entering,), 40, 0.1)
+    assert np.allclose(q.y, 0.0, atol=1e-9)
+    assert q.x[0, 10] == pytest.approx(entering.x + 11.4, abs=1e-6)
+
+
+def test_the_extended_projection_measures_points_beyond_the_ends_along_the_end_segments():
+    line = np.array([(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)])
+    s, d, k = project_to_extended_polyline(np.array([(-2.0, 1.0), (5.0, -1.0), (11.0, 13.0)]), line)
+    assert np.allclose(s, [-2.0, 5.0, 23.0]) and np.allclose(d, [1.0, -1.0, -1.0]) and list(k) == [0, 0, 1]
 
 
 def test_lane_predictor_falls_back_to_ctrv_for_pedestrians():

@@ -17,10 +17,15 @@ A predictor maps the observed agents to ``AgentForecast``: box-centre poses (M, 
   a vehicle sideways off its edge between junctions, but CTRV carried an oncoming car's lane change
   into its leftmost lane on across the centre line into the ego's lane 3 s ahead, and the layer
   slowed the ego from 8 to 4 m/s behind a turn it had already made (ml+fallback passiveness,
-  arterial J3, held-out evaluation: 4 of 8 scenes).
+  arterial J3, held-out evaluation: 4 of 8 scenes). A vehicle heading back towards its own lane's
+  centre line (SUMO's sublane alignment) is kept between its offset and that line (s26): CTRV's yaw
+  rate turned a truck's 0.2 m drift back to its centre into a cut-in 1.1 m into the ego's lane.
+  Lane positions are measured on the lane extended beyond its ends (a box centre still behind the
+  start of the junction lane its front is on was 1.4 m "off" it and predicted sideways into the ego).
 
 Speed along the predicted path: constant, except for a vehicle braking harder than
-BRAKING_PREDICT_MPS2, which keeps its deceleration until it stops (s20). With constant speed a leader
+BRAKING_PREDICT_MPS2, which keeps its deceleration until it stops (s20), and one accelerating harder
+than ACCEL_PREDICT_MPS2, which keeps its acceleration for ACCEL_PREDICT_S (s26). With constant speed a leader
 braking at 7.2 m/s^2 was predicted to drive on: a comfortable stop looked collision-free, replaced
 the base planner's hard braking, and hit it (idm+fallback, sudden-brake leader, intersection).
 
@@ -34,7 +39,7 @@ from typing import Protocol
 
 import numpy as np
 
-from sncosim.geometry import polyline_arclength, project_to_polyline, wrap_angle
+from sncosim.geometry import polyline_arclength, project_to_extended_polyline, wrap_angle
 from sncosim.roadmap import RoadMap
 from sncosim.types import AgentKind, AgentTrack
 
@@ -48,6 +53,16 @@ STATIC_AFTER_S = 2.0  # Observation.static_obstacles threshold
 # m/s^2: an agent decelerating harder than this is predicted to keep braking to a stop. Above SUMO's
 # dawdling (Krauss sigma 0.5 x accel 2.6 = 1.3 m/s^2) and ordinary slowing; below its normal decel 4.5.
 BRAKING_PREDICT_MPS2 = 3.0
+# m/s^2 and s: a vehicle accelerating harder than this keeps its acceleration for ACCEL_PREDICT_S, then
+# its speed (s26). At constant speed a left-turner pulling away at 2 m/s^2 from 0.8 m/s in the junction
+# ahead stayed in the ego's path for 4 s, and the layer braked the ego from 12.7 m/s into discomfort
+# braking (ml+fallback, grid B1). Above SUMO's dawdling (it only takes acceleration away).
+ACCEL_PREDICT_MPS2 = 1.0
+ACCEL_PREDICT_S = 1.5
+# m: an agent further than this off its lane's centre line and heading back towards it is realigning
+# (bound_to_edge); nearer, the offset is projection noise
+REALIGN_MIN_OFFSET_M = 0.01
+MIN_ACCEL_SPEED_MPS = 0.1  # m/s: tau is distance over speed, so a standing agent is not accelerated
 
 
 @dataclass(frozen=True)
@@ -102,17 +117,26 @@ def _yaw_rates(agents: tuple[AgentTrack, ...], dt: float) -> np.ndarray:
 def braking_time(v: np.ndarray, a: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(tau s, speed m/s), each (A, T), of (A,) agents at speeds ``v`` (m/s) over times ``t`` (T,):
     an agent covers v tau by time t. tau = t (constant speed), except for agents with ``a`` below
-    -BRAKING_PREDICT_MPS2, which brake at ``a`` to rest (tau = (v t_b - a t_b^2 / 2) / v, t_b = min(t, t_stop))."""
+    -BRAKING_PREDICT_MPS2, which brake at ``a`` to rest (tau = (v t_b - a t_b^2 / 2) / v, t_b = min(t, t_stop)),
+    and moving agents with ``a`` above ACCEL_PREDICT_MPS2, which accelerate at ``a`` for t_a = min(t,
+    ACCEL_PREDICT_S) and then hold their speed (tau = t + a t_a (t - t_a / 2) / v)."""
     v = np.asarray(v, float)
     a = np.asarray(a, float)
-    tau = np.broadcast_to(np.asarray(t, float)[None], (len(v), len(t))).copy()
+    tt = np.asarray(t, float)[None]
+    tau = np.broadcast_to(tt, (len(v), len(t))).copy()
     speed = np.repeat(v[:, None], len(t), axis=1)
     braking = (a < -BRAKING_PREDICT_MPS2) & (v > 0.0)
     if braking.any():
         b, vb = -a[braking][:, None], v[braking][:, None]
-        tb = np.minimum(np.asarray(t, float)[None], vb / b)
+        tb = np.minimum(tt, vb / b)
         tau[braking] = tb - 0.5 * b * tb * tb / vb
-        speed[braking] = np.maximum(vb - b * np.asarray(t, float)[None], 0.0)
+        speed[braking] = np.maximum(vb - b * tt, 0.0)
+    rising = (a > ACCEL_PREDICT_MPS2) & (v > MIN_ACCEL_SPEED_MPS)
+    if rising.any():
+        g, vg = a[rising][:, None], v[rising][:, None]
+        ta = np.minimum(tt, ACCEL_PREDICT_S)
+        tau[rising] = tt + g * ta * (tt - 0.5 * ta) / vg
+        speed[rising] = vg + g * ta
     return tau, speed
 
 
@@ -217,7 +241,8 @@ class LaneFollowing:
             if ag.kind == AgentKind.PEDESTRIAN or base.static[i] or not paths:
                 rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0))
                 continue
-            s0, d0, _ = project_to_polyline(np.array([[ag.x, ag.y]]), lane.centerline)
+            # extended: a box centre still behind the start of the junction lane its front is on
+            s0, d0, _ = project_to_extended_polyline(np.array([[ag.x, ag.y]]), lane.centerline)
             if abs(d0[0]) > MAX_LANE_OFFSET_M:
                 rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0))
                 continue
@@ -265,12 +290,19 @@ def _edge_clamp(s, d, theta, lane_heading, lane_length, band_lo, band_hi, half_l
     lane data: (out, d clamped) with ``out`` (A, T+1) the poses to move."""
     rel = wrap_angle(theta - lane_heading)
     reach = half_width * np.abs(np.cos(rel)) + half_length * np.abs(np.sin(rel))
-    lo = np.minimum(band_lo + half_width, d[:, :1])
-    hi = np.maximum(band_hi - half_width, d[:, :1])
+    d0 = d[:, :1]
+    lo = np.minimum(band_lo + half_width, d0)
+    hi = np.maximum(band_hi - half_width, d0)
     mid = 0.5 * (lo + hi)
     lo, hi = np.where(lo > hi, mid, lo), np.where(lo > hi, mid, hi)
-    out = (s < lane_length - 1e-6) & ((d - reach < band_lo) | (d + reach > band_hi))
+    on_lane = s < lane_length - 1e-6
+    out = on_lane & ((d - reach < band_lo) | (d + reach > band_hi))
     out &= (d < lo) | (d > hi) | (reach > half_width + 1e-9)
+    # realigning: heading back towards its own centre line, the centre stops there
+    realign = (np.abs(d0) > REALIGN_MIN_OFFSET_M) & (d0 * np.sin(rel[:, :1]) < 0.0)
+    lo = np.where(realign, np.maximum(lo, np.minimum(d0, 0.0)), lo)
+    hi = np.where(realign, np.minimum(hi, np.maximum(d0, 0.0)), hi)
+    out |= on_lane & realign & ((d < lo - 1e-9) | (d > hi + 1e-9))
     out[:, 0] = False  # the agent's pose now
     return out, np.clip(d, lo, hi)
 
@@ -279,11 +311,13 @@ def bound_to_edge(x, y, theta, lane_line: np.ndarray, band: tuple[float, float],
                   half_width: float):
     """One agent's predicted box centres (T+1,) each kept on its edge: where the box (at its predicted
     heading) would reach past ``band`` (edge_band's offsets from ``lane_line``, the agent's lane), the
-    centre moves back to half a width inside the band and the heading to the lane's. Poses beyond the
-    lane's end (in the junction) and the pose now stay as they are; a band that does not hold the
-    agent's centre now is widened to it. Returns (x, y, theta)."""
+    centre moves back to half a width inside the band and the heading to the lane's. An agent heading
+    back towards its lane's centre line (off it now, moving towards it) is kept between its offset now
+    and the centre line: it is realigning, not changing lanes (s26). Poses beyond the lane's end (in
+    the junction) and the pose now stay as they are; a band that does not hold the agent's centre now
+    is widened to it. Returns (x, y, theta)."""
     arc = polyline_arclength(lane_line)
-    s, d, k = project_to_polyline(np.stack([x, y], axis=1), lane_line, arc)
+    s, d, k = project_to_extended_polyline(np.stack([x, y], axis=1), lane_line, arc)
     seg = np.diff(lane_line, axis=0)[k]
     seg_len = np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-9)
     ux, uy = seg[:, 0] / seg_len, seg[:, 1] / seg_len
