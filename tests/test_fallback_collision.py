@@ -262,6 +262,25 @@ def test_being_rear_ended_is_not_the_egos_collision():
     assert "collision_agent" not in fails(obs, ms.constant(obs))[0]
 
 
+def test_changing_lanes_in_front_of_a_faster_car_is_the_egos_collision():
+    """s26, arterial (the held-out matrix's last ml+fallback collision): a lane change into the gap in
+    front of a faster car in the next lane was excused as that car running into the ego's rear. The
+    exemption holds only for a follower that closed in itself (in line behind, or moving sideways at
+    least as far as the ego did); a car that keeps its lane while the ego moves over is the ego's."""
+    obs = ms.observation(v=8.0, agents=(ms.agent("F", -6.0, ms.LANE_W, v=14.0),))
+    plan = ms.constant(obs)
+    t = plan.dt * np.arange(len(plan))
+    ramp = np.clip(t / 2.0, 0.0, 1.0)
+    lateral = ms.LANE_W * ramp * ramp * (3.0 - 2.0 * ramp)  # into the car's lane over 2 s
+    states = plan.states.copy()
+    states[:, 1] = lateral
+    states[:, 2] = np.arctan2(np.gradient(lateral, t), 8.0)
+    change = dataclasses.replace(plan, states=states)
+    assert "collision_agent" in fails(obs, change)[0]
+    cutting_in = ms.observation(v=8.0, agents=(_yawing("C", -6.0, ms.LANE_W, -0.12, 0.0, 14.0, "e_0"),))
+    assert "collision_agent" not in fails(cutting_in, ms.constant(cutting_in))[0]  # its move: not the ego's
+
+
 def test_agents_running_into_a_stopped_ego_are_not_its_collision_or_ttc():
     oncoming = ms.agent("O", 20.0, 0.0, theta=np.pi, v=8.0)
     obs = ms.observation(v=0.0, agents=(oncoming,))

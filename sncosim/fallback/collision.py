@@ -178,6 +178,8 @@ def collision_failures(
         if len(ni):
             rel_lon = dx[ni, ti, mi] * np.cos(eth[ni, ti]) + dy[ni, ti, mi] * np.sin(eth[ni, ti])
             rear = (rel_lon < 0) & (np.cos(ath[mi, ti] - eth[ni, ti]) > SAME_DIRECTION_COS)
+            if rear.any():
+                rear &= _follower_closed_in(ex, ey, eth, ax, ay, vehicle.width, p_wid, ni, ti, mi)
             pair = ni * len(sel) + mi
             order = np.lexsort((ti, pair))
             first_of_pair = np.ones(len(order), bool)
@@ -244,6 +246,22 @@ def collision_failures(
     out["headway"] = ((headway[:, 1:] < config.headway_s) & (headway[:, 1:] < headway[:, :1] - tol)).any(1)
     out["unsafe_distance"] = ((deficit[:, 1:] > 0) & (deficit[:, 1:] > deficit[:, :1] + tol)).any(1)
     return out, first
+
+
+def _follower_closed_in(ex, ey, eth, ax, ay, ego_width, agent_width, ni, ti, mi) -> np.ndarray:
+    """For contacts (ni, ti, mi) with a same-direction agent behind the ego: True where the agent
+    closed in, False where the ego's own sideways move did (s26). In the frame of the ego now: the
+    agent was in line behind it (laterally overlapping) or moved towards it at least as far as the ego
+    moved towards the agent. A lane change in front of a faster car in the next lane was excused as
+    that car running into the ego's rear (ml+fallback, arterial, the held-out matrix's last collision)."""
+    ox, oy, c0, s0 = ex[0, 0], ey[0, 0], np.cos(eth[0, 0]), np.sin(eth[0, 0])
+    lat_agent = -(ax[mi] - ox) * s0 + (ay[mi] - oy) * c0  # (K, T) of the contacts' agents
+    lat_ego = -(ex[ni, ti] - ox) * s0 + (ey[ni, ti] - oy) * c0
+    start = lat_agent[:, 0]
+    side = np.where(start >= 0.0, 1.0, -1.0)
+    in_line = np.abs(start) < 0.5 * (ego_width + agent_width[mi])
+    agent_moved = (start - lat_agent[np.arange(len(mi)), ti]) * side
+    return in_line | (agent_moved >= lat_ego * side)
 
 
 class LazyCollisionCheck:
