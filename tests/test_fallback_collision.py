@@ -148,17 +148,27 @@ def test_a_lane_change_moving_away_from_its_centre_line_is_still_predicted():
     assert np.allclose(q.y[0, :20], r.y[0, :20]) and q.y[0, 19] < ms.LANE_W / 2
 
 
-def test_a_vehicle_pulling_away_is_predicted_to_accelerate_for_a_while():
+def test_a_vehicle_pulling_away_in_the_junction_is_predicted_to_accelerate_for_a_while():
     """s26, grid B1: a left-turner pulling away at 2 m/s^2 from 0.8 m/s in the junction ahead was predicted
-    at 0.8 m/s for 4 s (in the ego's path throughout). It keeps its acceleration for ACCEL_PREDICT_S."""
+    at 0.8 m/s for 4 s (in the ego's path throughout). Inside a junction it keeps its acceleration for
+    ACCEL_PREDICT_S; before one it does not (a car accelerating towards its red light was predicted into
+    the junction the ego crossed on green)."""
     t = 0.1 * np.arange(41)
-    tau, speed = braking_time(np.array([0.8, 0.8, 0.0]), np.array([2.0, 0.5, 2.0]), t)
+    tau, speed = braking_time(np.array([0.8, 0.8, 0.0, 0.8]), np.array([2.0, 0.5, 2.0, 2.0]), t,
+                              may_accelerate=np.array([True, True, True, False]))
     ta = ACCEL_PREDICT_S
     assert 0.8 * tau[0, -1] == pytest.approx(0.8 * 4.0 + 2.0 * ta * (4.0 - ta / 2))
     assert speed[0, -1] == pytest.approx(0.8 + 2.0 * ta) and speed[0, 5] == pytest.approx(0.8 + 2.0 * 0.5)
     assert np.allclose(tau[1], t) and np.allclose(speed[1], 0.8)  # ordinary slow changes: constant speed
     assert np.allclose(speed[2], 0.0)  # a standing vehicle stays put until it moves
-    assert np.all(np.diff(0.8 * tau[0]) > 0)
+    assert np.allclose(tau[3], t)  # not allowed to: constant speed
+    jx, h = ms.JUNCTION_X, 2 * ms.LANE_W
+    pulling = dataclasses.replace(ms.agent("J", jx - h + 1.0, 0.0, v=0.8, lane_id=":j_0_0"), a=2.0)
+    approaching = dataclasses.replace(ms.agent("K", jx - h - 30.0, 0.0, v=0.8, lane_id="e_0"), a=2.0)
+    q = make_predictor("ctrv_junction", RM).predict((pulling, approaching), 40, 0.1)
+    travel = q.x[:, -1] - q.x[:, 0]
+    assert travel[0] == pytest.approx(0.8 * tau[0, -1], abs=1e-6) and travel[1] == pytest.approx(3.2)
+    assert q.v[0, -1] == pytest.approx(0.8 + 2.0 * ta) and q.v[1, -1] == pytest.approx(0.8)
 
 
 def test_a_vehicle_whose_centre_is_behind_its_junction_lane_is_predicted_along_it():

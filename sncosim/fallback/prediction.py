@@ -24,10 +24,11 @@ A predictor maps the observed agents to ``AgentForecast``: box-centre poses (M, 
   start of the junction lane its front is on was 1.4 m "off" it and predicted sideways into the ego).
 
 Speed along the predicted path: constant, except for a vehicle braking harder than
-BRAKING_PREDICT_MPS2, which keeps its deceleration until it stops (s20), and one accelerating harder
-than ACCEL_PREDICT_MPS2, which keeps its acceleration for ACCEL_PREDICT_S (s26). With constant speed a leader
-braking at 7.2 m/s^2 was predicted to drive on: a comfortable stop looked collision-free, replaced
-the base planner's hard braking, and hit it (idm+fallback, sudden-brake leader, intersection).
+BRAKING_PREDICT_MPS2, which keeps its deceleration until it stops (s20), and one inside a junction
+accelerating harder than ACCEL_PREDICT_MPS2, which keeps its acceleration for ACCEL_PREDICT_S (s26).
+With constant speed a leader braking at 7.2 m/s^2 was predicted to drive on: a comfortable stop looked
+collision-free, replaced the base planner's hard braking, and hit it (idm+fallback, sudden-brake
+leader, intersection).
 
 ``displacement_errors`` gives open-loop ADE/FDE (min over modes) against the actual future.
 """
@@ -53,10 +54,13 @@ STATIC_AFTER_S = 2.0  # Observation.static_obstacles threshold
 # m/s^2: an agent decelerating harder than this is predicted to keep braking to a stop. Above SUMO's
 # dawdling (Krauss sigma 0.5 x accel 2.6 = 1.3 m/s^2) and ordinary slowing; below its normal decel 4.5.
 BRAKING_PREDICT_MPS2 = 3.0
-# m/s^2 and s: a vehicle accelerating harder than this keeps its acceleration for ACCEL_PREDICT_S, then
-# its speed (s26). At constant speed a left-turner pulling away at 2 m/s^2 from 0.8 m/s in the junction
-# ahead stayed in the ego's path for 4 s, and the layer braked the ego from 12.7 m/s into discomfort
-# braking (ml+fallback, grid B1). Above SUMO's dawdling (it only takes acceleration away).
+# m/s^2 and s: a vehicle inside a junction (on an internal lane, committed to its connection)
+# accelerating harder than this keeps its acceleration for ACCEL_PREDICT_S, then its speed (s26). At
+# constant speed a left-turner pulling away at 2 m/s^2 from 0.8 m/s in the junction ahead stayed in the
+# ego's path for 4 s, and the layer braked the ego from 12.7 m/s into discomfort braking (ml+fallback,
+# grid B1). Above SUMO's dawdling (it only takes acceleration away). Not before the junction: a car
+# accelerating out of a turn towards its red light was then predicted into the junction the ego was
+# crossing on green (a first version, held-out grid 015: new discomfort braking).
 ACCEL_PREDICT_MPS2 = 1.0
 ACCEL_PREDICT_S = 1.5
 # m: an agent further than this off its lane's centre line and heading back towards it is realigning
@@ -114,12 +118,14 @@ def _yaw_rates(agents: tuple[AgentTrack, ...], dt: float) -> np.ndarray:
     return np.clip(w, -MAX_YAW_RATE, MAX_YAW_RATE)
 
 
-def braking_time(v: np.ndarray, a: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def braking_time(v: np.ndarray, a: np.ndarray, t: np.ndarray, may_accelerate: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """(tau s, speed m/s), each (A, T), of (A,) agents at speeds ``v`` (m/s) over times ``t`` (T,):
     an agent covers v tau by time t. tau = t (constant speed), except for agents with ``a`` below
     -BRAKING_PREDICT_MPS2, which brake at ``a`` to rest (tau = (v t_b - a t_b^2 / 2) / v, t_b = min(t, t_stop)),
-    and moving agents with ``a`` above ACCEL_PREDICT_MPS2, which accelerate at ``a`` for t_a = min(t,
-    ACCEL_PREDICT_S) and then hold their speed (tau = t + a t_a (t - t_a / 2) / v)."""
+    and moving agents of ``may_accelerate`` (A,) bool (default none) with ``a`` above ACCEL_PREDICT_MPS2,
+    which accelerate at ``a`` for t_a = min(t, ACCEL_PREDICT_S) and then hold their speed
+    (tau = t + a t_a (t - t_a / 2) / v)."""
     v = np.asarray(v, float)
     a = np.asarray(a, float)
     tt = np.asarray(t, float)[None]
@@ -132,6 +138,7 @@ def braking_time(v: np.ndarray, a: np.ndarray, t: np.ndarray) -> tuple[np.ndarra
         tau[braking] = tb - 0.5 * b * tb * tb / vb
         speed[braking] = np.maximum(vb - b * tt, 0.0)
     rising = (a > ACCEL_PREDICT_MPS2) & (v > MIN_ACCEL_SPEED_MPS)
+    rising &= np.zeros(len(v), bool) if may_accelerate is None else np.asarray(may_accelerate, bool)
     if rising.any():
         g, vg = a[rising][:, None], v[rising][:, None]
         ta = np.minimum(tt, ACCEL_PREDICT_S)
@@ -231,7 +238,10 @@ class LaneFollowing:
             return AgentForecast.empty(steps, dt)
         base = self._fallback.predict(agents, steps, dt)
         t = dt * np.arange(steps + 1)
-        tau, _ = braking_time(np.array([max(a.v, 0.0) for a in agents]), np.array([a.a for a in agents]), t)
+        lanes = self.roadmap.lanes
+        in_junction = np.array([ag.lane_id in lanes and lanes[ag.lane_id].is_internal for ag in agents], bool)
+        tau, speed = braking_time(np.array([max(a.v, 0.0) for a in agents]), np.array([a.a for a in agents]), t,
+                                  may_accelerate=in_junction & ~base.static)
         fade = np.clip(1.0 - t / LATERAL_FADE_S, 0.0, 1.0)
         rows: list[tuple] = []
         for i, ag in enumerate(agents):
@@ -239,12 +249,12 @@ class LaneFollowing:
             follows = lane is not None and lane.allows_car and (lane.is_internal or not self.internal_only)
             paths = self.lane_paths(ag.lane_id) if follows else []
             if ag.kind == AgentKind.PEDESTRIAN or base.static[i] or not paths:
-                rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0))
+                rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0, False))
                 continue
             # extended: a box centre still behind the start of the junction lane its front is on
             s0, d0, _ = project_to_extended_polyline(np.array([[ag.x, ag.y]]), lane.centerline)
             if abs(d0[0]) > MAX_LANE_OFFSET_M:
-                rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0))
+                rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0, False))
                 continue
             s = s0[0] + max(ag.v, 0.0) * tau[i]
             for pts, arc in paths:
@@ -255,12 +265,13 @@ class LaneFollowing:
                 hx, hy = np.cos(head[k]), np.sin(head[k])
                 px = pts[k, 0] + hx * u - hy * d0[0] * fade
                 py = pts[k, 1] + hy * u + hx * d0[0] * fade
-                rows.append((i, px, py, head[k], 1.0 / len(paths)))
+                rows.append((i, px, py, head[k], 1.0 / len(paths), True))
         idx = np.array([r[0] for r in rows])
+        lane_rows = np.array([r[5] for r in rows], bool)  # the row follows the lane graph (its own speed)
         return AgentForecast(
             agent_ids=tuple(agents[i].id for i in idx), agent_index=idx,
             x=np.stack([r[1] for r in rows]), y=np.stack([r[2] for r in rows]), theta=np.stack([r[3] for r in rows]),
-            v=base.v[idx], length=base.length[idx], width=base.width[idx],
+            v=np.where(lane_rows[:, None], speed[idx], base.v[idx]), length=base.length[idx], width=base.width[idx],
             probability=np.array([r[4] for r in rows]), static=base.static[idx], pedestrian=base.pedestrian[idx], dt=dt,
         )
 
