@@ -1,10 +1,12 @@
 """Legality on micro-scenes: signals, stop signs, right of way, crosswalks, drivable surface."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from sncosim.fallback.candidates import comfortable_stop_distance
-from sncosim.fallback.legality import OFF_DRIVABLE_TOL_M, legality_failures
+from sncosim.fallback.legality import OFF_DRIVABLE_TOL_M, foe_acceleration, legality_failures
 from sncosim.fallback.legality_map import LegalityMap
 from sncosim.types import AgentKind, Observation, Trajectory
 from tests import junction_microscenes as ms
@@ -503,3 +505,20 @@ def test_a_plan_still_moving_at_its_horizon_is_taken_on_to_clear_the_zone():
     near = _with(obs, junction_foes=(ms.junction_foe("F", ego_distance=5.0, foe_distance=75.0, size=12.0),))
     assert fails(near, ms.constant(near)) == {"right_of_way"}  # due after 7.5 s: within the 1 s gap
     assert fails(far, braking(far, 0.6)) == {"right_of_way"}  # comes to rest inside the zone (7.5 m on)
+
+
+def test_a_foes_acceleration_is_its_speed_change_over_the_last_0_4_s():
+    """s26, held-out arterial 203: SUMO's dawdling swung a cruising foe's instantaneous acceleration
+    between -0.9 and +1.0 m/s² from step to step; counted as +1.0 over 47 m, its arrival came 1 s early
+    and the layer braked for one step (-9.2 m/s³). The mean over the history does not swing; a car
+    pulling away from rest keeps its acceleration."""
+    obs = ms.observation(v=8.0)
+    speeds = [9.45, 9.55, 9.47, 9.56, 9.48]
+    history = np.array([[50.0 - 0.95 * (4 - k), 20.0, 0.0, v] for k, v in enumerate(speeds)])
+    cruising = dataclasses.replace(ms.agent("F", 50.0, 20.0, v=9.48, a=0.97), history=history)
+    assert abs(foe_acceleration(cruising, obs)) < 0.1
+    pulling = dataclasses.replace(ms.agent("P", 50.0, 20.0, v=1.04, a=2.6),
+                                  history=np.array([[50.0, 20.0, 0.0, 0.26 * k] for k in range(5)]))
+    assert foe_acceleration(pulling, obs) == pytest.approx(2.6)
+    short = dataclasses.replace(pulling, history=pulling.history[-1:])
+    assert foe_acceleration(short, obs) == pytest.approx(2.6)  # the last step's value

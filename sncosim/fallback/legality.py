@@ -49,7 +49,7 @@ from sncosim.config import ROUTE_END_MARGIN_M
 from sncosim.fallback.candidates import comfortable_stop_distance
 from sncosim.fallback.legality_map import LegalityMap, locate, via_chain
 from sncosim.geometry import project_to_polyline, wrap_angle
-from sncosim.types import THETA, AgentKind, Observation, V, X, Y
+from sncosim.types import THETA, AgentKind, AgentTrack, Observation, V, X, Y
 
 CAUSES = ("red_light", "stop_sign", "right_of_way", "pedestrian_crosswalk", "off_drivable", "wrong_way")
 PRIORITY_STATES = "GMO"  # link letters with right of way (docs/sumo.md)
@@ -72,6 +72,7 @@ MOVE_ON_M = 0.1  # m of travel that counts as moving on (below: standing, with n
 # the ego, stopped (an emergency) 0.2 m past the crossing of the near oncoming lane of a permissive left,
 # waited 7.5 s for a car 100 m away to come up and brake for it (ml+fallback, arterial J3, held-out s24).
 BLOCKING_M = 1.5
+FOE_ACCEL_WINDOW = 5  # history rows (0.4 s at 0.1 s) over which a foe's acceleration is averaged
 CONFLICT_HALF_M = 2.5  # m, half length of a geometric conflict zone (a lane width plus slack)
 PED_CLEARANCE_M = 2.0  # m, pedestrian to ego footprint while the ego is on the crosswalk
 # SUMO's own vehicles touch the naive lane+junction union in turns but (off turnarounds) never
@@ -132,6 +133,21 @@ def _first_reach(travel: np.ndarray, dist, times: np.ndarray) -> np.ndarray:
     reached = travel >= np.asarray(dist)[..., None] if np.ndim(dist) else travel >= dist
     k = np.argmax(reached, axis=-1)
     return np.where(reached.any(-1), times[k], np.inf)
+
+
+def foe_acceleration(agent: AgentTrack, obs: Observation) -> float:
+    """m/s²: the foe's mean acceleration over its last FOE_ACCEL_WINDOW history rows (its speed change
+    over ~0.4 s; the last step's value when the history is shorter). SUMO's dawdling makes the
+    instantaneous acceleration of a car cruising at 9.5 m/s swing between -0.9 and +1.0 m/s² from one
+    step to the next; counted as +1.0 for 47 m, its arrival came 1 s early, and the layer braked the
+    ego for one step in a permissive left it then took anyway (s26: -9.2 m/s³, held-out arterial 203)."""
+    hist = agent.history
+    rows = 0 if hist is None else min(len(hist), FOE_ACCEL_WINDOW)
+    eh = obs.ego_history
+    step = float(eh[-1, 0] - eh[-2, 0]) if eh is not None and len(eh) >= 2 else 0.0
+    if rows < 2 or step <= 0.0:
+        return float(agent.a)
+    return float((hist[-1, 3] - hist[-rows, 3]) / ((rows - 1) * step))
 
 
 def _arrival_time(dist: float, v: float, a: float) -> float:
@@ -211,7 +227,8 @@ def _geometric_foes(obs: Observation, legality_map: LegalityMap, ego_chain: tupl
             ed = ego_offset + s_ego - CONFLICT_HALF_M
             if ed + 2 * CONFLICT_HALF_M + obs.vehicle.length < 0:
                 continue  # the ego is already past it
-            out.append((ed, ed + 2 * CONFLICT_HALF_M + obs.vehicle.length, fd - CONFLICT_HALF_M, fe, ag.v, ag.a))
+            out.append((ed, ed + 2 * CONFLICT_HALF_M + obs.vehicle.length, fd - CONFLICT_HALF_M, fe, ag.v,
+                        foe_acceleration(ag, obs)))
             break
     return out
 
@@ -311,7 +328,7 @@ def legality_failures(
         if not jf.ego_must_yield:
             continue
         ag = agents.get(jf.foe_id)
-        fv, fa, fl = (ag.v, ag.a, ag.length) if ag is not None else (0.0, 0.0, 5.0)
+        fv, fa, fl = (ag.v, foe_acceleration(ag, obs), ag.length) if ag is not None else (0.0, 0.0, 5.0)
         ego_exit, foe_exit = jf.ego_exit_distance + veh.length, jf.foe_exit_distance + fl
         out["right_of_way"] |= _yield_violation(
             travel, times, jf.ego_distance, ego_exit, jf.foe_distance, foe_exit, fv, fa, config
