@@ -15,7 +15,7 @@ from sncosim.fallback.prediction import (
     JunctionLanes,
     LaneFollowing,
     bound_to_edge,
-    braking_time,
+    speed_profile,
     displacement_errors,
     edge_band,
     make_predictor,
@@ -154,7 +154,7 @@ def test_a_vehicle_pulling_away_in_the_junction_is_predicted_to_accelerate_for_a
     ACCEL_PREDICT_S; before one it does not (a car accelerating towards its red light was predicted into
     the junction the ego crossed on green)."""
     t = 0.1 * np.arange(41)
-    tau, speed = braking_time(np.array([0.8, 0.8, 0.0, 0.8]), np.array([2.0, 0.5, 2.0, 2.0]), t,
+    tau, speed = speed_profile(np.array([0.8, 0.8, 0.0, 0.8]), np.array([2.0, 0.5, 2.0, 2.0]), t,
                               may_accelerate=np.array([True, True, True, False]))
     ta = ACCEL_PREDICT_S
     assert 0.8 * tau[0, -1] == pytest.approx(0.8 * 4.0 + 2.0 * ta * (4.0 - ta / 2))

@@ -255,13 +255,14 @@ def _follower_closed_in(ex, ey, eth, ax, ay, ego_width, agent_width, ni, ti, mi)
     moved towards the agent. A lane change in front of a faster car in the next lane was excused as
     that car running into the ego's rear (ml+fallback, arterial, the held-out matrix's last collision)."""
     ox, oy, c0, s0 = ex[0, 0], ey[0, 0], np.cos(eth[0, 0]), np.sin(eth[0, 0])
-    lat_agent = -(ax[mi] - ox) * s0 + (ay[mi] - oy) * c0  # (K, T) of the contacts' agents
-    lat_ego = -(ex[ni, ti] - ox) * s0 + (ey[ni, ti] - oy) * c0
-    start = lat_agent[:, 0]
+
+    def lateral(x, y):  # m, left of the ego's heading now, from its position now
+        return -(x - ox) * s0 + (y - oy) * c0
+
+    start, at_contact = lateral(ax[mi, 0], ay[mi, 0]), lateral(ax[mi, ti], ay[mi, ti])
     side = np.where(start >= 0.0, 1.0, -1.0)
     in_line = np.abs(start) < 0.5 * (ego_width + agent_width[mi])
-    agent_moved = (start - lat_agent[np.arange(len(mi)), ti]) * side
-    return in_line | (agent_moved >= lat_ego * side)
+    return in_line | ((start - at_contact) * side >= lateral(ex[ni, ti], ey[ni, ti]) * side)
 
 
 class LazyCollisionCheck:

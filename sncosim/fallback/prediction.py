@@ -118,7 +118,7 @@ def _yaw_rates(agents: tuple[AgentTrack, ...], dt: float) -> np.ndarray:
     return np.clip(w, -MAX_YAW_RATE, MAX_YAW_RATE)
 
 
-def braking_time(v: np.ndarray, a: np.ndarray, t: np.ndarray, may_accelerate: np.ndarray | None = None
+def speed_profile(v: np.ndarray, a: np.ndarray, t: np.ndarray, may_accelerate: np.ndarray | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
     """(tau s, speed m/s), each (A, T), of (A,) agents at speeds ``v`` (m/s) over times ``t`` (T,):
     an agent covers v tau by time t. tau = t (constant speed), except for agents with ``a`` below
@@ -137,8 +137,8 @@ def braking_time(v: np.ndarray, a: np.ndarray, t: np.ndarray, may_accelerate: np
         tb = np.minimum(tt, vb / b)
         tau[braking] = tb - 0.5 * b * tb * tb / vb
         speed[braking] = np.maximum(vb - b * tt, 0.0)
-    rising = (a > ACCEL_PREDICT_MPS2) & (v > MIN_ACCEL_SPEED_MPS)
-    rising &= np.zeros(len(v), bool) if may_accelerate is None else np.asarray(may_accelerate, bool)
+    rising = np.zeros(len(v), bool) if may_accelerate is None else np.asarray(may_accelerate, bool)
+    rising &= (a > ACCEL_PREDICT_MPS2) & (v > MIN_ACCEL_SPEED_MPS)
     if rising.any():
         g, vg = a[rising][:, None], v[rising][:, None]
         ta = np.minimum(tt, ACCEL_PREDICT_S)
@@ -149,7 +149,7 @@ def braking_time(v: np.ndarray, a: np.ndarray, t: np.ndarray, may_accelerate: np
 
 def _ctrv(x0, y0, th0, v, w, t):
     """Constant speed / yaw rate poses for (A,) initial states at times ``t`` (T,) or per agent
-    (A, T) (braking_time's tau) -> (A, T) each."""
+    (A, T) (speed_profile's tau) -> (A, T) each."""
     tt = t if np.ndim(t) == 2 else t[None]
     th = th0[:, None] + w[:, None] * tt
     straight = np.abs(w) < 1e-3
@@ -184,7 +184,7 @@ class ConstantVelocityTurnRate:
         x0, y0, th0, v = _agent_arrays(agents)
         static, ped = _meta(agents)
         v = np.where(static, 0.0, v)
-        tau, speed = braking_time(v, np.array([a.a for a in agents], float), t)
+        tau, speed = speed_profile(v, np.array([a.a for a in agents], float), t)
         xs, ys, th = _ctrv(x0, y0, th0, v, _yaw_rates(agents, dt), tau)
         n = len(agents)
         return AgentForecast(
@@ -240,7 +240,7 @@ class LaneFollowing:
         t = dt * np.arange(steps + 1)
         lanes = self.roadmap.lanes
         in_junction = np.array([ag.lane_id in lanes and lanes[ag.lane_id].is_internal for ag in agents], bool)
-        tau, speed = braking_time(np.array([max(a.v, 0.0) for a in agents]), np.array([a.a for a in agents]), t,
+        tau, speed = speed_profile(np.array([max(a.v, 0.0) for a in agents]), np.array([a.a for a in agents]), t,
                                   may_accelerate=in_junction & ~base.static)
         fade = np.clip(1.0 - t / LATERAL_FADE_S, 0.0, 1.0)
         rows: list[tuple] = []
