@@ -17,9 +17,10 @@ REPO = Path(__file__).resolve().parent.parent
 MONACO = REPO / "networks" / "monaco"
 
 
-def _osm_cross(path: Path) -> Path:
+def _osm_cross(path: Path, untagged: tuple[int, ...] = ()) -> Path:
     """A plus-shaped town: two 2-way residential streets (~600 m each) crossing at a node tagged
-    traffic_signals, with side streets at their ends (lon/lat near 0, 0)."""
+    traffic_signals, with side streets at their ends (lon/lat near 0, 0); every way is tagged
+    maxspeed 50 but those of ``untagged`` (100-103)."""
     nodes, ways = [], []
     step = 0.0009  # deg, ~100 m
     ids = {}
@@ -37,8 +38,8 @@ def _osm_cross(path: Path) -> Path:
 
     def way(wid: int, pts: list[tuple[int, int]], kind: str = "secondary") -> None:
         refs = "".join(f'<nd ref="{node(*p)}"/>' for p in pts)
-        ways.append(f'<way id="{wid}" version="1">{refs}<tag k="highway" v="{kind}"/>'
-                    f'<tag k="maxspeed" v="50"/></way>')
+        speed = "" if wid in untagged else '<tag k="maxspeed" v="50"/>'
+        ways.append(f'<way id="{wid}" version="1">{refs}<tag k="highway" v="{kind}"/>{speed}</way>')
 
     way(100, [(x, 0) for x in range(-3, 7)])
     way(101, [(0, y) for y in range(-3, 7)])
@@ -58,6 +59,27 @@ def test_import_a_handwritten_osm_and_generate(tmp_path):
                               adversaries=("red_light_runner",), intensities=(0.7,))
     scenes = load_scenes(path)
     assert n == len(scenes) >= 8 and all(s.adversaries[0].kind == "red_light_runner" for s in scenes)
+
+
+@pytest.mark.parametrize("speeds, untagged_mps", [("urban", 13.89), ("rural", 27.78)])
+def test_a_way_without_maxspeed_gets_the_speed_of_its_kind(tmp_path, speeds, untagged_mps):
+    """s27: netconvert's own defaults are rural (a secondary street 27.8 m/s): Monaco's stress egos came
+    at 27 m/s into bends. The default (urban) gives a city's 13.9 m/s; a maxspeed tag wins in both."""
+    import sumolib
+
+    osm = _osm_cross(tmp_path / "town.osm", untagged=(100,))
+    r = import_osm(osm, tmp_path / "net", end_s=200.0, speeds=speeds)
+    net = sumolib.net.readNet(str(r.net))
+    by_way = {}
+    for edge in net.getEdges():
+        by_way.setdefault(edge.getID().lstrip("-").split("#")[0], set()).add(round(edge.getSpeed(), 2))
+    assert by_way["100"] == {untagged_mps}
+    assert by_way["101"] == {13.89}  # maxspeed 50 km/h
+
+
+def test_an_unknown_speed_map_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="speeds 'fast'"):
+        import_osm(_osm_cross(tmp_path / "town.osm"), tmp_path / "net", speeds="fast")
 
 
 def test_vendored_monaco_rebuilds_identically(tmp_path):

@@ -109,9 +109,9 @@ def test_a_red_light_runner_needs_a_crossing_straight_foe():
     from sncosim.sumo.network import load_roadmap
 
     monaco = load_roadmap(str(REPO / "networks" / "monaco" / "monaco.net.xml"))
-    assert not can_act("red_light_runner", monaco, "1459#0_0", "-427919#0_0")
-    assert can_act("jaywalker", monaco, "1459#0_0", "-427919#0_0")  # not a crossing foe: anywhere
-    assert not can_act("red_light_runner", monaco, "1459#0_0", "no_such_lane")
+    assert not can_act("red_light_runner", monaco, "1459#0_1", "-427919#0_1")
+    assert can_act("jaywalker", monaco, "1459#0_1", "-427919#0_1")  # not a crossing foe: anywhere
+    assert not can_act("red_light_runner", monaco, "1459#0_1", "no_such_lane")
     scene = load_scenes(REPO / "scenarios" / "intersection.toml")[0]
     rm = load_roadmap(str(scene.network))
     from sncosim.roadmap import route_lane_sequence

@@ -14,1197 +14,1197 @@
         <route edges="-756#1 -1388#2 -1392#3 1328"/>
     </vehicle>
     <vehicle id="veh2" type="veh_passenger" depart="6.00">
-        <route edges="1463#3 1625 1600#2 -995 2070#4"/>
+        <route edges="1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 2063"/>
     </vehicle>
     <vehicle id="veh3" type="veh_passenger" depart="9.00">
         <route edges="-1388#4 -1388#2 1392#4 1346#0 1346#1 1346#2 -1345#3"/>
     </vehicle>
     <vehicle id="veh4" type="veh_passenger" depart="12.00">
-        <route edges="-1328 1392#3 1392#4"/>
+        <route edges="-425 -1484 -1600#3 -1600#2 -1600#1 1453#1 1625"/>
     </vehicle>
     <vehicle id="veh5" type="veh_passenger" depart="15.00">
-        <route edges="4115#0 -545 -1645#1 -1645#0 1745 726 -731#0"/>
+        <route edges="-1593 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 4135"/>
     </vehicle>
     <vehicle id="veh6" type="veh_passenger" depart="18.00">
-        <route edges="-1478 -1456#1 -1427#2 -1427#0 1313#1"/>
+        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1346#1 -1346#0"/>
     </vehicle>
     <vehicle id="veh7" type="veh_passenger" depart="21.00">
-        <route edges="-1328 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0 -1701#2 -1701#0"/>
+        <route edges="-1478 -1456#1 -1427#2 -1427#0 1313#1"/>
     </vehicle>
     <vehicle id="veh8" type="veh_passenger" depart="24.00">
-        <route edges="-4131#2 -4131#0 -3552#0 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 1346#0"/>
+        <route edges="-1328 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0 -1701#2 -1701#0"/>
     </vehicle>
     <vehicle id="veh9" type="veh_passenger" depart="27.00">
-        <route edges="-1593 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -1718#0"/>
+        <route edges="-4131#2 -4131#0 -3552#0 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 1346#0"/>
     </vehicle>
     <vehicle id="veh10" type="veh_passenger" depart="30.00">
-        <route edges="-1478 -1456#1 -1456#0 1345#1 1329"/>
+        <route edges="-1593 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -1718#0"/>
     </vehicle>
     <vehicle id="veh11" type="veh_passenger" depart="33.00">
-        <route edges="-2087#2 -1376#1 -1313#0 -1392#5 1346#0 1346#1 -1338#1"/>
+        <route edges="-1478 -1456#1 -1456#0 1345#1 1329"/>
     </vehicle>
     <vehicle id="veh12" type="veh_passenger" depart="36.00">
-        <route edges="1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 -1648#1 -1648#0"/>
+        <route edges="1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 -1648#1 -1648#0"/>
     </vehicle>
     <vehicle id="veh13" type="veh_passenger" depart="39.00">
         <route edges="785#2 785#5 -1443#1 1470#2 -2329 -4131#3 -4131#2 -4131#0 3552#1"/>
     </vehicle>
     <vehicle id="veh14" type="veh_passenger" depart="42.00">
-        <route edges="-2091 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2 1441"/>
+        <route edges="2071 -427919#1 -1453#5 -1453#4 -1453#3 1625 1600#2 1600#3 2070#5 1478"/>
     </vehicle>
     <vehicle id="veh15" type="veh_passenger" depart="45.00">
-        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
+        <route edges="-2091 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2 1441"/>
     </vehicle>
     <vehicle id="veh16" type="veh_passenger" depart="48.00">
-        <route edges="-785#5 -785#3 -785#1 -785#0 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2 1441"/>
+        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
     </vehicle>
     <vehicle id="veh17" type="veh_passenger" depart="51.00">
-        <route edges="-1328 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -2070#4 -2070#2"/>
+        <route edges="-785#3 -785#1 -785#0 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2 1441"/>
     </vehicle>
     <vehicle id="veh18" type="veh_passenger" depart="54.00">
-        <route edges="-3598 4131#1 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0"/>
-    </vehicle>
-    <vehicle id="veh19" type="veh_passenger" depart="57.00">
-        <route edges="-995 2070#4 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1768"/>
-    </vehicle>
-    <vehicle id="veh20" type="veh_passenger" depart="60.00">
-        <route edges="1338#0 -1346#1 -1346#0 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 -1648#1 -732"/>
-    </vehicle>
-    <vehicle id="veh21" type="veh_passenger" depart="63.00">
-        <route edges="-1342 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 1600#0"/>
-    </vehicle>
-    <vehicle id="veh22" type="veh_passenger" depart="66.00">
-        <route edges="-3635 -1443#2 -1443#1 1470#2 1463#1 1463#2 1463#3 1625 1600#2 -995 -1626"/>
-    </vehicle>
-    <vehicle id="veh23" type="veh_passenger" depart="69.00">
-        <route edges="-785#1 -785#0 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 756#0"/>
-    </vehicle>
-    <vehicle id="veh24" type="veh_passenger" depart="72.00">
-        <route edges="2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -1718#0"/>
-    </vehicle>
-    <vehicle id="veh25" type="veh_passenger" depart="75.00">
-        <route edges="1313#1 1313#2 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1745 726 731#1"/>
-    </vehicle>
-    <vehicle id="veh26" type="veh_passenger" depart="78.00">
-        <route edges="-1648#1 -732 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -1420 1402"/>
-    </vehicle>
-    <vehicle id="veh27" type="veh_passenger" depart="81.00">
-        <route edges="1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 2184"/>
-    </vehicle>
-    <vehicle id="veh28" type="veh_passenger" depart="84.00">
-        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 732 1648#1 1648#2"/>
-    </vehicle>
-    <vehicle id="veh29" type="veh_passenger" depart="87.00">
-        <route edges="2063 4115#0 -545 -1645#1 -1645#0 -1701#2 -1701#0 1604 -1313#1 1376#1 1376#2"/>
-    </vehicle>
-    <vehicle id="veh30" type="veh_passenger" depart="90.00">
-        <route edges="1376#1 2087#0 -1427#0 -1313#0 -1392#5 -1392#4 -1392#3 -1392#2 1319"/>
-    </vehicle>
-    <vehicle id="veh31" type="veh_passenger" depart="93.00">
-        <route edges="-1345#4 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -4131#3 -4131#2 3598"/>
-    </vehicle>
-    <vehicle id="veh32" type="veh_passenger" depart="96.00">
-        <route edges="1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 -1686"/>
-    </vehicle>
-    <vehicle id="veh33" type="veh_passenger" depart="99.00">
-        <route edges="-785#3 -785#1 -785#0 1453#5 1457 1458 1345#1 1345#4"/>
-    </vehicle>
-    <vehicle id="veh34" type="veh_passenger" depart="102.00">
-        <route edges="1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1482 1474#1 1474#3 1453#4 1453#5"/>
-    </vehicle>
-    <vehicle id="veh35" type="veh_passenger" depart="105.00">
-        <route edges="1453#0 1453#1 1453#3 1453#4 1453#5 1457 1458 1345#1 1329"/>
-    </vehicle>
-    <vehicle id="veh36" type="veh_passenger" depart="108.00">
-        <route edges="-1328 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -1718#0"/>
-    </vehicle>
-    <vehicle id="veh37" type="veh_passenger" depart="111.00">
-        <route edges="-1451 785#1 785#2 785#5 -1443#1 1470#2 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2 1441"/>
-    </vehicle>
-    <vehicle id="veh38" type="veh_passenger" depart="114.00">
-        <route edges="2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1"/>
-    </vehicle>
-    <vehicle id="veh39" type="veh_passenger" depart="117.00">
-        <route edges="-1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
-    </vehicle>
-    <vehicle id="veh40" type="veh_passenger" depart="120.00">
-        <route edges="1474#1 1474#3 1453#4 1453#5 1457 1458 1456#0 -1427#2 -1427#0"/>
-    </vehicle>
-    <vehicle id="veh41" type="veh_passenger" depart="123.00">
-        <route edges="-1313#0 -1392#5 1346#0 1346#1 -1338#1"/>
-    </vehicle>
-    <vehicle id="veh42" type="veh_passenger" depart="126.00">
-        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5"/>
-    </vehicle>
-    <vehicle id="veh43" type="veh_passenger" depart="129.00">
-        <route edges="-1446#1 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 1388#3"/>
-    </vehicle>
-    <vehicle id="veh44" type="veh_passenger" depart="132.00">
-        <route edges="-1446#1 1424#2 1424#3 -785#1 -785#0 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1"/>
-    </vehicle>
-    <vehicle id="veh45" type="veh_passenger" depart="135.00">
-        <route edges="-2192 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 1346#0 1342"/>
-    </vehicle>
-    <vehicle id="veh46" type="veh_passenger" depart="138.00">
-        <route edges="-1325#2 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1745 726 -731#0"/>
-    </vehicle>
-    <vehicle id="veh47" type="veh_passenger" depart="141.00">
-        <route edges="-4124 -4115#2 -4115#1 -4115#0 -1648#2 -1648#1 -1648#0"/>
-    </vehicle>
-    <vehicle id="veh48" type="veh_passenger" depart="144.00">
-        <route edges="1313#0 1427#0 1427#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
-    </vehicle>
-    <vehicle id="veh49" type="veh_passenger" depart="147.00">
-        <route edges="1443#0 -785#5 -785#3 -785#1 -785#0 1453#5 1457 1458 1325#0 1313#0 1376#1 2087#0"/>
-    </vehicle>
-    <vehicle id="veh50" type="veh_passenger" depart="150.00">
-        <route edges="-1313#2 -1313#1 -1313#0 -1392#5 1346#0 1346#1 -1338#1"/>
-    </vehicle>
-    <vehicle id="veh51" type="veh_passenger" depart="153.00">
-        <route edges="-1441 -3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625"/>
-    </vehicle>
-    <vehicle id="veh52" type="veh_passenger" depart="156.00">
-        <route edges="-1446#1 -1443#2 -1443#1 1470#2 1463#1 1463#2 1463#3 1625 1600#2"/>
-    </vehicle>
-    <vehicle id="veh53" type="veh_passenger" depart="159.00">
-        <route edges="1476 -785#3 -785#1 -785#0 1453#5 1457 1458 1345#1 -1346#2 -1346#1 -1346#0 1392#5"/>
-    </vehicle>
-    <vehicle id="veh54" type="veh_passenger" depart="162.00">
-        <route edges="-1478 -1609#5 -1609#2 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 756#0"/>
-    </vehicle>
-    <vehicle id="veh55" type="veh_passenger" depart="165.00">
-        <route edges="-1478 -2070#5 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 2327 1470#2"/>
-    </vehicle>
-    <vehicle id="veh56" type="veh_passenger" depart="168.00">
-        <route edges="-2192 1463#3 1453#3 1453#4 1453#5 1457"/>
-    </vehicle>
-    <vehicle id="veh57" type="veh_passenger" depart="171.00">
-        <route edges="-1345#4 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 -3605#1"/>
-    </vehicle>
-    <vehicle id="veh58" type="veh_passenger" depart="174.00">
-        <route edges="1648#0 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427920 1401 933 1303"/>
-    </vehicle>
-    <vehicle id="veh59" type="veh_passenger" depart="177.00">
-        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 1625 1600#2 1600#3 1484 425 -1376#2 -1376#1"/>
-    </vehicle>
-    <vehicle id="veh60" type="veh_passenger" depart="180.00">
-        <route edges="2070#0 -1626 1341 -1609#2 -1609#0 1701#0 1701#1 1745 726 731#1"/>
-    </vehicle>
-    <vehicle id="veh61" type="veh_passenger" depart="183.00">
-        <route edges="1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0"/>
-    </vehicle>
-    <vehicle id="veh62" type="veh_passenger" depart="186.00">
-        <route edges="3547 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 756#0"/>
-    </vehicle>
-    <vehicle id="veh63" type="veh_passenger" depart="189.00">
-        <route edges="1625 1600#2 1600#3 1484 425 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 -1392#3 -1392#2 1363#2"/>
-    </vehicle>
-    <vehicle id="veh64" type="veh_passenger" depart="192.00">
-        <route edges="-3605#3 -3625#4 -3625#1 -3625#0 3616#4 4135 -4131#2"/>
-    </vehicle>
-    <vehicle id="veh65" type="veh_passenger" depart="195.00">
-        <route edges="-4124 -4115#2 -4115#1 -4115#0 -1648#2"/>
-    </vehicle>
-    <vehicle id="veh66" type="veh_passenger" depart="198.00">
-        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 1478"/>
-    </vehicle>
-    <vehicle id="veh67" type="veh_passenger" depart="201.00">
-        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1338#1"/>
-    </vehicle>
-    <vehicle id="veh68" type="veh_passenger" depart="204.00">
-        <route edges="785#0 785#1 785#2 -1476 1474#1 1474#3 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1768"/>
-    </vehicle>
-    <vehicle id="veh69" type="veh_passenger" depart="207.00">
-        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
-    </vehicle>
-    <vehicle id="veh70" type="veh_passenger" depart="210.00">
-        <route edges="-732 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 785#0"/>
-    </vehicle>
-    <vehicle id="veh71" type="veh_passenger" depart="213.00">
-        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
-    </vehicle>
-    <vehicle id="veh72" type="veh_passenger" depart="216.00">
-        <route edges="1686 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 785#5 1443#2"/>
-    </vehicle>
-    <vehicle id="veh73" type="veh_passenger" depart="219.00">
-        <route edges="-2968#1 3625#2 -3600"/>
-    </vehicle>
-    <vehicle id="veh74" type="veh_passenger" depart="222.00">
-        <route edges="3547 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 785#0 1451"/>
-    </vehicle>
-    <vehicle id="veh75" type="veh_passenger" depart="225.00">
-        <route edges="-1427#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
-    </vehicle>
-    <vehicle id="veh76" type="veh_passenger" depart="228.00">
-        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1376#2"/>
-    </vehicle>
-    <vehicle id="veh77" type="veh_passenger" depart="231.00">
-        <route edges="-1346#2 -1346#1 -1346#0 1392#5 -1325#2 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -4131#3 -4131#2 3598"/>
-    </vehicle>
-    <vehicle id="veh78" type="veh_passenger" depart="234.00">
-        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 785#0 1451"/>
-    </vehicle>
-    <vehicle id="veh79" type="veh_passenger" depart="237.00">
-        <route edges="1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0 -1701#2"/>
-    </vehicle>
-    <vehicle id="veh80" type="veh_passenger" depart="240.00">
-        <route edges="-1388#4 -1388#2 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
-    </vehicle>
-    <vehicle id="veh81" type="veh_passenger" depart="243.00">
-        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933 1419"/>
-    </vehicle>
-    <vehicle id="veh82" type="veh_passenger" depart="246.00">
-        <route edges="2071 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1482 1474#1 1474#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1338#1"/>
-    </vehicle>
-    <vehicle id="veh83" type="veh_passenger" depart="249.00">
-        <route edges="-1342 -1346#0 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063"/>
-    </vehicle>
-    <vehicle id="veh84" type="veh_passenger" depart="252.00">
-        <route edges="785#1 785#2 -1476 1474#1 1474#3 1453#4 1453#5 1457 1458 1456#0 -1427#2 -1427#0 1313#1"/>
-    </vehicle>
-    <vehicle id="veh85" type="veh_passenger" depart="255.00">
-        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 1600#0 -1625"/>
-    </vehicle>
-    <vehicle id="veh86" type="veh_passenger" depart="258.00">
-        <route edges="-1600#1 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656"/>
-    </vehicle>
-    <vehicle id="veh87" type="veh_passenger" depart="261.00">
-        <route edges="-1392#5 1346#0 1346#1 1346#2 -1345#3 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4121"/>
-    </vehicle>
-    <vehicle id="veh88" type="veh_passenger" depart="264.00">
-        <route edges="-3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1"/>
-    </vehicle>
-    <vehicle id="veh89" type="veh_passenger" depart="267.00">
-        <route edges="3616#0 3625#0 3625#1 3625#2 -3600"/>
-    </vehicle>
-    <vehicle id="veh90" type="veh_passenger" depart="270.00">
-        <route edges="-1609#5 -1609#2 -1376#2 -1376#1 -1313#0 -1392#5 1346#0 1342"/>
-    </vehicle>
-    <vehicle id="veh91" type="veh_passenger" depart="273.00">
-        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1"/>
-    </vehicle>
-    <vehicle id="veh92" type="veh_passenger" depart="276.00">
-        <route edges="-1388#2 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329"/>
-    </vehicle>
-    <vehicle id="veh93" type="veh_passenger" depart="279.00">
-        <route edges="4115#1 284 -1645#2 -1645#1 -1645#0 1745 726 -731#0"/>
-    </vehicle>
-    <vehicle id="veh94" type="veh_passenger" depart="282.00">
-        <route edges="-284 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 -1346#2 -1346#1 -1346#0 1392#5"/>
-    </vehicle>
-    <vehicle id="veh95" type="veh_passenger" depart="285.00">
-        <route edges="-1600#3 -995 2070#4 2070#5 -1456#1 -1456#0 1345#1 -1346#2 -1338#1"/>
-    </vehicle>
-    <vehicle id="veh96" type="veh_passenger" depart="288.00">
-        <route edges="-1600#2 -1625 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 -1425"/>
-    </vehicle>
-    <vehicle id="veh97" type="veh_passenger" depart="291.00">
-        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427920 1401 -1425"/>
-    </vehicle>
-    <vehicle id="veh98" type="veh_passenger" depart="294.00">
-        <route edges="-756#1 -1388#2 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1467#0 3552#1"/>
-    </vehicle>
-    <vehicle id="veh99" type="veh_passenger" depart="297.00">
-        <route edges="4131#1 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0"/>
-    </vehicle>
-    <vehicle id="veh100" type="veh_passenger" depart="300.00">
-        <route edges="2070#0 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 -3616#3"/>
-    </vehicle>
-    <vehicle id="veh101" type="veh_passenger" depart="303.00">
-        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 -1392#2 1363#2"/>
-    </vehicle>
-    <vehicle id="veh102" type="veh_passenger" depart="306.00">
-        <route edges="3625#0 3625#1 3625#2 -3600"/>
-    </vehicle>
-    <vehicle id="veh103" type="veh_passenger" depart="309.00">
-        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1482 1474#1 -1473"/>
-    </vehicle>
-    <vehicle id="veh104" type="veh_passenger" depart="312.00">
-        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1346#1 -1346#0"/>
-    </vehicle>
-    <vehicle id="veh105" type="veh_passenger" depart="315.00">
-        <route edges="1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 284 -1645#2"/>
-    </vehicle>
-    <vehicle id="veh106" type="veh_passenger" depart="318.00">
-        <route edges="-4124 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3"/>
-    </vehicle>
-    <vehicle id="veh107" type="veh_passenger" depart="321.00">
-        <route edges="-1609#5 -1341 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1482 1476 1448 -1424#2 -1424#0"/>
-    </vehicle>
-    <vehicle id="veh108" type="veh_passenger" depart="324.00">
-        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4"/>
-    </vehicle>
-    <vehicle id="veh109" type="veh_passenger" depart="327.00">
-        <route edges="-3635 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2 -284 -4115#1"/>
-    </vehicle>
-    <vehicle id="veh110" type="veh_passenger" depart="330.00">
-        <route edges="-1626 425 -1376#2 -1376#1 -1313#0 -1392#5 1346#0 1346#1 -1338#1"/>
-    </vehicle>
-    <vehicle id="veh111" type="veh_passenger" depart="333.00">
-        <route edges="1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933 1303"/>
-    </vehicle>
-    <vehicle id="veh112" type="veh_passenger" depart="336.00">
-        <route edges="1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 -1449 -1424#2 -1424#0"/>
-    </vehicle>
-    <vehicle id="veh113" type="veh_passenger" depart="339.00">
-        <route edges="-3552#1 -3552#0 1482 1474#1 -1473"/>
-    </vehicle>
-    <vehicle id="veh114" type="veh_passenger" depart="342.00">
-        <route edges="-4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 785#0 1451"/>
-    </vehicle>
-    <vehicle id="veh115" type="veh_passenger" depart="345.00">
-        <route edges="1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0"/>
-    </vehicle>
-    <vehicle id="veh116" type="veh_passenger" depart="348.00">
-        <route edges="1600#0 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1"/>
-    </vehicle>
-    <vehicle id="veh117" type="veh_passenger" depart="351.00">
-        <route edges="-1593 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 1346#0"/>
-    </vehicle>
-    <vehicle id="veh118" type="veh_passenger" depart="354.00">
-        <route edges="-4121 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
-    </vehicle>
-    <vehicle id="veh119" type="veh_passenger" depart="357.00">
-        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4121"/>
-    </vehicle>
-    <vehicle id="veh120" type="veh_passenger" depart="360.00">
-        <route edges="-1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0"/>
-    </vehicle>
-    <vehicle id="veh121" type="veh_passenger" depart="363.00">
-        <route edges="-1342 1346#1 1346#2 1481 -427920 1401 -1425"/>
-    </vehicle>
-    <vehicle id="veh122" type="veh_passenger" depart="366.00">
-        <route edges="1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -4131#3 -4131#2 3598"/>
-    </vehicle>
-    <vehicle id="veh123" type="veh_passenger" depart="369.00">
-        <route edges="1600#3 -2070#4 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
-    </vehicle>
-    <vehicle id="veh124" type="veh_passenger" depart="372.00">
-        <route edges="-3598 4131#1 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2 1593"/>
-    </vehicle>
-    <vehicle id="veh125" type="veh_passenger" depart="375.00">
-        <route edges="1648#0 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2 1441"/>
-    </vehicle>
-    <vehicle id="veh126" type="veh_passenger" depart="378.00">
-        <route edges="2326 2329 2327 1443#0 1443#2 3635"/>
-    </vehicle>
-    <vehicle id="veh127" type="veh_passenger" depart="381.00">
-        <route edges="545 -4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427920 1401 933 1419"/>
-    </vehicle>
-    <vehicle id="veh128" type="veh_passenger" depart="384.00">
-        <route edges="-1451 -785#0 1453#5 1457 1458 1456#0 1456#1 -2070#5 -2070#4 -2070#2"/>
-    </vehicle>
-    <vehicle id="veh129" type="veh_passenger" depart="387.00">
-        <route edges="-1478 -1456#1 -1456#0 1345#1 1481 -427920 1401 933 1419"/>
-    </vehicle>
-    <vehicle id="veh130" type="veh_passenger" depart="390.00">
-        <route edges="1686 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5"/>
-    </vehicle>
-    <vehicle id="veh131" type="veh_passenger" depart="393.00">
-        <route edges="1482 1474#1 1474#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -425 1341 1609#3"/>
-    </vehicle>
-    <vehicle id="veh132" type="veh_passenger" depart="396.00">
-        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 -1392#2 1363#2"/>
-    </vehicle>
-    <vehicle id="veh133" type="veh_passenger" depart="399.00">
-        <route edges="-1446#1 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0"/>
-    </vehicle>
-    <vehicle id="veh134" type="veh_passenger" depart="402.00">
-        <route edges="-1342 -1346#0 -1392#4 1388#0 756#0"/>
-    </vehicle>
-    <vehicle id="veh135" type="veh_passenger" depart="405.00">
-        <route edges="2063 4115#0 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 2087#0 1427#1 1456#1"/>
-    </vehicle>
-    <vehicle id="veh136" type="veh_passenger" depart="408.00">
-        <route edges="-1648#1 -732 1648#2 4115#0 4115#1 4115#2 4121"/>
-    </vehicle>
-    <vehicle id="veh137" type="veh_passenger" depart="411.00">
-        <route edges="545 -4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1482 1474#1 -1473"/>
-    </vehicle>
-    <vehicle id="veh138" type="veh_passenger" depart="414.00">
-        <route edges="1473 1474#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2 1593"/>
-    </vehicle>
-    <vehicle id="veh139" type="veh_passenger" depart="417.00">
-        <route edges="545 -4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2"/>
-    </vehicle>
-    <vehicle id="veh140" type="veh_passenger" depart="420.00">
-        <route edges="1427#0 1427#1 -1456#0 1345#1 1481 -427920 1401 933 1303"/>
-    </vehicle>
-    <vehicle id="veh141" type="veh_passenger" depart="423.00">
-        <route edges="-1609#0 1604 1313#2 -1325#2 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1653 1666"/>
-    </vehicle>
-    <vehicle id="veh142" type="veh_passenger" depart="426.00">
-        <route edges="-10000000 1363#1 1392#0 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 -1648#1 -1648#0"/>
-    </vehicle>
-    <vehicle id="veh143" type="veh_passenger" depart="429.00">
-        <route edges="-4131#3 -4135 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1338#1"/>
-    </vehicle>
-    <vehicle id="veh144" type="veh_passenger" depart="432.00">
-        <route edges="1453#3 1453#4 785#0 1451"/>
-    </vehicle>
-    <vehicle id="veh145" type="veh_passenger" depart="435.00">
-        <route edges="-1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2 1441"/>
-    </vehicle>
-    <vehicle id="veh146" type="veh_passenger" depart="438.00">
-        <route edges="-756#1 -1388#2 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1467#0 3552#1"/>
-    </vehicle>
-    <vehicle id="veh147" type="veh_passenger" depart="441.00">
-        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 2079#0 2079#2"/>
-    </vehicle>
-    <vehicle id="veh148" type="veh_passenger" depart="444.00">
-        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 732"/>
-    </vehicle>
-    <vehicle id="veh149" type="veh_passenger" depart="447.00">
-        <route edges="1686 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 756#0"/>
-    </vehicle>
-    <vehicle id="veh150" type="veh_passenger" depart="450.00">
-        <route edges="-785#3 -785#1 -785#0 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912"/>
-    </vehicle>
-    <vehicle id="veh151" type="veh_passenger" depart="453.00">
-        <route edges="-4135 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 1328"/>
-    </vehicle>
-    <vehicle id="veh152" type="veh_passenger" depart="456.00">
-        <route edges="-756#1 -1388#2 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1467#0"/>
-    </vehicle>
-    <vehicle id="veh153" type="veh_passenger" depart="459.00">
-        <route edges="-3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 -1686"/>
-    </vehicle>
-    <vehicle id="veh154" type="veh_passenger" depart="462.00">
-        <route edges="-10000000 1363#1 1392#0 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326"/>
-    </vehicle>
-    <vehicle id="veh155" type="veh_passenger" depart="465.00">
-        <route edges="785#0 785#1 785#2 -1476 1474#1 1474#3 1453#4 1453#5 1457 1458 1345#1 1329"/>
-    </vehicle>
-    <vehicle id="veh156" type="veh_passenger" depart="468.00">
-        <route edges="1648#0 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 785#0"/>
-    </vehicle>
-    <vehicle id="veh157" type="veh_passenger" depart="471.00">
-        <route edges="1453#0 1453#1 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 1388#3"/>
-    </vehicle>
-    <vehicle id="veh158" type="veh_passenger" depart="474.00">
-        <route edges="-3552#1 -3552#0 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 -1427#2 -1427#0 -1313#0"/>
-    </vehicle>
-    <vehicle id="veh159" type="veh_passenger" depart="477.00">
-        <route edges="-3635 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 -1392#2 1319"/>
-    </vehicle>
-    <vehicle id="veh160" type="veh_passenger" depart="480.00">
-        <route edges="-4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0 3552#1"/>
-    </vehicle>
-    <vehicle id="veh161" type="veh_passenger" depart="483.00">
-        <route edges="1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2"/>
-    </vehicle>
-    <vehicle id="veh162" type="veh_passenger" depart="486.00">
-        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1653 1666"/>
-    </vehicle>
-    <vehicle id="veh163" type="veh_passenger" depart="489.00">
-        <route edges="-756#1 -1388#2 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1653 1666"/>
-    </vehicle>
-    <vehicle id="veh164" type="veh_passenger" depart="492.00">
-        <route edges="1457 1459#0 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 2327 1470#2"/>
-    </vehicle>
-    <vehicle id="veh165" type="veh_passenger" depart="495.00">
-        <route edges="1453#4 1453#5 1457 1459#0 -427920 1401 933 1303"/>
-    </vehicle>
-    <vehicle id="veh166" type="veh_passenger" depart="498.00">
-        <route edges="1453#4 1453#5 1457 1458"/>
-    </vehicle>
-    <vehicle id="veh167" type="veh_passenger" depart="501.00">
-        <route edges="3720 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1768"/>
-    </vehicle>
-    <vehicle id="veh168" type="veh_passenger" depart="504.00">
-        <route edges="2070#0 995 -1600#2 -1625 1453#3 1453#4 785#0 1451"/>
-    </vehicle>
-    <vehicle id="veh169" type="veh_passenger" depart="507.00">
-        <route edges="-3552#0 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
-    </vehicle>
-    <vehicle id="veh170" type="veh_passenger" depart="510.00">
-        <route edges="1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 1625 -1600#1"/>
-    </vehicle>
-    <vehicle id="veh171" type="veh_passenger" depart="513.00">
-        <route edges="-434 1727 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 -1392#3 -1392#2"/>
-    </vehicle>
-    <vehicle id="veh172" type="veh_passenger" depart="516.00">
-        <route edges="1313#0 1427#0 1427#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656"/>
-    </vehicle>
-    <vehicle id="veh173" type="veh_passenger" depart="519.00">
-        <route edges="-4124 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912"/>
-    </vehicle>
-    <vehicle id="veh174" type="veh_passenger" depart="522.00">
-        <route edges="1470#2 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1338#1"/>
-    </vehicle>
-    <vehicle id="veh175" type="veh_passenger" depart="525.00">
-        <route edges="-785#5 -785#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1341 425"/>
-    </vehicle>
-    <vehicle id="veh176" type="veh_passenger" depart="528.00">
-        <route edges="1600#2 1600#3 -2070#4 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 2327 1443#0 -785#5"/>
-    </vehicle>
-    <vehicle id="veh177" type="veh_passenger" depart="531.00">
-        <route edges="1600#2 1600#3 -2070#4 995 -1600#2 -1625 1453#3 1453#4 785#0 1451"/>
-    </vehicle>
-    <vehicle id="veh178" type="veh_passenger" depart="534.00">
-        <route edges="-1463#3 -1463#2 1482 1474#1 1474#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 -1686"/>
-    </vehicle>
-    <vehicle id="veh179" type="veh_passenger" depart="537.00">
-        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
-    </vehicle>
-    <vehicle id="veh180" type="veh_passenger" depart="540.00">
-        <route edges="-1376#1 -1313#0 -1325#2 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 2184"/>
-    </vehicle>
-    <vehicle id="veh181" type="veh_passenger" depart="543.00">
-        <route edges="1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 732 1648#1"/>
-    </vehicle>
-    <vehicle id="veh182" type="veh_passenger" depart="546.00">
-        <route edges="-1448 -1476 1474#1 1474#3"/>
-    </vehicle>
-    <vehicle id="veh183" type="veh_passenger" depart="549.00">
-        <route edges="-1648#1 -732 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 785#0 1451"/>
-    </vehicle>
-    <vehicle id="veh184" type="veh_passenger" depart="552.00">
-        <route edges="-1593 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
-    </vehicle>
-    <vehicle id="veh185" type="veh_passenger" depart="555.00">
-        <route edges="3547 -3625#4 -3625#1 -3625#0"/>
-    </vehicle>
-    <vehicle id="veh186" type="veh_passenger" depart="558.00">
-        <route edges="-1478 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 732"/>
-    </vehicle>
-    <vehicle id="veh187" type="veh_passenger" depart="561.00">
-        <route edges="1626 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
-    </vehicle>
-    <vehicle id="veh188" type="veh_passenger" depart="564.00">
-        <route edges="-1328 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 785#5 1443#2 3635"/>
-    </vehicle>
-    <vehicle id="veh189" type="veh_passenger" depart="567.00">
-        <route edges="1453#0 1453#1 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 -3616#3"/>
-    </vehicle>
-    <vehicle id="veh190" type="veh_passenger" depart="570.00">
-        <route edges="-4124 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 -1341 425 -1609#0 1701#0 1701#1"/>
-    </vehicle>
-    <vehicle id="veh191" type="veh_passenger" depart="573.00">
-        <route edges="1453#1 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5"/>
-    </vehicle>
-    <vehicle id="veh192" type="veh_passenger" depart="576.00">
-        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2"/>
-    </vehicle>
-    <vehicle id="veh193" type="veh_passenger" depart="579.00">
-        <route edges="1443#0 -785#5 -785#3 -785#1 -785#0 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
-    </vehicle>
-    <vehicle id="veh194" type="veh_passenger" depart="582.00">
-        <route edges="1338#0 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1482 1474#1 -1473"/>
-    </vehicle>
-    <vehicle id="veh195" type="veh_passenger" depart="585.00">
-        <route edges="-3552#1 -3552#0 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1653 1666"/>
-    </vehicle>
-    <vehicle id="veh196" type="veh_passenger" depart="588.00">
-        <route edges="-1600#1 1453#1 1625 1600#2 1600#3 1484 1341 1609#3"/>
-    </vehicle>
-    <vehicle id="veh197" type="veh_passenger" depart="591.00">
-        <route edges="-1416#1 -3625#0 3616#4 2326 2329 2327 1443#0 -785#5 -785#3 -785#1"/>
-    </vehicle>
-    <vehicle id="veh198" type="veh_passenger" depart="594.00">
-        <route edges="-756#1 -1388#2 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0"/>
-    </vehicle>
-    <vehicle id="veh199" type="veh_passenger" depart="597.00">
-        <route edges="-1478 -1456#1 -1456#0 1345#1 -1346#2"/>
-    </vehicle>
-    <vehicle id="veh200" type="veh_passenger" depart="600.00">
-        <route edges="-1448 -1476 1474#1 1474#3 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -1718#0"/>
-    </vehicle>
-    <vehicle id="veh201" type="veh_passenger" depart="603.00">
-        <route edges="2070#0 2070#4 2070#5 -1456#1 -1456#0 1345#1 1329"/>
-    </vehicle>
-    <vehicle id="veh202" type="veh_passenger" depart="606.00">
-        <route edges="785#5 -1443#1 1470#2 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 -1392#2"/>
-    </vehicle>
-    <vehicle id="veh203" type="veh_passenger" depart="609.00">
-        <route edges="-2192 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1745 726 -731#0"/>
-    </vehicle>
-    <vehicle id="veh204" type="veh_passenger" depart="612.00">
-        <route edges="-3635 -1443#2 -1443#1 1470#2 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2"/>
-    </vehicle>
-    <vehicle id="veh205" type="veh_passenger" depart="615.00">
-        <route edges="1686 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1600#1"/>
-    </vehicle>
-    <vehicle id="veh206" type="veh_passenger" depart="618.00">
-        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1338#1"/>
-    </vehicle>
-    <vehicle id="veh207" type="veh_passenger" depart="621.00">
-        <route edges="-1441 -3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 1478"/>
-    </vehicle>
-    <vehicle id="veh208" type="veh_passenger" depart="624.00">
-        <route edges="-1345#4 -1345#3 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1745 726 -731#0"/>
-    </vehicle>
-    <vehicle id="veh209" type="veh_passenger" depart="627.00">
-        <route edges="-1328 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 -1449 -1424#2 -1424#0"/>
-    </vehicle>
-    <vehicle id="veh210" type="veh_passenger" depart="630.00">
-        <route edges="-1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2"/>
-    </vehicle>
-    <vehicle id="veh211" type="veh_passenger" depart="633.00">
-        <route edges="-1388#4 -1388#2 1392#4 1346#0 1346#1 1346#2 -1345#3"/>
-    </vehicle>
-    <vehicle id="veh212" type="veh_passenger" depart="636.00">
-        <route edges="1456#1 -2070#5 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656"/>
-    </vehicle>
-    <vehicle id="veh213" type="veh_passenger" depart="639.00">
-        <route edges="1600#0 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
-    </vehicle>
-    <vehicle id="veh214" type="veh_passenger" depart="642.00">
-        <route edges="1473 1474#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1745 726 -731#0"/>
-    </vehicle>
-    <vehicle id="veh215" type="veh_passenger" depart="645.00">
-        <route edges="1453#4 1453#5 1457 1459#0 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1"/>
-    </vehicle>
-    <vehicle id="veh216" type="veh_passenger" depart="648.00">
-        <route edges="1458 1456#0 1456#1 -2070#5 -2070#4 -2070#2"/>
-    </vehicle>
-    <vehicle id="veh217" type="veh_passenger" depart="651.00">
-        <route edges="-1345#4 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1467#0 4131#0"/>
-    </vehicle>
-    <vehicle id="veh218" type="veh_passenger" depart="654.00">
-        <route edges="1338#0 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 -1449 -1424#2 -1424#0"/>
-    </vehicle>
-    <vehicle id="veh219" type="veh_passenger" depart="657.00">
-        <route edges="-3552#1 -3552#0 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933 1303"/>
-    </vehicle>
-    <vehicle id="veh220" type="veh_passenger" depart="660.00">
-        <route edges="-1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2"/>
-    </vehicle>
-    <vehicle id="veh221" type="veh_passenger" depart="663.00">
-        <route edges="-4124 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 1478"/>
-    </vehicle>
-    <vehicle id="veh222" type="veh_passenger" depart="666.00">
-        <route edges="1638#1 1638#2 -427912 1653 1666"/>
-    </vehicle>
-    <vehicle id="veh223" type="veh_passenger" depart="669.00">
-        <route edges="-1609#2 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 756#0"/>
-    </vehicle>
-    <vehicle id="veh224" type="veh_passenger" depart="672.00">
-        <route edges="-1443#1 1470#2 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4121"/>
-    </vehicle>
-    <vehicle id="veh225" type="veh_passenger" depart="675.00">
-        <route edges="-1345#3 1456#0 1456#1 -2070#5 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1482 1476 1448 -1424#2 -1443#2"/>
-    </vehicle>
-    <vehicle id="veh226" type="veh_passenger" depart="678.00">
-        <route edges="2070#0 2070#4 2070#5 -1456#1 -1456#0 1345#1 -1346#2 -1346#1 1342"/>
-    </vehicle>
-    <vehicle id="veh227" type="veh_passenger" depart="681.00">
-        <route edges="-3598 4131#1 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 756#0"/>
-    </vehicle>
-    <vehicle id="veh228" type="veh_passenger" depart="684.00">
-        <route edges="-1342 -1346#0 -1392#4 1388#0 1388#3"/>
-    </vehicle>
-    <vehicle id="veh229" type="veh_passenger" depart="687.00">
-        <route edges="-425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1468#1"/>
-    </vehicle>
-    <vehicle id="veh230" type="veh_passenger" depart="690.00">
-        <route edges="-3635 -1443#2 -1443#1 1470#2 1463#1 1463#2 1463#3 1625 1600#2 1600#3"/>
-    </vehicle>
-    <vehicle id="veh231" type="veh_passenger" depart="693.00">
-        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1482 1474#1 1474#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1341"/>
-    </vehicle>
-    <vehicle id="veh232" type="veh_passenger" depart="696.00">
-        <route edges="1338#0 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 785#5 -1443#1"/>
-    </vehicle>
-    <vehicle id="veh233" type="veh_passenger" depart="699.00">
-        <route edges="1727 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1427#2"/>
-    </vehicle>
-    <vehicle id="veh234" type="veh_passenger" depart="702.00">
-        <route edges="-1328 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1745 726 -731#0"/>
-    </vehicle>
-    <vehicle id="veh235" type="veh_passenger" depart="705.00">
-        <route edges="1645#2 -284 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 -3616#3"/>
-    </vehicle>
-    <vehicle id="veh236" type="veh_passenger" depart="708.00">
-        <route edges="-2091 -1345#3 1456#0 -1427#2 -1427#0 1313#1 1313#2"/>
-    </vehicle>
-    <vehicle id="veh237" type="veh_passenger" depart="711.00">
-        <route edges="-1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
-    </vehicle>
-    <vehicle id="veh238" type="veh_passenger" depart="714.00">
-        <route edges="-2326 4135 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2 -284 -4115#1"/>
-    </vehicle>
-    <vehicle id="veh239" type="veh_passenger" depart="717.00">
-        <route edges="1701#1 1745 726 731#1"/>
-    </vehicle>
-    <vehicle id="veh240" type="veh_passenger" depart="720.00">
-        <route edges="1424#2 1424#3 -785#1 -785#0 -1453#4 -1453#3"/>
-    </vehicle>
-    <vehicle id="veh241" type="veh_passenger" depart="723.00">
-        <route edges="1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 1328"/>
-    </vehicle>
-    <vehicle id="veh242" type="veh_passenger" depart="726.00">
-        <route edges="785#1 785#2 -1476 1474#1 1474#3 -1453#3 1625"/>
-    </vehicle>
-    <vehicle id="veh243" type="veh_passenger" depart="729.00">
-        <route edges="1345#1 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 785#5 1443#2 3635"/>
-    </vehicle>
-    <vehicle id="veh244" type="veh_passenger" depart="732.00">
-        <route edges="1338#0 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 -1449"/>
-    </vehicle>
-    <vehicle id="veh245" type="veh_passenger" depart="735.00">
-        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 2327 1443#0 1443#2 1424#2"/>
-    </vehicle>
-    <vehicle id="veh246" type="veh_passenger" depart="738.00">
-        <route edges="1463#3 1453#3 1453#4 785#0 785#1 785#2 785#5 -1443#1 1470#2 -2329 -2326 -3616#6 -3616#3"/>
-    </vehicle>
-    <vehicle id="veh247" type="veh_passenger" depart="741.00">
-        <route edges="-2091 -1345#3 1456#0 1456#1 -1609#5 -1609#2 -425"/>
-    </vehicle>
-    <vehicle id="veh248" type="veh_passenger" depart="744.00">
-        <route edges="-2192 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1653 1666"/>
-    </vehicle>
-    <vehicle id="veh249" type="veh_passenger" depart="747.00">
-        <route edges="-785#1 -785#0 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 1388#3"/>
-    </vehicle>
-    <vehicle id="veh250" type="veh_passenger" depart="750.00">
-        <route edges="-1441 -3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4121"/>
-    </vehicle>
-    <vehicle id="veh251" type="veh_passenger" depart="753.00">
-        <route edges="-2192 -1463#2 -1463#1 -2329 -2326 -3616#6"/>
-    </vehicle>
-    <vehicle id="veh252" type="veh_passenger" depart="756.00">
-        <route edges="2070#0 -1626 1341 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4124"/>
-    </vehicle>
-    <vehicle id="veh253" type="veh_passenger" depart="759.00">
-        <route edges="-1427#0 -1313#0 -1392#5 -1392#4 1388#0 1388#3"/>
-    </vehicle>
-    <vehicle id="veh254" type="veh_passenger" depart="762.00">
-        <route edges="1392#5 -1325#2 1345#1 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2"/>
-    </vehicle>
-    <vehicle id="veh255" type="veh_passenger" depart="765.00">
-        <route edges="1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1"/>
-    </vehicle>
-    <vehicle id="veh256" type="veh_passenger" depart="768.00">
-        <route edges="4115#1 284 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 2327 1470#2 1463#1 1463#2 1463#3"/>
-    </vehicle>
-    <vehicle id="veh257" type="veh_passenger" depart="771.00">
-        <route edges="-4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 -425 1341"/>
-    </vehicle>
-    <vehicle id="veh258" type="veh_passenger" depart="774.00">
-        <route edges="1600#0 -1625 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933 1419"/>
-    </vehicle>
-    <vehicle id="veh259" type="veh_passenger" depart="777.00">
-        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 -1648#1 -1648#0"/>
-    </vehicle>
-    <vehicle id="veh260" type="veh_passenger" depart="780.00">
-        <route edges="-4121 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2"/>
-    </vehicle>
-    <vehicle id="veh261" type="veh_passenger" depart="783.00">
-        <route edges="-1342 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0"/>
-    </vehicle>
-    <vehicle id="veh262" type="veh_passenger" depart="786.00">
-        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
-    </vehicle>
-    <vehicle id="veh263" type="veh_passenger" depart="789.00">
-        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
-    </vehicle>
-    <vehicle id="veh264" type="veh_passenger" depart="792.00">
-        <route edges="1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 1388#3"/>
-    </vehicle>
-    <vehicle id="veh265" type="veh_passenger" depart="795.00">
-        <route edges="-1376#2 -1376#1 -1313#0 -1325#2 1345#1 1481 -427920 1401 -1425"/>
-    </vehicle>
-    <vehicle id="veh266" type="veh_passenger" depart="798.00">
-        <route edges="-1451 -785#0 -1453#4 -1453#3 -1463#3 -1463#2 1467#0 3552#1"/>
-    </vehicle>
-    <vehicle id="veh267" type="veh_passenger" depart="801.00">
-        <route edges="-2070#4 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 2327 1443#0 1443#2 3635"/>
-    </vehicle>
-    <vehicle id="veh268" type="veh_passenger" depart="804.00">
-        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 -1392#2 1319"/>
-    </vehicle>
-    <vehicle id="veh269" type="veh_passenger" depart="807.00">
-        <route edges="1474#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1346#1 -1346#0 1392#5"/>
-    </vehicle>
-    <vehicle id="veh270" type="veh_passenger" depart="810.00">
-        <route edges="1645#0 1645#1 545 -4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 2079#0 2079#2"/>
-    </vehicle>
-    <vehicle id="veh271" type="veh_passenger" depart="813.00">
-        <route edges="-1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1653 1666"/>
-    </vehicle>
-    <vehicle id="veh272" type="veh_passenger" depart="816.00">
-        <route edges="-756#1 -1388#2 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -995"/>
-    </vehicle>
-    <vehicle id="veh273" type="veh_passenger" depart="819.00">
-        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0"/>
-    </vehicle>
-    <vehicle id="veh274" type="veh_passenger" depart="822.00">
-        <route edges="1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1376#2"/>
-    </vehicle>
-    <vehicle id="veh275" type="veh_passenger" depart="825.00">
-        <route edges="-1453#2 1600#0 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 -3605#1"/>
-    </vehicle>
-    <vehicle id="veh276" type="veh_passenger" depart="828.00">
-        <route edges="1600#3 1484 425 -1376#2 -1376#1 -1313#0 -1313#2 -1313#1"/>
-    </vehicle>
-    <vehicle id="veh277" type="veh_passenger" depart="831.00">
-        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1653 1666"/>
-    </vehicle>
-    <vehicle id="veh278" type="veh_passenger" depart="834.00">
-        <route edges="1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
-    </vehicle>
-    <vehicle id="veh279" type="veh_passenger" depart="837.00">
-        <route edges="2070#0 -1626 1341 -1609#2 -1609#0 1701#0 1701#1 1745 726 731#1"/>
-    </vehicle>
-    <vehicle id="veh280" type="veh_passenger" depart="840.00">
-        <route edges="-4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 2087#0 1427#1 1456#1"/>
-    </vehicle>
-    <vehicle id="veh281" type="veh_passenger" depart="843.00">
-        <route edges="-785#5 -785#3 -785#1 -785#0 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2 1441"/>
-    </vehicle>
-    <vehicle id="veh282" type="veh_passenger" depart="846.00">
-        <route edges="1363#0 1363#1 1392#0 1392#3 1388#0 756#0"/>
-    </vehicle>
-    <vehicle id="veh283" type="veh_passenger" depart="849.00">
-        <route edges="-1446#1 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1459#0"/>
-    </vehicle>
-    <vehicle id="veh284" type="veh_passenger" depart="852.00">
-        <route edges="785#5 -1443#1 1470#2 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 732 1648#1"/>
-    </vehicle>
-    <vehicle id="veh285" type="veh_passenger" depart="855.00">
-        <route edges="-4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0 4131#0 4131#1"/>
-    </vehicle>
-    <vehicle id="veh286" type="veh_passenger" depart="858.00">
-        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 1478"/>
-    </vehicle>
-    <vehicle id="veh287" type="veh_passenger" depart="861.00">
-        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4124"/>
-    </vehicle>
-    <vehicle id="veh288" type="veh_passenger" depart="864.00">
-        <route edges="-434 1727 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0"/>
-    </vehicle>
-    <vehicle id="veh289" type="veh_passenger" depart="867.00">
-        <route edges="-3598 4131#1 4131#3 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1653 1666"/>
-    </vehicle>
-    <vehicle id="veh290" type="veh_passenger" depart="870.00">
-        <route edges="-434 1727 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1"/>
-    </vehicle>
-    <vehicle id="veh291" type="veh_passenger" depart="873.00">
-        <route edges="-3552#1 -3552#0 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933 1303"/>
-    </vehicle>
-    <vehicle id="veh292" type="veh_passenger" depart="876.00">
-        <route edges="-1313#1 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0"/>
-    </vehicle>
-    <vehicle id="veh293" type="veh_passenger" depart="879.00">
-        <route edges="-1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0 3552#1"/>
-    </vehicle>
-    <vehicle id="veh294" type="veh_passenger" depart="882.00">
-        <route edges="1313#1 1313#2 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 732 1648#1 1648#2"/>
-    </vehicle>
-    <vehicle id="veh295" type="veh_passenger" depart="885.00">
-        <route edges="1600#3 1484 425 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 -1392#3 -1392#2 1319"/>
-    </vehicle>
-    <vehicle id="veh296" type="veh_passenger" depart="888.00">
-        <route edges="-1388#4 -1388#2 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1468#1"/>
-    </vehicle>
-    <vehicle id="veh297" type="veh_passenger" depart="891.00">
         <route edges="-1328 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -2070#4 -2070#2"/>
     </vehicle>
+    <vehicle id="veh19" type="veh_passenger" depart="57.00">
+        <route edges="-1449 -1448 -785#3 -785#1 -785#0 1453#5 1457 1459#0 -427920 1401"/>
+    </vehicle>
+    <vehicle id="veh20" type="veh_passenger" depart="60.00">
+        <route edges="1609#3 -2070#5 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1482"/>
+    </vehicle>
+    <vehicle id="veh21" type="veh_passenger" depart="63.00">
+        <route edges="-3598 4131#1 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0"/>
+    </vehicle>
+    <vehicle id="veh22" type="veh_passenger" depart="66.00">
+        <route edges="-785#5 -1476 1474#1 1474#3 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1768"/>
+    </vehicle>
+    <vehicle id="veh23" type="veh_passenger" depart="69.00">
+        <route edges="1325#0 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 -1648#1 -732"/>
+    </vehicle>
+    <vehicle id="veh24" type="veh_passenger" depart="72.00">
+        <route edges="-1342 -1346#0 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2 1593"/>
+    </vehicle>
+    <vehicle id="veh25" type="veh_passenger" depart="75.00">
+        <route edges="-3635 -1443#2 -1443#1 1470#2 1463#1 1463#2 1463#3 1625 1600#2 -995 -1626"/>
+    </vehicle>
+    <vehicle id="veh26" type="veh_passenger" depart="78.00">
+        <route edges="-785#1 -785#0 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 756#0"/>
+    </vehicle>
+    <vehicle id="veh27" type="veh_passenger" depart="81.00">
+        <route edges="2327 1470#2 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -1718#0"/>
+    </vehicle>
+    <vehicle id="veh28" type="veh_passenger" depart="84.00">
+        <route edges="1313#1 1313#2 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1745 726"/>
+    </vehicle>
+    <vehicle id="veh29" type="veh_passenger" depart="87.00">
+        <route edges="1392#5 -1325#2 1345#1 1329"/>
+    </vehicle>
+    <vehicle id="veh30" type="veh_passenger" depart="90.00">
+        <route edges="-1648#1 -732 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427920 1401"/>
+    </vehicle>
+    <vehicle id="veh31" type="veh_passenger" depart="93.00">
+        <route edges="4135 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1313#2 -1313#1"/>
+    </vehicle>
+    <vehicle id="veh32" type="veh_passenger" depart="96.00">
+        <route edges="1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 2087#0"/>
+    </vehicle>
+    <vehicle id="veh33" type="veh_passenger" depart="99.00">
+        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 732 1648#1 1648#2"/>
+    </vehicle>
+    <vehicle id="veh34" type="veh_passenger" depart="102.00">
+        <route edges="2063 4115#0 -545 -1645#1 -1645#0 -1701#2 -1701#0 1604 -1313#1 1376#1"/>
+    </vehicle>
+    <vehicle id="veh35" type="veh_passenger" depart="105.00">
+        <route edges="-1345#4 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -4131#3 -4131#2 3598"/>
+    </vehicle>
+    <vehicle id="veh36" type="veh_passenger" depart="108.00">
+        <route edges="1392#0 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 -1686"/>
+    </vehicle>
+    <vehicle id="veh37" type="veh_passenger" depart="111.00">
+        <route edges="-785#3 -785#1 -785#0 1453#5 1457 1458 1345#1 1345#4"/>
+    </vehicle>
+    <vehicle id="veh38" type="veh_passenger" depart="114.00">
+        <route edges="1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 -1476 1474#1 1474#3 1453#4"/>
+    </vehicle>
+    <vehicle id="veh39" type="veh_passenger" depart="117.00">
+        <route edges="1448 1424#3 -785#1 -785#0 1453#5 1457 1458 1345#1 1329"/>
+    </vehicle>
+    <vehicle id="veh40" type="veh_passenger" depart="120.00">
+        <route edges="-1328 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -1718#0"/>
+    </vehicle>
+    <vehicle id="veh41" type="veh_passenger" depart="123.00">
+        <route edges="2327 1470#2 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0"/>
+    </vehicle>
+    <vehicle id="veh42" type="veh_passenger" depart="126.00">
+        <route edges="-1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 284"/>
+    </vehicle>
+    <vehicle id="veh43" type="veh_passenger" depart="129.00">
+        <route edges="1474#1 1474#3 1453#4 1453#5 1457 1459#0 -427920 1401 -1425"/>
+    </vehicle>
+    <vehicle id="veh44" type="veh_passenger" depart="132.00">
+        <route edges="-1313#0 -1392#5 1346#0 1346#1 -1338#1"/>
+    </vehicle>
+    <vehicle id="veh45" type="veh_passenger" depart="135.00">
+        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4"/>
+    </vehicle>
+    <vehicle id="veh46" type="veh_passenger" depart="138.00">
+        <route edges="-1446#1 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 1388#3"/>
+    </vehicle>
+    <vehicle id="veh47" type="veh_passenger" depart="141.00">
+        <route edges="-1446#1 1424#2 1424#3 -785#1 -785#0 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1"/>
+    </vehicle>
+    <vehicle id="veh48" type="veh_passenger" depart="144.00">
+        <route edges="-2192 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 1346#0 1342"/>
+    </vehicle>
+    <vehicle id="veh49" type="veh_passenger" depart="147.00">
+        <route edges="-1325#2 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1745 726 -731#0"/>
+    </vehicle>
+    <vehicle id="veh50" type="veh_passenger" depart="150.00">
+        <route edges="-4121 -4115#2 -4115#1 -4115#0 -1648#2 -1648#1 -1648#0"/>
+    </vehicle>
+    <vehicle id="veh51" type="veh_passenger" depart="153.00">
+        <route edges="-995 2070#4 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
+    </vehicle>
+    <vehicle id="veh52" type="veh_passenger" depart="156.00">
+        <route edges="-1313#2 -1313#1 -1313#0 -1392#5 1346#0 1346#1 -1338#1"/>
+    </vehicle>
+    <vehicle id="veh53" type="veh_passenger" depart="159.00">
+        <route edges="-1441 -3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 1341 1609#3"/>
+    </vehicle>
+    <vehicle id="veh54" type="veh_passenger" depart="162.00">
+        <route edges="-1446#1 1424#2 1424#3 -785#1 -785#0 -1453#4 -1453#3 -1453#2 1600#0"/>
+    </vehicle>
+    <vehicle id="veh55" type="veh_passenger" depart="165.00">
+        <route edges="1476 -785#3 -785#1 -785#0 1453#5 1457 1458 1345#1 -1346#2 -1346#1 -1346#0 1392#5"/>
+    </vehicle>
+    <vehicle id="veh56" type="veh_passenger" depart="168.00">
+        <route edges="-1478 -1456#1 -1456#0 1325#0 -1392#5 -1392#4 1388#0 756#0"/>
+    </vehicle>
+    <vehicle id="veh57" type="veh_passenger" depart="171.00">
+        <route edges="-1478 -2070#5 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0"/>
+    </vehicle>
+    <vehicle id="veh58" type="veh_passenger" depart="174.00">
+        <route edges="-2192 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1"/>
+    </vehicle>
+    <vehicle id="veh59" type="veh_passenger" depart="177.00">
+        <route edges="-1345#4 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 -3600"/>
+    </vehicle>
+    <vehicle id="veh60" type="veh_passenger" depart="180.00">
+        <route edges="1648#0 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427920 1401 933 1303"/>
+    </vehicle>
+    <vehicle id="veh61" type="veh_passenger" depart="183.00">
+        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 1625 1600#2 1600#3 1484 425 -1376#2 -1376#1"/>
+    </vehicle>
+    <vehicle id="veh62" type="veh_passenger" depart="186.00">
+        <route edges="2070#0 -1626 425 -1609#0 1701#0 1701#1 1745 726 731#1"/>
+    </vehicle>
+    <vehicle id="veh63" type="veh_passenger" depart="189.00">
+        <route edges="1392#0 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -2070#4 -1626"/>
+    </vehicle>
+    <vehicle id="veh64" type="veh_passenger" depart="192.00">
+        <route edges="3547 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 756#0"/>
+    </vehicle>
+    <vehicle id="veh65" type="veh_passenger" depart="195.00">
+        <route edges="1609#3 -1456#1 -1456#0 1325#0 -1392#5 -1392#4 -1392#3 -1392#2 1363#2"/>
+    </vehicle>
+    <vehicle id="veh66" type="veh_passenger" depart="198.00">
+        <route edges="-3605#3 -3625#4 -3625#1 -3625#0 3616#4 4135 -4131#2"/>
+    </vehicle>
+    <vehicle id="veh67" type="veh_passenger" depart="201.00">
+        <route edges="-4124 -4115#2 -4115#1 -4115#0 -1648#2"/>
+    </vehicle>
+    <vehicle id="veh68" type="veh_passenger" depart="204.00">
+        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 2070#5 1478"/>
+    </vehicle>
+    <vehicle id="veh69" type="veh_passenger" depart="207.00">
+        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1338#1"/>
+    </vehicle>
+    <vehicle id="veh70" type="veh_passenger" depart="210.00">
+        <route edges="-1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6"/>
+    </vehicle>
+    <vehicle id="veh71" type="veh_passenger" depart="213.00">
+        <route edges="785#0 785#1 785#2 -1476 1474#1 1474#3 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1768"/>
+    </vehicle>
+    <vehicle id="veh72" type="veh_passenger" depart="216.00">
+        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
+    </vehicle>
+    <vehicle id="veh73" type="veh_passenger" depart="219.00">
+        <route edges="-732 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 1453#3 1453#4 785#0"/>
+    </vehicle>
+    <vehicle id="veh74" type="veh_passenger" depart="222.00">
+        <route edges="-1593 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 1626"/>
+    </vehicle>
+    <vehicle id="veh75" type="veh_passenger" depart="225.00">
+        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
+    </vehicle>
+    <vehicle id="veh76" type="veh_passenger" depart="228.00">
+        <route edges="1686 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 2327 1443#0"/>
+    </vehicle>
+    <vehicle id="veh77" type="veh_passenger" depart="231.00">
+        <route edges="-2968#1 3625#2 -3600"/>
+    </vehicle>
+    <vehicle id="veh78" type="veh_passenger" depart="234.00">
+        <route edges="3547 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 2327 1443#0 -785#5 1448"/>
+    </vehicle>
+    <vehicle id="veh79" type="veh_passenger" depart="237.00">
+        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1376#2 -1376#1"/>
+    </vehicle>
+    <vehicle id="veh80" type="veh_passenger" depart="240.00">
+        <route edges="-1346#2 -1346#1 -1346#0 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0 3552#1"/>
+    </vehicle>
+    <vehicle id="veh81" type="veh_passenger" depart="243.00">
+        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 2327 1443#0 -785#5 -785#3 -785#1 1451"/>
+    </vehicle>
+    <vehicle id="veh82" type="veh_passenger" depart="246.00">
+        <route edges="1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0 -1701#2"/>
+    </vehicle>
+    <vehicle id="veh83" type="veh_passenger" depart="249.00">
+        <route edges="-1388#2 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
+    </vehicle>
+    <vehicle id="veh84" type="veh_passenger" depart="252.00">
+        <route edges="2070#5 -1456#1 -1456#0 1345#1 -1346#2 -1338#1"/>
+    </vehicle>
+    <vehicle id="veh85" type="veh_passenger" depart="255.00">
+        <route edges="-1342 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1"/>
+    </vehicle>
+    <vehicle id="veh86" type="veh_passenger" depart="258.00">
+        <route edges="785#1 785#2 -1476 1474#1 1474#3 1453#4 1453#5 1457 1458 1325#0 1313#0"/>
+    </vehicle>
+    <vehicle id="veh87" type="veh_passenger" depart="261.00">
+        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 -2070#4 995 -1600#2 -1625"/>
+    </vehicle>
+    <vehicle id="veh88" type="veh_passenger" depart="264.00">
+        <route edges="-1600#1 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1653"/>
+    </vehicle>
+    <vehicle id="veh89" type="veh_passenger" depart="267.00">
+        <route edges="-1392#5 1346#0 1346#1 1346#2 -1345#3 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2"/>
+    </vehicle>
+    <vehicle id="veh90" type="veh_passenger" depart="270.00">
+        <route edges="-3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0"/>
+    </vehicle>
+    <vehicle id="veh91" type="veh_passenger" depart="273.00">
+        <route edges="3616#0 3625#0 3625#1 3625#2 -3600"/>
+    </vehicle>
+    <vehicle id="veh92" type="veh_passenger" depart="276.00">
+        <route edges="-1609#5 -1609#2 -1376#2 -1376#1 -1313#0 -1392#5 1346#0 1342"/>
+    </vehicle>
+    <vehicle id="veh93" type="veh_passenger" depart="279.00">
+        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0"/>
+    </vehicle>
+    <vehicle id="veh94" type="veh_passenger" depart="282.00">
+        <route edges="1600#0 1600#2 1600#3 2070#5 1478"/>
+    </vehicle>
+    <vehicle id="veh95" type="veh_passenger" depart="285.00">
+        <route edges="-1388#2 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329"/>
+    </vehicle>
+    <vehicle id="veh96" type="veh_passenger" depart="288.00">
+        <route edges="4115#0 -545 -1645#1 -1645#0 1745 726 -731#0"/>
+    </vehicle>
+    <vehicle id="veh97" type="veh_passenger" depart="291.00">
+        <route edges="-2329 -4131#3 -4135 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1346#1 -1346#0 1392#5"/>
+    </vehicle>
+    <vehicle id="veh98" type="veh_passenger" depart="294.00">
+        <route edges="-1600#2 -1625 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1338#1"/>
+    </vehicle>
+    <vehicle id="veh99" type="veh_passenger" depart="297.00">
+        <route edges="-1600#2 -1625 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 -1425"/>
+    </vehicle>
+    <vehicle id="veh100" type="veh_passenger" depart="300.00">
+        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 -1449 -1424#2"/>
+    </vehicle>
+    <vehicle id="veh101" type="veh_passenger" depart="303.00">
+        <route edges="-756#1 -1388#2 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0 3552#1"/>
+    </vehicle>
+    <vehicle id="veh102" type="veh_passenger" depart="306.00">
+        <route edges="-1443#2 -785#5 -785#3 -785#1 -785#0 1453#5 1457 1458 1325#0 -1392#5 1346#0 1346#1 1346#2"/>
+    </vehicle>
+    <vehicle id="veh103" type="veh_passenger" depart="309.00">
+        <route edges="4131#0 4131#1 4131#3 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0"/>
+    </vehicle>
+    <vehicle id="veh104" type="veh_passenger" depart="312.00">
+        <route edges="2070#0 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 -3616#3"/>
+    </vehicle>
+    <vehicle id="veh105" type="veh_passenger" depart="315.00">
+        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 -1392#2 1363#2"/>
+    </vehicle>
+    <vehicle id="veh106" type="veh_passenger" depart="318.00">
+        <route edges="3616#4 4135 4131#3 -2326 -3616#6 3625#0 3625#1 3625#2 -3600"/>
+    </vehicle>
+    <vehicle id="veh107" type="veh_passenger" depart="321.00">
+        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1482 1474#1 -1473"/>
+    </vehicle>
+    <vehicle id="veh108" type="veh_passenger" depart="324.00">
+        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1346#1 -1346#0"/>
+    </vehicle>
+    <vehicle id="veh109" type="veh_passenger" depart="327.00">
+        <route edges="1727 1645#0 1645#1 545 4115#1"/>
+    </vehicle>
+    <vehicle id="veh110" type="veh_passenger" depart="330.00">
+        <route edges="1600#0 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 284 -1645#2"/>
+    </vehicle>
+    <vehicle id="veh111" type="veh_passenger" depart="333.00">
+        <route edges="-4124 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3"/>
+    </vehicle>
+    <vehicle id="veh112" type="veh_passenger" depart="336.00">
+        <route edges="-1609#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 2327 1443#0 1443#2 -1424#0"/>
+    </vehicle>
+    <vehicle id="veh113" type="veh_passenger" depart="339.00">
+        <route edges="-3635 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2 -284 -4115#1"/>
+    </vehicle>
+    <vehicle id="veh114" type="veh_passenger" depart="342.00">
+        <route edges="-1625 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1338#1"/>
+    </vehicle>
+    <vehicle id="veh115" type="veh_passenger" depart="345.00">
+        <route edges="1392#0 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 -1449 -1424#2 -1424#0"/>
+    </vehicle>
+    <vehicle id="veh116" type="veh_passenger" depart="348.00">
+        <route edges="-3552#1 -3552#0 1482 1474#1 -1473"/>
+    </vehicle>
+    <vehicle id="veh117" type="veh_passenger" depart="351.00">
+        <route edges="1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 -1392#2 1319"/>
+    </vehicle>
+    <vehicle id="veh118" type="veh_passenger" depart="354.00">
+        <route edges="1484 425 -1609#0 1701#0 1701#1 1645#0"/>
+    </vehicle>
+    <vehicle id="veh119" type="veh_passenger" depart="357.00">
+        <route edges="-1593 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1345#4"/>
+    </vehicle>
+    <vehicle id="veh120" type="veh_passenger" depart="360.00">
+        <route edges="-4121 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
+    </vehicle>
+    <vehicle id="veh121" type="veh_passenger" depart="363.00">
+        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4121"/>
+    </vehicle>
+    <vehicle id="veh122" type="veh_passenger" depart="366.00">
+        <route edges="-1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 2327 1470#2 1463#1 1463#2 1463#3"/>
+    </vehicle>
+    <vehicle id="veh123" type="veh_passenger" depart="369.00">
+        <route edges="-1342 1346#1 1346#2 1481 -427920 1401 -1425"/>
+    </vehicle>
+    <vehicle id="veh124" type="veh_passenger" depart="372.00">
+        <route edges="1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -4131#3 -4131#2 3598"/>
+    </vehicle>
+    <vehicle id="veh125" type="veh_passenger" depart="375.00">
+        <route edges="1600#3 -2070#4 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
+    </vehicle>
+    <vehicle id="veh126" type="veh_passenger" depart="378.00">
+        <route edges="-3598 4131#1 4131#3 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2 1593"/>
+    </vehicle>
+    <vehicle id="veh127" type="veh_passenger" depart="381.00">
+        <route edges="1648#0 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2 1441"/>
+    </vehicle>
+    <vehicle id="veh128" type="veh_passenger" depart="384.00">
+        <route edges="2326 2329 2327 1443#0 1443#2 3635"/>
+    </vehicle>
+    <vehicle id="veh129" type="veh_passenger" depart="387.00">
+        <route edges="425 -1376#2 -1376#1 -1313#0 -1392#5 1346#0 1346#1 1346#2 1481 -427920 1401 933 1419"/>
+    </vehicle>
+    <vehicle id="veh130" type="veh_passenger" depart="390.00">
+        <route edges="-1451 -785#0 -1453#4 -1453#3 1625 1600#2 -995 -2070#2"/>
+    </vehicle>
+    <vehicle id="veh131" type="veh_passenger" depart="393.00">
+        <route edges="-1478 -1456#1 -1456#0 1345#1 1481 -427920 1401 933 1419"/>
+    </vehicle>
+    <vehicle id="veh132" type="veh_passenger" depart="396.00">
+        <route edges="1686 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5"/>
+    </vehicle>
+    <vehicle id="veh133" type="veh_passenger" depart="399.00">
+        <route edges="1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 1625 1600#2 1600#3 1484 425 1609#2"/>
+    </vehicle>
+    <vehicle id="veh134" type="veh_passenger" depart="402.00">
+        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 -1392#2 1363#2"/>
+    </vehicle>
+    <vehicle id="veh135" type="veh_passenger" depart="405.00">
+        <route edges="-1446#1 1424#2 1424#3 -785#1 -785#0 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2"/>
+    </vehicle>
+    <vehicle id="veh136" type="veh_passenger" depart="408.00">
+        <route edges="-1342 -1346#0 -1392#4 1388#0 756#0"/>
+    </vehicle>
+    <vehicle id="veh137" type="veh_passenger" depart="411.00">
+        <route edges="425 1609#2 -1341 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1482 1474#1 -1473"/>
+    </vehicle>
+    <vehicle id="veh138" type="veh_passenger" depart="414.00">
+        <route edges="1470#2 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2 1593"/>
+    </vehicle>
+    <vehicle id="veh139" type="veh_passenger" depart="417.00">
+        <route edges="1727 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 -1392#3 -1392#2 1319"/>
+    </vehicle>
+    <vehicle id="veh140" type="veh_passenger" depart="420.00">
+        <route edges="425 1609#2 -1341 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2"/>
+    </vehicle>
+    <vehicle id="veh141" type="veh_passenger" depart="423.00">
+        <route edges="1427#0 1427#1 -1456#0 1345#1 1481 -427920 1401 933 1303"/>
+    </vehicle>
+    <vehicle id="veh142" type="veh_passenger" depart="426.00">
+        <route edges="-1609#0 1604 -1313#1 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1653 1666"/>
+    </vehicle>
+    <vehicle id="veh143" type="veh_passenger" depart="429.00">
+        <route edges="-10000000 1363#1 1392#0 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 -1648#1 -1648#0"/>
+    </vehicle>
+    <vehicle id="veh144" type="veh_passenger" depart="432.00">
+        <route edges="-4131#2 -4131#0 -3552#0 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1338#1"/>
+    </vehicle>
+    <vehicle id="veh145" type="veh_passenger" depart="435.00">
+        <route edges="1453#1 1453#3 1453#4 785#0 1451"/>
+    </vehicle>
+    <vehicle id="veh146" type="veh_passenger" depart="438.00">
+        <route edges="-1701#0 1609#0 -1376#2 2087#0 1427#1"/>
+    </vehicle>
+    <vehicle id="veh147" type="veh_passenger" depart="441.00">
+        <route edges="-756#1 -1388#2 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0 3552#1"/>
+    </vehicle>
+    <vehicle id="veh148" type="veh_passenger" depart="444.00">
+        <route edges="1686 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427920 1401 933 1419"/>
+    </vehicle>
+    <vehicle id="veh149" type="veh_passenger" depart="447.00">
+        <route edges="-3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2 -284"/>
+    </vehicle>
+    <vehicle id="veh150" type="veh_passenger" depart="450.00">
+        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2 2079#0 2079#2"/>
+    </vehicle>
+    <vehicle id="veh151" type="veh_passenger" depart="453.00">
+        <route edges="1346#2 -1345#3 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1745 726 731#1"/>
+    </vehicle>
+    <vehicle id="veh152" type="veh_passenger" depart="456.00">
+        <route edges="1686 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 756#0"/>
+    </vehicle>
+    <vehicle id="veh153" type="veh_passenger" depart="459.00">
+        <route edges="1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 -3605#1"/>
+    </vehicle>
+    <vehicle id="veh154" type="veh_passenger" depart="462.00">
+        <route edges="-785#1 -785#0 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912"/>
+    </vehicle>
+    <vehicle id="veh155" type="veh_passenger" depart="465.00">
+        <route edges="-4135 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 1328"/>
+    </vehicle>
+    <vehicle id="veh156" type="veh_passenger" depart="468.00">
+        <route edges="-2091 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 1448 1424#3 -785#1"/>
+    </vehicle>
+    <vehicle id="veh157" type="veh_passenger" depart="471.00">
+        <route edges="-756#1 -1388#2 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0"/>
+    </vehicle>
+    <vehicle id="veh158" type="veh_passenger" depart="474.00">
+        <route edges="-3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 -1686"/>
+    </vehicle>
+    <vehicle id="veh159" type="veh_passenger" depart="477.00">
+        <route edges="-10000000 1363#1 1392#0 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326"/>
+    </vehicle>
+    <vehicle id="veh160" type="veh_passenger" depart="480.00">
+        <route edges="2071 -427919#1 -1453#5 -1453#4 -1453#3 1625 1600#2 1600#3 1484 425 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 -1392#3 -1392#2 1363#2"/>
+    </vehicle>
+    <vehicle id="veh161" type="veh_passenger" depart="483.00">
+        <route edges="785#0 785#1 785#2 -1476 1474#1 1474#3 1453#4 1453#5 1457 1458 1345#1 1329"/>
+    </vehicle>
+    <vehicle id="veh162" type="veh_passenger" depart="486.00">
+        <route edges="1648#0 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 1453#3 1453#4 785#0"/>
+    </vehicle>
+    <vehicle id="veh163" type="veh_passenger" depart="489.00">
+        <route edges="1453#0 1453#1 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 1388#3"/>
+    </vehicle>
+    <vehicle id="veh164" type="veh_passenger" depart="492.00">
+        <route edges="-3552#1 -3552#0 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1376#2 -1376#1 -1313#0"/>
+    </vehicle>
+    <vehicle id="veh165" type="veh_passenger" depart="495.00">
+        <route edges="-3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1376#2 -1376#1 1313#1 1313#2"/>
+    </vehicle>
+    <vehicle id="veh166" type="veh_passenger" depart="498.00">
+        <route edges="-4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0 3552#1"/>
+    </vehicle>
+    <vehicle id="veh167" type="veh_passenger" depart="501.00">
+        <route edges="1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1"/>
+    </vehicle>
+    <vehicle id="veh168" type="veh_passenger" depart="504.00">
+        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1653 1666"/>
+    </vehicle>
+    <vehicle id="veh169" type="veh_passenger" depart="507.00">
+        <route edges="-756#1 -1388#2 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 1656"/>
+    </vehicle>
+    <vehicle id="veh170" type="veh_passenger" depart="510.00">
+        <route edges="1457 1459#0 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1467#0"/>
+    </vehicle>
+    <vehicle id="veh171" type="veh_passenger" depart="513.00">
+        <route edges="1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933 1303"/>
+    </vehicle>
+    <vehicle id="veh172" type="veh_passenger" depart="516.00">
+        <route edges="1453#3 1453#4 1453#5 1457"/>
+    </vehicle>
+    <vehicle id="veh173" type="veh_passenger" depart="519.00">
+        <route edges="3720 735#1 2078#0 1656 1638#2 -427912 1768"/>
+    </vehicle>
+    <vehicle id="veh174" type="veh_passenger" depart="522.00">
+        <route edges="2070#0 995 -1600#2 -1625 1453#3 1453#4 785#0 1451"/>
+    </vehicle>
+    <vehicle id="veh175" type="veh_passenger" depart="525.00">
+        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
+    </vehicle>
+    <vehicle id="veh176" type="veh_passenger" depart="528.00">
+        <route edges="1626 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -4131#3 -4131#2 3598"/>
+    </vehicle>
+    <vehicle id="veh177" type="veh_passenger" depart="531.00">
+        <route edges="1346#2 -1345#3 1456#0 1456#1 -2070#5 -1600#3 -1600#2 -1600#1"/>
+    </vehicle>
+    <vehicle id="veh178" type="veh_passenger" depart="534.00">
+        <route edges="-434 1727 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 -1392#3 -1392#2"/>
+    </vehicle>
+    <vehicle id="veh179" type="veh_passenger" depart="537.00">
+        <route edges="-995 2070#4 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1653"/>
+    </vehicle>
+    <vehicle id="veh180" type="veh_passenger" depart="540.00">
+        <route edges="-4124 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425"/>
+    </vehicle>
+    <vehicle id="veh181" type="veh_passenger" depart="543.00">
+        <route edges="1467#0 4131#0 4131#1 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1338#1"/>
+    </vehicle>
+    <vehicle id="veh182" type="veh_passenger" depart="546.00">
+        <route edges="-785#5 -1476 1474#1 1474#3 -1453#3 1625 1600#2 1600#3 1484 425"/>
+    </vehicle>
+    <vehicle id="veh183" type="veh_passenger" depart="549.00">
+        <route edges="1600#2 1600#3 -2070#4 995 -1600#2 -1625 -1463#3 -1463#2 1482 1476 -785#3"/>
+    </vehicle>
+    <vehicle id="veh184" type="veh_passenger" depart="552.00">
+        <route edges="1600#0 -1625 -1463#3 -1463#2 1482 1476 1448"/>
+    </vehicle>
+    <vehicle id="veh185" type="veh_passenger" depart="555.00">
+        <route edges="-1463#3 -1463#2 1482 1474#1 1474#3 -1453#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 -1686"/>
+    </vehicle>
+    <vehicle id="veh186" type="veh_passenger" depart="558.00">
+        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
+    </vehicle>
+    <vehicle id="veh187" type="veh_passenger" depart="561.00">
+        <route edges="-1376#1 1427#0 1427#1 1456#1 -2070#5 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 2184"/>
+    </vehicle>
+    <vehicle id="veh188" type="veh_passenger" depart="564.00">
+        <route edges="1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2"/>
+    </vehicle>
+    <vehicle id="veh189" type="veh_passenger" depart="567.00">
+        <route edges="-1648#1 -732 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 1453#3 1453#4 785#0 1451"/>
+    </vehicle>
+    <vehicle id="veh190" type="veh_passenger" depart="570.00">
+        <route edges="-1593 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
+    </vehicle>
+    <vehicle id="veh191" type="veh_passenger" depart="573.00">
+        <route edges="-1449 -1448 -1476 1474#1 1474#3 -1453#3 1625 1600#2 -995 2070#4"/>
+    </vehicle>
+    <vehicle id="veh192" type="veh_passenger" depart="576.00">
+        <route edges="3547 -3625#4 -3625#1 -3625#0"/>
+    </vehicle>
+    <vehicle id="veh193" type="veh_passenger" depart="579.00">
+        <route edges="-1478 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1745 726 731#1"/>
+    </vehicle>
+    <vehicle id="veh194" type="veh_passenger" depart="582.00">
+        <route edges="1625 -1600#1 1453#1 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
+    </vehicle>
+    <vehicle id="veh195" type="veh_passenger" depart="585.00">
+        <route edges="-1328 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 785#5 1443#2 3635"/>
+    </vehicle>
+    <vehicle id="veh196" type="veh_passenger" depart="588.00">
+        <route edges="1453#0 1453#1 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 -3616#3"/>
+    </vehicle>
+    <vehicle id="veh197" type="veh_passenger" depart="591.00">
+        <route edges="-4124 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 -1341 425 -1609#0 1701#0"/>
+    </vehicle>
+    <vehicle id="veh198" type="veh_passenger" depart="594.00">
+        <route edges="1701#1 1645#0 2063 -1648#2 -1648#1 -1648#0"/>
+    </vehicle>
+    <vehicle id="veh199" type="veh_passenger" depart="597.00">
+        <route edges="1453#1 1625 1600#2 1600#3 2070#5 -1609#5"/>
+    </vehicle>
+    <vehicle id="veh200" type="veh_passenger" depart="600.00">
+        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2"/>
+    </vehicle>
+    <vehicle id="veh201" type="veh_passenger" depart="603.00">
+        <route edges="1443#0 -785#5 -1476 1474#1 1474#3 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
+    </vehicle>
+    <vehicle id="veh202" type="veh_passenger" depart="606.00">
+        <route edges="1338#0 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 -1476 1474#1 -1473"/>
+    </vehicle>
+    <vehicle id="veh203" type="veh_passenger" depart="609.00">
+        <route edges="-3552#1 -3552#0 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1653 1666"/>
+    </vehicle>
+    <vehicle id="veh204" type="veh_passenger" depart="612.00">
+        <route edges="-1593 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3"/>
+    </vehicle>
+    <vehicle id="veh205" type="veh_passenger" depart="615.00">
+        <route edges="-1416#1 -3625#0 3616#4 2326 2329 2327 1443#0 -785#5 -785#3 -785#1 -785#0"/>
+    </vehicle>
+    <vehicle id="veh206" type="veh_passenger" depart="618.00">
+        <route edges="-756#1 -1388#2 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1600#1 -1453#0"/>
+    </vehicle>
+    <vehicle id="veh207" type="veh_passenger" depart="621.00">
+        <route edges="-1478 -1456#1 -1456#0 1345#1 -1346#2"/>
+    </vehicle>
+    <vehicle id="veh208" type="veh_passenger" depart="624.00">
+        <route edges="1609#3 -2070#5 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 1656 1638#2 2079#0 2079#2"/>
+    </vehicle>
+    <vehicle id="veh209" type="veh_passenger" depart="627.00">
+        <route edges="-1446#1 1424#2 1424#3 -785#1 -785#0 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -1718#0"/>
+    </vehicle>
+    <vehicle id="veh210" type="veh_passenger" depart="630.00">
+        <route edges="2070#0 2070#4 2070#5 -1456#1 -1456#0 1345#1 1329"/>
+    </vehicle>
+    <vehicle id="veh211" type="veh_passenger" depart="633.00">
+        <route edges="785#5 1443#2 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 -1392#2"/>
+    </vehicle>
+    <vehicle id="veh212" type="veh_passenger" depart="636.00">
+        <route edges="-2192 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1745 726 -731#0"/>
+    </vehicle>
+    <vehicle id="veh213" type="veh_passenger" depart="639.00">
+        <route edges="-3635 -1443#2 -1443#1 1470#2 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2"/>
+    </vehicle>
+    <vehicle id="veh214" type="veh_passenger" depart="642.00">
+        <route edges="1686 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1600#1"/>
+    </vehicle>
+    <vehicle id="veh215" type="veh_passenger" depart="645.00">
+        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1338#1"/>
+    </vehicle>
+    <vehicle id="veh216" type="veh_passenger" depart="648.00">
+        <route edges="-1441 -3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 2070#5 1478"/>
+    </vehicle>
+    <vehicle id="veh217" type="veh_passenger" depart="651.00">
+        <route edges="-1328 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 -1449 -1424#2 -1424#0"/>
+    </vehicle>
+    <vehicle id="veh218" type="veh_passenger" depart="654.00">
+        <route edges="-1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1"/>
+    </vehicle>
+    <vehicle id="veh219" type="veh_passenger" depart="657.00">
+        <route edges="-1388#4 -1388#2 1392#4 1346#0 1346#1 1346#2 -1345#3"/>
+    </vehicle>
+    <vehicle id="veh220" type="veh_passenger" depart="660.00">
+        <route edges="1456#0 1456#1 -2070#5 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1653"/>
+    </vehicle>
+    <vehicle id="veh221" type="veh_passenger" depart="663.00">
+        <route edges="1484 1626 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
+    </vehicle>
+    <vehicle id="veh222" type="veh_passenger" depart="666.00">
+        <route edges="1473 1474#3 -1453#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1745 726 -731#0"/>
+    </vehicle>
+    <vehicle id="veh223" type="veh_passenger" depart="669.00">
+        <route edges="1453#4 785#0 785#1 785#2 -1476 1474#1 1474#3 -1453#3 -1453#2 -1453#0 735#0"/>
+    </vehicle>
+    <vehicle id="veh224" type="veh_passenger" depart="672.00">
+        <route edges="1457 1458 1456#0 1456#1 -2070#5 -2070#4 -2070#2"/>
+    </vehicle>
+    <vehicle id="veh225" type="veh_passenger" depart="675.00">
+        <route edges="-1345#4 -1345#3 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4124"/>
+    </vehicle>
+    <vehicle id="veh226" type="veh_passenger" depart="678.00">
+        <route edges="1427#1 1456#1 -2070#5 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
+    </vehicle>
+    <vehicle id="veh227" type="veh_passenger" depart="681.00">
+        <route edges="1338#0 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 -1449 -1424#2 -1424#0"/>
+    </vehicle>
+    <vehicle id="veh228" type="veh_passenger" depart="684.00">
+        <route edges="-3552#1 -3552#0 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933 1303"/>
+    </vehicle>
+    <vehicle id="veh229" type="veh_passenger" depart="687.00">
+        <route edges="-1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2"/>
+    </vehicle>
+    <vehicle id="veh230" type="veh_passenger" depart="690.00">
+        <route edges="-4124 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 1478"/>
+    </vehicle>
+    <vehicle id="veh231" type="veh_passenger" depart="693.00">
+        <route edges="1638#0 1638#1 1638#2 -427912 1653"/>
+    </vehicle>
+    <vehicle id="veh232" type="veh_passenger" depart="696.00">
+        <route edges="1638#0 1638#1 1638#2 -427912 1653 1666"/>
+    </vehicle>
+    <vehicle id="veh233" type="veh_passenger" depart="699.00">
+        <route edges="-1609#2 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 756#0"/>
+    </vehicle>
+    <vehicle id="veh234" type="veh_passenger" depart="702.00">
+        <route edges="-1441 -3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4121"/>
+    </vehicle>
+    <vehicle id="veh235" type="veh_passenger" depart="705.00">
+        <route edges="2087#0 1427#1 1456#1 -2070#5 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
+    </vehicle>
+    <vehicle id="veh236" type="veh_passenger" depart="708.00">
+        <route edges="-1345#3 1456#0 1456#1 -2070#5 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1482 1476 1448 -1424#2 -1443#2"/>
+    </vehicle>
+    <vehicle id="veh237" type="veh_passenger" depart="711.00">
+        <route edges="2070#0 -1626 425 -1376#2 -1376#1 -1313#0 -1392#5 1346#0 1342"/>
+    </vehicle>
+    <vehicle id="veh238" type="veh_passenger" depart="714.00">
+        <route edges="-3598 4131#1 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 756#0"/>
+    </vehicle>
+    <vehicle id="veh239" type="veh_passenger" depart="717.00">
+        <route edges="-1342 -1346#0 -1392#4 1388#0 1388#3"/>
+    </vehicle>
+    <vehicle id="veh240" type="veh_passenger" depart="720.00">
+        <route edges="-3635 -1443#2 -1443#1 1470#2 1463#1 1463#2 1463#3 1625 1600#2"/>
+    </vehicle>
+    <vehicle id="veh241" type="veh_passenger" depart="723.00">
+        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 1625 1600#2 1600#3 1484 425 1609#2 -1341"/>
+    </vehicle>
+    <vehicle id="veh242" type="veh_passenger" depart="726.00">
+        <route edges="1338#0 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 785#5 -1443#1"/>
+    </vehicle>
+    <vehicle id="veh243" type="veh_passenger" depart="729.00">
+        <route edges="-1328 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1745 726 -731#0"/>
+    </vehicle>
+    <vehicle id="veh244" type="veh_passenger" depart="732.00">
+        <route edges="-2091 -1346#2 -1346#1 -1346#0 1392#5 1313#0 1313#1 1313#2"/>
+    </vehicle>
+    <vehicle id="veh245" type="veh_passenger" depart="735.00">
+        <route edges="-1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
+    </vehicle>
+    <vehicle id="veh246" type="veh_passenger" depart="738.00">
+        <route edges="-2326 4135 4131#3 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2 -284 -4115#1"/>
+    </vehicle>
+    <vehicle id="veh247" type="veh_passenger" depart="741.00">
+        <route edges="1701#0 1701#1 1745 726 731#1"/>
+    </vehicle>
+    <vehicle id="veh248" type="veh_passenger" depart="744.00">
+        <route edges="1424#2 1424#3 -785#1 -785#0 -1453#4 -1453#3"/>
+    </vehicle>
+    <vehicle id="veh249" type="veh_passenger" depart="747.00">
+        <route edges="1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 1328"/>
+    </vehicle>
+    <vehicle id="veh250" type="veh_passenger" depart="750.00">
+        <route edges="1341 -1609#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 2327 1443#0 1443#2 3635"/>
+    </vehicle>
+    <vehicle id="veh251" type="veh_passenger" depart="753.00">
+        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933 1419"/>
+    </vehicle>
+    <vehicle id="veh252" type="veh_passenger" depart="756.00">
+        <route edges="-1342 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2 2079#0 2079#2"/>
+    </vehicle>
+    <vehicle id="veh253" type="veh_passenger" depart="759.00">
+        <route edges="-2091 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -4131#3 -4135"/>
+    </vehicle>
+    <vehicle id="veh254" type="veh_passenger" depart="762.00">
+        <route edges="-2192 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1653 1666"/>
+    </vehicle>
+    <vehicle id="veh255" type="veh_passenger" depart="765.00">
+        <route edges="-785#0 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 1388#3"/>
+    </vehicle>
+    <vehicle id="veh256" type="veh_passenger" depart="768.00">
+        <route edges="-1441 -3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4121"/>
+    </vehicle>
+    <vehicle id="veh257" type="veh_passenger" depart="771.00">
+        <route edges="-2192 -1463#2 -1463#1 -2329 -2326 -3616#6"/>
+    </vehicle>
+    <vehicle id="veh258" type="veh_passenger" depart="774.00">
+        <route edges="2070#0 -1626 425 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4124"/>
+    </vehicle>
+    <vehicle id="veh259" type="veh_passenger" depart="777.00">
+        <route edges="-1427#0 -1313#0 -1392#5 -1392#4 1388#0"/>
+    </vehicle>
+    <vehicle id="veh260" type="veh_passenger" depart="780.00">
+        <route edges="1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2"/>
+    </vehicle>
+    <vehicle id="veh261" type="veh_passenger" depart="783.00">
+        <route edges="1648#0 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1"/>
+    </vehicle>
+    <vehicle id="veh262" type="veh_passenger" depart="786.00">
+        <route edges="4115#0 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 2327 1470#2 1463#1 1463#2"/>
+    </vehicle>
+    <vehicle id="veh263" type="veh_passenger" depart="789.00">
+        <route edges="-4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1329"/>
+    </vehicle>
+    <vehicle id="veh264" type="veh_passenger" depart="792.00">
+        <route edges="732 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 1388#3"/>
+    </vehicle>
+    <vehicle id="veh265" type="veh_passenger" depart="795.00">
+        <route edges="1484 1626 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
+    </vehicle>
+    <vehicle id="veh266" type="veh_passenger" depart="798.00">
+        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 -1648#1 -1648#0"/>
+    </vehicle>
+    <vehicle id="veh267" type="veh_passenger" depart="801.00">
+        <route edges="-4121 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 1656 1638#2"/>
+    </vehicle>
+    <vehicle id="veh268" type="veh_passenger" depart="804.00">
+        <route edges="-1342 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0"/>
+    </vehicle>
+    <vehicle id="veh269" type="veh_passenger" depart="807.00">
+        <route edges="1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
+    </vehicle>
+    <vehicle id="veh270" type="veh_passenger" depart="810.00">
+        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -2081#0"/>
+    </vehicle>
+    <vehicle id="veh271" type="veh_passenger" depart="813.00">
+        <route edges="1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 1388#3"/>
+    </vehicle>
+    <vehicle id="veh272" type="veh_passenger" depart="816.00">
+        <route edges="-1376#2 -1376#1 -1313#0 -1392#5 1346#0 1346#1 1346#2 1481 -427920 1401 -1425"/>
+    </vehicle>
+    <vehicle id="veh273" type="veh_passenger" depart="819.00">
+        <route edges="-1449 -1424#2 -1443#2 -1443#1 1470#2 -2329 -4131#3 -4131#2 -4131#0 3552#1"/>
+    </vehicle>
+    <vehicle id="veh274" type="veh_passenger" depart="822.00">
+        <route edges="-2070#4 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2"/>
+    </vehicle>
+    <vehicle id="veh275" type="veh_passenger" depart="825.00">
+        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1376#2 -1376#1 1313#1 1313#2"/>
+    </vehicle>
+    <vehicle id="veh276" type="veh_passenger" depart="828.00">
+        <route edges="1474#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1346#1 -1346#0 1392#5"/>
+    </vehicle>
+    <vehicle id="veh277" type="veh_passenger" depart="831.00">
+        <route edges="4115#1 284 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0"/>
+    </vehicle>
+    <vehicle id="veh278" type="veh_passenger" depart="834.00">
+        <route edges="-1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656"/>
+    </vehicle>
+    <vehicle id="veh279" type="veh_passenger" depart="837.00">
+        <route edges="-756#1 -1388#2 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 -1449 -1424#2 -1443#2 -785#5"/>
+    </vehicle>
+    <vehicle id="veh280" type="veh_passenger" depart="840.00">
+        <route edges="1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1376#2"/>
+    </vehicle>
+    <vehicle id="veh281" type="veh_passenger" depart="843.00">
+        <route edges="-1453#2 1600#0 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 -3605#1"/>
+    </vehicle>
+    <vehicle id="veh282" type="veh_passenger" depart="846.00">
+        <route edges="1600#2 1600#3 1484 425 -1376#2 -1376#1 -1313#0 -1313#2 -1313#1"/>
+    </vehicle>
+    <vehicle id="veh283" type="veh_passenger" depart="849.00">
+        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656"/>
+    </vehicle>
+    <vehicle id="veh284" type="veh_passenger" depart="852.00">
+        <route edges="1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -1420 1402"/>
+    </vehicle>
+    <vehicle id="veh285" type="veh_passenger" depart="855.00">
+        <route edges="2070#0 -1626 425 -1609#0 1701#0 1701#1 1745 726"/>
+    </vehicle>
+    <vehicle id="veh286" type="veh_passenger" depart="858.00">
+        <route edges="-4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 2087#0 1427#1 1456#1"/>
+    </vehicle>
+    <vehicle id="veh287" type="veh_passenger" depart="861.00">
+        <route edges="-785#5 -1476 1474#1 1474#3 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2 1441"/>
+    </vehicle>
+    <vehicle id="veh288" type="veh_passenger" depart="864.00">
+        <route edges="1363#0 1363#1 1392#0 1392#3 1388#0 756#0"/>
+    </vehicle>
+    <vehicle id="veh289" type="veh_passenger" depart="867.00">
+        <route edges="-1446#1 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458"/>
+    </vehicle>
+    <vehicle id="veh290" type="veh_passenger" depart="870.00">
+        <route edges="785#5 -1443#1 1470#2 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2"/>
+    </vehicle>
+    <vehicle id="veh291" type="veh_passenger" depart="873.00">
+        <route edges="-4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0 4131#0"/>
+    </vehicle>
+    <vehicle id="veh292" type="veh_passenger" depart="876.00">
+        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 2070#5 1478"/>
+    </vehicle>
+    <vehicle id="veh293" type="veh_passenger" depart="879.00">
+        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4124"/>
+    </vehicle>
+    <vehicle id="veh294" type="veh_passenger" depart="882.00">
+        <route edges="-3598 4131#1 4131#3 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1653 1666"/>
+    </vehicle>
+    <vehicle id="veh295" type="veh_passenger" depart="885.00">
+        <route edges="-3552#1 -3552#0 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933 1303"/>
+    </vehicle>
+    <vehicle id="veh296" type="veh_passenger" depart="888.00">
+        <route edges="-1313#1 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0"/>
+    </vehicle>
+    <vehicle id="veh297" type="veh_passenger" depart="891.00">
+        <route edges="-1626 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1467#0 3552#1"/>
+    </vehicle>
     <vehicle id="veh298" type="veh_passenger" depart="894.00">
-        <route edges="-3635 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1341 1626"/>
+        <route edges="1313#1 1313#2 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 732 1648#1"/>
     </vehicle>
     <vehicle id="veh299" type="veh_passenger" depart="897.00">
-        <route edges="1453#0 1453#1 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933"/>
+        <route edges="1600#2 1600#3 1484 425 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 -1392#3 -1392#2 1319"/>
     </vehicle>
     <vehicle id="veh300" type="veh_passenger" depart="900.00">
-        <route edges="1363#0 1363#1 1392#0 1392#3 1388#0 1388#3"/>
+        <route edges="-1388#4 -1388#2 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1468#1"/>
     </vehicle>
     <vehicle id="veh301" type="veh_passenger" depart="903.00">
-        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425"/>
+        <route edges="-1328 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -2070#4 -2070#2"/>
     </vehicle>
     <vehicle id="veh302" type="veh_passenger" depart="906.00">
-        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1392#5 1313#0"/>
+        <route edges="-3635 -1443#2 -1443#1 1470#2 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 1626"/>
     </vehicle>
     <vehicle id="veh303" type="veh_passenger" depart="909.00">
-        <route edges="-1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329"/>
+        <route edges="1448 1424#3 -785#1 -785#0 1453#5 1457 1459#0 -427920 1401 933"/>
     </vehicle>
     <vehicle id="veh304" type="veh_passenger" depart="912.00">
-        <route edges="2327 1470#2 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 2063"/>
+        <route edges="1363#0 1363#1 1392#0 1392#3 1388#0 1388#3"/>
     </vehicle>
     <vehicle id="veh305" type="veh_passenger" depart="915.00">
-        <route edges="1476 -785#3 -785#1 -785#0 1453#5 1457 1458 1456#0 -1427#2"/>
+        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425"/>
     </vehicle>
     <vehicle id="veh306" type="veh_passenger" depart="918.00">
-        <route edges="-3635 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 1478"/>
+        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1392#5 1313#0"/>
     </vehicle>
     <vehicle id="veh307" type="veh_passenger" depart="921.00">
-        <route edges="-2091 -1346#2 -1346#1 -1346#0 -1392#4 -1392#3 -1392#2 1363#2"/>
+        <route edges="-1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326"/>
     </vehicle>
     <vehicle id="veh308" type="veh_passenger" depart="924.00">
-        <route edges="3616#0 3616#4 2326 2329 1463#1 1482 1474#1 1474#3 -1453#3 -1463#3 -1463#2 -1463#1"/>
+        <route edges="2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1768"/>
     </vehicle>
     <vehicle id="veh309" type="veh_passenger" depart="927.00">
-        <route edges="2087#0 1427#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4"/>
+        <route edges="1474#3 1453#4 1453#5 1457 1458 1456#0 -1427#2"/>
     </vehicle>
     <vehicle id="veh310" type="veh_passenger" depart="930.00">
-        <route edges="-3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1"/>
+        <route edges="-3635 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 1478"/>
     </vehicle>
     <vehicle id="veh311" type="veh_passenger" depart="933.00">
-        <route edges="-4121 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2"/>
+        <route edges="-2091 -1346#2 -1346#1 -1346#0 -1392#4 -1392#3 -1392#2 1363#2"/>
     </vehicle>
     <vehicle id="veh312" type="veh_passenger" depart="936.00">
-        <route edges="785#2 785#5 -1443#1 1470#2 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 -3600"/>
+        <route edges="2087#0 1427#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4"/>
     </vehicle>
     <vehicle id="veh313" type="veh_passenger" depart="939.00">
-        <route edges="-756#1 -1388#2 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 785#5 1443#2 3635"/>
+        <route edges="-3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0 1701#1 1645#0 2063 4115#0"/>
     </vehicle>
     <vehicle id="veh314" type="veh_passenger" depart="942.00">
-        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
+        <route edges="-4121 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1"/>
     </vehicle>
     <vehicle id="veh315" type="veh_passenger" depart="945.00">
-        <route edges="-4131#3 -4135 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0"/>
+        <route edges="785#2 785#5 -1443#1 1470#2 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 -3600"/>
     </vehicle>
     <vehicle id="veh316" type="veh_passenger" depart="948.00">
-        <route edges="-4121 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1468#1"/>
+        <route edges="-756#1 -1388#2 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 785#5 1443#2 3635"/>
     </vehicle>
     <vehicle id="veh317" type="veh_passenger" depart="951.00">
-        <route edges="-1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
+        <route edges="1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
     </vehicle>
     <vehicle id="veh318" type="veh_passenger" depart="954.00">
-        <route edges="1341 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 785#0 1451"/>
+        <route edges="-732 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1313#2"/>
     </vehicle>
     <vehicle id="veh319" type="veh_passenger" depart="957.00">
-        <route edges="-1441 -3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933 1303"/>
+        <route edges="-4131#3 -4135 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 -1609#0 1701#0"/>
     </vehicle>
     <vehicle id="veh320" type="veh_passenger" depart="960.00">
-        <route edges="-2063 1645#1 1645#2 1593"/>
+        <route edges="-4121 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1468#1"/>
     </vehicle>
     <vehicle id="veh321" type="veh_passenger" depart="963.00">
-        <route edges="-1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
+        <route edges="-1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
     </vehicle>
     <vehicle id="veh322" type="veh_passenger" depart="966.00">
-        <route edges="-3598 4131#1 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 1346#0 1342"/>
+        <route edges="1338#0 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 1451"/>
     </vehicle>
     <vehicle id="veh323" type="veh_passenger" depart="969.00">
-        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 785#0 1451"/>
+        <route edges="-1441 -3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1459#0 -427920 1401 933 1303"/>
     </vehicle>
     <vehicle id="veh324" type="veh_passenger" depart="972.00">
-        <route edges="-1451 785#1 785#2 785#5 -1443#1 1470#2 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2"/>
+        <route edges="-1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
     </vehicle>
     <vehicle id="veh325" type="veh_passenger" depart="975.00">
-        <route edges="-1345#4 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6"/>
+        <route edges="-3598 4131#1 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 1346#0 1342"/>
     </vehicle>
     <vehicle id="veh326" type="veh_passenger" depart="978.00">
-        <route edges="2070#0 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 2327 1443#0 1443#2 3635"/>
+        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 2327 1443#0 -785#5 -785#3 -785#1 1451"/>
     </vehicle>
     <vehicle id="veh327" type="veh_passenger" depart="981.00">
-        <route edges="-2326 4135 4131#3 2329 1463#1 1463#2 -1468#1"/>
+        <route edges="-1451 785#1 785#2 785#5 -1443#1 1470#2 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2"/>
     </vehicle>
     <vehicle id="veh328" type="veh_passenger" depart="984.00">
-        <route edges="-1441 -3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 -2070#4"/>
+        <route edges="1600#3 1484 425 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 1388#3"/>
     </vehicle>
     <vehicle id="veh329" type="veh_passenger" depart="987.00">
-        <route edges="1609#3 -1456#1 -1456#0 1345#1 1481 -427920 1401 933 1419"/>
+        <route edges="-1345#4 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6"/>
     </vehicle>
     <vehicle id="veh330" type="veh_passenger" depart="990.00">
-        <route edges="1484 1626 995 -1600#2 -1600#1 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -1718#0"/>
+        <route edges="2070#0 995 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2"/>
     </vehicle>
     <vehicle id="veh331" type="veh_passenger" depart="993.00">
-        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1482 1474#1 1474#3 1453#4 1453#5 1457 1458 1456#0 -1427#2 -1427#0 1313#1"/>
+        <route edges="-2326 4135 4131#3 2329 1463#1 1463#2 -1468#1"/>
     </vehicle>
     <vehicle id="veh332" type="veh_passenger" depart="996.00">
-        <route edges="-1388#4 -1388#2 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0 -1701#2"/>
+        <route edges="-1441 -3605#3 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 -2070#4"/>
     </vehicle>
     <vehicle id="veh333" type="veh_passenger" depart="999.00">
-        <route edges="1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1482 1474#1 1474#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 756#0"/>
+        <route edges="1609#3 -2070#5 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
     </vehicle>
     <vehicle id="veh334" type="veh_passenger" depart="1002.00">
-        <route edges="1325#0 -1392#5 1346#0 1346#1 -1338#1"/>
+        <route edges="1482 1474#1 1474#3 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -1718#0"/>
     </vehicle>
     <vehicle id="veh335" type="veh_passenger" depart="1005.00">
-        <route edges="-2326 4135 4131#3 2329 1463#1 1482 1474#1 -1473"/>
+        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 1625 1600#2 1600#3 1484 425 -1376#2 -1376#1 1313#1"/>
     </vehicle>
     <vehicle id="veh336" type="veh_passenger" depart="1008.00">
-        <route edges="1482 1474#1 1474#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1376#2"/>
+        <route edges="-1388#4 -1388#2 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0 -1701#2"/>
     </vehicle>
     <vehicle id="veh337" type="veh_passenger" depart="1011.00">
-        <route edges="-1392#5 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 -3616#3"/>
+        <route edges="1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 1625 1600#2 1600#3 1484 425 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 756#0"/>
     </vehicle>
     <vehicle id="veh338" type="veh_passenger" depart="1014.00">
-        <route edges="-1648#1 -732 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4"/>
+        <route edges="1313#2 -1392#5 1346#0 1346#1 -1338#1"/>
     </vehicle>
     <vehicle id="veh339" type="veh_passenger" depart="1017.00">
-        <route edges="-1328 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1482 1474#1 -1473"/>
+        <route edges="-2192 -1463#2 1482 1474#1 -1473"/>
     </vehicle>
     <vehicle id="veh340" type="veh_passenger" depart="1020.00">
-        <route edges="-3635 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4124"/>
+        <route edges="1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 1625 1600#2 1600#3 1484 425 -1376#2"/>
     </vehicle>
     <vehicle id="veh341" type="veh_passenger" depart="1023.00">
-        <route edges="1456#1 -2070#5 -2070#4 -2070#2"/>
+        <route edges="-1392#5 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 -3616#3"/>
     </vehicle>
     <vehicle id="veh342" type="veh_passenger" depart="1026.00">
-        <route edges="1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1"/>
+        <route edges="-1648#1 -732 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4"/>
     </vehicle>
     <vehicle id="veh343" type="veh_passenger" depart="1029.00">
-        <route edges="1313#2 -1325#2 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 -3616#3"/>
+        <route edges="-1328 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1482 1474#1 -1473"/>
     </vehicle>
     <vehicle id="veh344" type="veh_passenger" depart="1032.00">
-        <route edges="4131#1 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -425"/>
+        <route edges="-3635 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 4115#1 4115#2 4124"/>
     </vehicle>
     <vehicle id="veh345" type="veh_passenger" depart="1035.00">
-        <route edges="3547 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 -995"/>
+        <route edges="1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545 -4115#0 -2063"/>
     </vehicle>
     <vehicle id="veh346" type="veh_passenger" depart="1038.00">
-        <route edges="1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 2327 1470#2 1463#1 1463#2 1463#3 1453#3"/>
+        <route edges="1476 -785#3 -785#1 -785#0 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1"/>
     </vehicle>
     <vehicle id="veh347" type="veh_passenger" depart="1041.00">
-        <route edges="1338#0 1346#2 1481 -427920 1401 933 1419"/>
+        <route edges="1313#1 1313#2 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 -3616#3"/>
     </vehicle>
     <vehicle id="veh348" type="veh_passenger" depart="1044.00">
-        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457"/>
+        <route edges="1727 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 2327 1470#2 1463#1"/>
     </vehicle>
     <vehicle id="veh349" type="veh_passenger" depart="1047.00">
-        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -1420"/>
+        <route edges="3547 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 -995"/>
     </vehicle>
     <vehicle id="veh350" type="veh_passenger" depart="1050.00">
-        <route edges="-1478 -1609#5 -1609#2 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 -1392#3 -1392#2 1319"/>
+        <route edges="1338#0 1346#2 1481 -427920 1401 933 1419"/>
     </vehicle>
     <vehicle id="veh351" type="veh_passenger" depart="1053.00">
-        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -2070#4 -2070#2"/>
+        <route edges="1341 -1609#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 -1648#1 -732"/>
     </vehicle>
     <vehicle id="veh352" type="veh_passenger" depart="1056.00">
-        <route edges="-1648#2 732 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 1388#3"/>
+        <route edges="3605#0 -3625#4 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457"/>
     </vehicle>
     <vehicle id="veh353" type="veh_passenger" depart="1059.00">
-        <route edges="1467#0 4131#0 4131#1 4131#3 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1346#1 -1346#0 1392#5"/>
+        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -1420"/>
     </vehicle>
     <vehicle id="veh354" type="veh_passenger" depart="1062.00">
-        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
+        <route edges="-785#5 -785#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 2063 4115#0 -545 -1645#1"/>
     </vehicle>
     <vehicle id="veh355" type="veh_passenger" depart="1065.00">
-        <route edges="-1328 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 -3605#1"/>
+        <route edges="-1478 -1456#1 -1456#0 1325#0 -1392#5 -1392#4 -1392#3 -1392#2 1319"/>
     </vehicle>
     <vehicle id="veh356" type="veh_passenger" depart="1068.00">
-        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
+        <route edges="1363#0 1363#1 1392#0 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -2070#4 -2070#2"/>
     </vehicle>
     <vehicle id="veh357" type="veh_passenger" depart="1071.00">
-        <route edges="-284 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2"/>
+        <route edges="-1648#2 732 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 1388#3"/>
     </vehicle>
     <vehicle id="veh358" type="veh_passenger" depart="1074.00">
-        <route edges="-3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0"/>
+        <route edges="1463#3 1453#3 1453#4 1453#5 1457 1458 1345#1 -1346#2 -1346#1 -1346#0 1392#5"/>
     </vehicle>
     <vehicle id="veh359" type="veh_passenger" depart="1077.00">
-        <route edges="-1648#1 -732 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 1478"/>
+        <route edges="1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
     </vehicle>
     <vehicle id="veh360" type="veh_passenger" depart="1080.00">
-        <route edges="-10000000 1363#1 1392#0 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1745 726 731#1"/>
+        <route edges="-1328 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 -3605#1"/>
     </vehicle>
     <vehicle id="veh361" type="veh_passenger" depart="1083.00">
-        <route edges="-3616#6 3625#0 1416#0"/>
+        <route edges="3586#0 2071 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1 -2081#1 -1692"/>
     </vehicle>
     <vehicle id="veh362" type="veh_passenger" depart="1086.00">
-        <route edges="-4121 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 785#0 1451"/>
+        <route edges="-284 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1"/>
     </vehicle>
     <vehicle id="veh363" type="veh_passenger" depart="1089.00">
-        <route edges="-1341 -1484 -1600#3 -1600#2 -1625 -1453#2 1600#0"/>
+        <route edges="-1648#1 -732 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 1478"/>
     </vehicle>
     <vehicle id="veh364" type="veh_passenger" depart="1092.00">
-        <route edges="-995 2070#4 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912"/>
+        <route edges="-10000000 1363#1 1392#0 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1745 726"/>
     </vehicle>
     <vehicle id="veh365" type="veh_passenger" depart="1095.00">
-        <route edges="-1648#2 732 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 756#0"/>
+        <route edges="-4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 1453#3 1453#4 785#0 1451"/>
     </vehicle>
     <vehicle id="veh366" type="veh_passenger" depart="1098.00">
-        <route edges="3616#0 3616#4 2326 2329 1463#1 1482 1474#1 1474#3"/>
+        <route edges="-1341 -1484 -1600#3 -1600#2 -1625 -1453#2 1600#0"/>
     </vehicle>
     <vehicle id="veh367" type="veh_passenger" depart="1101.00">
-        <route edges="-1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 2079#0 2079#2"/>
+        <route edges="-785#5 -1476 1474#1 1474#3 -1453#3 -1453#2 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912"/>
     </vehicle>
     <vehicle id="veh368" type="veh_passenger" depart="1104.00">
-        <route edges="-1593 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1481 -427920 1401 933 1419"/>
+        <route edges="-1648#2 732 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 756#0"/>
     </vehicle>
     <vehicle id="veh369" type="veh_passenger" depart="1107.00">
-        <route edges="-3552#1 -3552#0 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -2070#5 -1600#3"/>
+        <route edges="3616#0 3616#4 2326 2329 1463#1 1482 1474#1 1474#3"/>
     </vehicle>
     <vehicle id="veh370" type="veh_passenger" depart="1110.00">
-        <route edges="-1345#4 -1346#2 -1346#1 -1346#0 -1392#4 -1392#3 -1392#2 1319"/>
+        <route edges="1727 -1701#2 -1701#0 1609#0 -1376#2 2087#0"/>
     </vehicle>
     <vehicle id="veh371" type="veh_passenger" depart="1113.00">
-        <route edges="-3605#3 -3600"/>
+        <route edges="-1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 1656 1638#2 2079#0 2079#2"/>
     </vehicle>
     <vehicle id="veh372" type="veh_passenger" depart="1116.00">
-        <route edges="2070#0 -1626 425 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 -1392#3 1328"/>
+        <route edges="-1593 -1645#2 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 1416#0"/>
     </vehicle>
     <vehicle id="veh373" type="veh_passenger" depart="1119.00">
-        <route edges="1609#2 -1341 -1484 -1600#3 -1600#2 -1625 1453#3 1453#4 1453#5 1457 1458"/>
+        <route edges="-3552#1 -3552#0 1463#2 1463#3 1625 1600#2 -995 2070#4 -1600#3"/>
     </vehicle>
     <vehicle id="veh374" type="veh_passenger" depart="1122.00">
-        <route edges="1474#1 1474#3 1453#4 785#0 785#1 785#2 785#5 1443#2 3635"/>
+        <route edges="-1345#4 -1346#2 -1346#1 -1346#0 -1392#4 -1392#3 -1392#2 1319"/>
     </vehicle>
     <vehicle id="veh375" type="veh_passenger" depart="1125.00">
-        <route edges="-1313#2 -1313#1 1427#0 1427#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 785#5 1443#2 3635"/>
+        <route edges="2070#0 2070#4 2070#5 -1456#1 -1456#0 1325#0"/>
     </vehicle>
     <vehicle id="veh376" type="veh_passenger" depart="1128.00">
-        <route edges="1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1329"/>
+        <route edges="1609#0 -425 -1484 -1600#3 -1600#2 -1625 1453#3 1453#4 1453#5 1457 1458"/>
     </vehicle>
     <vehicle id="veh377" type="veh_passenger" depart="1131.00">
-        <route edges="-1453#4 -1453#3 -1463#3 -1463#2 1482 1474#1 1474#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 1328"/>
+        <route edges="1474#1 1474#3 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2"/>
     </vehicle>
     <vehicle id="veh378" type="veh_passenger" depart="1134.00">
-        <route edges="1346#1 1346#2 1481 -427920 1401 933 1419"/>
+        <route edges="-1313#2 -1313#1 -1313#0 -1392#5 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 785#0 785#1 785#2 785#5 1443#2 3635"/>
     </vehicle>
     <vehicle id="veh379" type="veh_passenger" depart="1137.00">
-        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1341"/>
+        <route edges="-1451 -785#0 1453#5 1457 1458 1325#0 1313#0 1376#1 1376#2 1609#2"/>
     </vehicle>
     <vehicle id="veh380" type="veh_passenger" depart="1140.00">
-        <route edges="-1376#1 1427#0 1427#1 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 -1648#1 -1648#0"/>
+        <route edges="1701#1 1645#0 1645#1 545 -4115#0 -2063 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1329"/>
     </vehicle>
     <vehicle id="veh381" type="veh_passenger" depart="1143.00">
-        <route edges="1686 -1701#0 1609#0 1609#2 1609#3 1478"/>
+        <route edges="-545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 1609#2 1609#3 -1456#1 -1456#0 1345#1 1345#4"/>
     </vehicle>
     <vehicle id="veh382" type="veh_passenger" depart="1146.00">
-        <route edges="-1443#2 -1443#1 1470#2 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge"/>
+        <route edges="-1453#4 -1453#3 1625 1600#2 1600#3 2070#5 -1456#1 -1456#0 1325#0"/>
     </vehicle>
     <vehicle id="veh383" type="veh_passenger" depart="1149.00">
-        <route edges="2070#5 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 545"/>
+        <route edges="1346#1 1346#2 1481 -427920 1401 933 1419"/>
     </vehicle>
     <vehicle id="veh384" type="veh_passenger" depart="1152.00">
-        <route edges="-1313#1 1427#0 1427#1 -1456#0 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 1482 1476 -785#3 -785#1"/>
+        <route edges="-1416#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 1484 425 1609#2 -1341"/>
     </vehicle>
     <vehicle id="veh385" type="veh_passenger" depart="1155.00">
-        <route edges="1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 732 1648#1"/>
+        <route edges="-1376#1 -1313#0 -1313#2 -1313#1 1376#1 1376#2 -1609#0 1701#0 1701#1 1645#0 2063 -1648#2 -1648#1 -1648#0"/>
     </vehicle>
     <vehicle id="veh386" type="veh_passenger" depart="1158.00">
-        <route edges="-3635 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1325#0 -1313#2 -1313#1"/>
+        <route edges="1686 -1701#0 1609#0 1609#2 1609#3 1478"/>
     </vehicle>
     <vehicle id="veh387" type="veh_passenger" depart="1161.00">
-        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 1478"/>
+        <route edges="-1443#2 -1443#1 1470#2 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1"/>
     </vehicle>
     <vehicle id="veh388" type="veh_passenger" depart="1164.00">
-        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 2078#1 -1718#1"/>
+        <route edges="-1313#1 1376#1 1376#2 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 1482 1476 -785#3 -785#1 -785#0"/>
     </vehicle>
     <vehicle id="veh389" type="veh_passenger" depart="1167.00">
-        <route edges="1424#3 -785#1 -785#0 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 -1392#2 1363#2"/>
+        <route edges="1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1645#0 1645#1 1645#2"/>
     </vehicle>
     <vehicle id="veh390" type="veh_passenger" depart="1170.00">
-        <route edges="-1609#0 1604 1313#2 -1325#2 1345#1 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1453#2 -1453#0 735#0 735#1 735#1-AddedOffRampEdge 2078#0 1656 1638#2 -427912 1768"/>
+        <route edges="-3635 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1325#0 -1313#2 -1313#1"/>
     </vehicle>
     <vehicle id="veh391" type="veh_passenger" depart="1173.00">
-        <route edges="-3625#4 -3625#1 1416#0"/>
+        <route edges="1727 -1701#2 -1701#0 1609#0 -1376#2 -1376#1 -1313#0 -1392#5 -1392#4 1388#0 756#0"/>
     </vehicle>
     <vehicle id="veh392" type="veh_passenger" depart="1176.00">
-        <route edges="1458 1325#0 -1392#5 1346#0 1342"/>
+        <route edges="3616#0 3616#4 2326 2329 1463#1 1463#2 1463#3 1625 1600#2 1600#3 2070#5 1478"/>
     </vehicle>
     <vehicle id="veh393" type="veh_passenger" depart="1179.00">
-        <route edges="-10000000 1363#1 1392#0 1392#3 1392#4 1392#5 1313#0 1376#1 1376#2 -1609#0 1701#0 1701#1 1745 726 731#1"/>
+        <route edges="-2968#1 -3625#1 -3625#0 3616#4 2326 2329 1463#1 1463#2 1463#3 -1453#2 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1"/>
     </vehicle>
     <vehicle id="veh394" type="veh_passenger" depart="1182.00">
-        <route edges="-4121 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 3625#2 3605#2 1441"/>
+        <route edges="1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1325#0 -1392#5 -1392#4 -1392#3 -1392#2 1363#2"/>
     </vehicle>
     <vehicle id="veh395" type="veh_passenger" depart="1185.00">
-        <route edges="-2192 1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 1388#3"/>
+        <route edges="1463#3 1453#3 1453#4 1453#5 1457 1458 1325#0 -1392#5 -1392#4 1388#0 1388#3"/>
     </vehicle>
     <vehicle id="veh396" type="veh_passenger" depart="1188.00">
-        <route edges="-4121 -4115#2 -4115#1 -545 -1645#1 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1625"/>
+        <route edges="-1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 1656 1638#2 -427912 1768"/>
     </vehicle>
     <vehicle id="veh397" type="veh_passenger" depart="1191.00">
-        <route edges="-3635 1424#2 1424#3 -785#1 -785#0 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1609#2 -1609#0 1701#0 1701#1 1745 726 -731#0"/>
+        <route edges="-3625#1 1416#0"/>
     </vehicle>
     <vehicle id="veh398" type="veh_passenger" depart="1194.00">
-        <route edges="-3552#1 -3552#0 1463#2 1463#3 1453#3 1453#4 1453#5 1457 1458 1456#0 1456#1 -1609#5 -1341 -1484"/>
+        <route edges="1457 1458 1325#0 -1392#5 1346#0 1342"/>
     </vehicle>
     <vehicle id="veh399" type="veh_passenger" depart="1197.00">
-        <route edges="1392#0 1392#3 1392#4 1346#0 1346#1 1346#2 1481 -427919#0 -427919#1 -1453#5 -1453#4 -1453#3 -1463#3 -1463#2 -1463#1 -2329 -2326 -3616#6 3625#0 3625#1 2968#0"/>
+        <route edges="732 1648#1 1648#2 -2063 -1645#0 -1701#2 -1701#0 1609#0 -425 -1484 -1600#3 -1600#2 -1600#1 -1453#0 735#0 735#1 2078#0 2078#1 -1718#1"/>
     </vehicle>
 </routes>
