@@ -352,3 +352,36 @@ def test_path_crossing_of_two_perpendicular_lines():
     assert (sa, sb) == pytest.approx((10.0, 5.0))
     assert logic.path_crossing(a, b + [0.0, 20.0]) is None
     assert shapely.Point(*logic.point_at(a, 7.0)[:2]).distance(shapely.Point(7.0, 0.0)) < 1e-9
+
+
+def test_a_leader_that_sumo_inserts_late_is_not_moved_onto_the_ego(monkeypatch):
+    """s27: with the harness driving the ego (idm), SUMO inserted a sudden-brake leader 1.8 s after it
+    was added (the stress scene below), and settle() moved it back to where it had been wanted 1.8 s
+    earlier, which by then was the ego's place: a collision that was no adversary's doing. It is placed
+    by the ego's position now."""
+    import libsumo as ls
+
+    from sncosim.planners.registry import make_planner
+    from sncosim.runner.episode import run_episode
+
+    scenes = load_scenes(REPO / "scenarios" / "stress" / "intersection_adversaries.toml")
+    scene = next(s for s in scenes if s.label == "W straight, green: sudden_brake_leader@0.5" and s.seed == 2)
+    scene = replace(scene, duration_s=10.0)
+    gaps, first_seen = [], []
+    step = AdversaryController.step
+
+    def probed(ctrl):
+        step(ctrl)
+        a = ctrl.behaviours[0].actor
+        ids = ls.vehicle.getIDList()
+        if a and a in ids and ego_mod.EGO_ID in ids:
+            first_seen.append(ls.simulation.getTime())
+            if ls.vehicle.getLaneID(a) == ls.vehicle.getLaneID(ego_mod.EGO_ID):
+                gaps.append(ls.vehicle.getLanePosition(a) - ls.vehicle.getLength(a)
+                            - ls.vehicle.getLanePosition(ego_mod.EGO_ID))
+
+    monkeypatch.setattr(AdversaryController, "step", probed)
+    episode = run_episode(scene, make_planner("idm"))
+    events = [e for e in episode.log.adversary_events] if hasattr(episode.log, "adversary_events") else None
+    assert gaps, events
+    assert min(gaps) > 2.0, (min(gaps), first_seen[:3], events)

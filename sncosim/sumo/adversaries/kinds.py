@@ -111,20 +111,29 @@ class Behaviour:
         self.actor = ""
         self._seen: set[str] = set()
         self._asked: dict[str, float] = {}
-        self._place: dict[str, tuple[str, float]] = {}  # vid -> (lane, front position m) once inserted
+        # vid -> (lane, m its front bumper should be ahead of the ego's) until SUMO has inserted it
+        self._place: dict[str, tuple[str, float]] = {}
         self._refused = False  # SUMO did not insert a spawned actor (Leader retries slower)
 
     def settle(self) -> None:
         """Actors inserted further ahead than wanted (SUMO refuses an insertion closer than the
-        follower's secure gap) are moved back to their place along the lane (vehicle.moveTo)."""
+        follower's secure gap) are moved back to their place along the lane (vehicle.moveTo): their
+        wanted distance ahead of the ego as the ego is now, never backwards past it and only while the
+        ego is on that lane. SUMO may insert an actor seconds after it was added (s27: a leader added
+        19 m ahead was inserted 1.8 s later, when the ego had driven 21 m, and moving it to the place
+        of the moment it was added put it onto the ego)."""
         if not self._place:
             return
         ls = _ls()
         present = set(ls.vehicle.getIDList())
-        for vid, (lane, pos) in list(self._place.items()):
+        ego_here = ego_mod.EGO_ID in present
+        ego_lane = ls.vehicle.getLaneID(ego_mod.EGO_ID) if ego_here else ""
+        for vid, (lane, ahead_m) in list(self._place.items()):
             if vid in present:
-                if ls.vehicle.getLaneID(vid) == lane:
-                    ls.vehicle.moveTo(vid, lane, pos)
+                if ls.vehicle.getLaneID(vid) == lane and ego_lane == lane:
+                    pos = ls.vehicle.getLanePosition(ego_mod.EGO_ID) + ahead_m
+                    if pos < ls.vehicle.getLanePosition(vid):
+                        ls.vehicle.moveTo(vid, lane, pos)
                 del self._place[vid]
 
     def gone(self, vid: str) -> bool:
@@ -446,7 +455,7 @@ class Leader(Behaviour):
                 speed = min(speed, logic.insertable_speed(lane_len - ahead, ls.vehicletype.getDecel(CAR_TYPE),
                                                           ls.vehicletype.getTau(CAR_TYPE)))
             _spawn(self.actor, _route_from(view), view.lane_index, ahead, speed, CAR_TYPE)
-            self._place[self.actor] = (view.lane, pos)
+            self._place[self.actor] = (view.lane, pos - view.lane_pos)
             ls.vehicle.setLaneChangeMode(self.actor, ego_mod.REFERENCE_LANE_CHANGE_MODE)  # stays in the ego's lane
             log(self.actor, f"spawned leader {want:.1f} m ahead of the ego on {view.lane}", False)
         self.phase = "armed"
