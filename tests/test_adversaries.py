@@ -385,3 +385,29 @@ def test_a_leader_that_sumo_inserts_late_is_not_moved_onto_the_ego(monkeypatch):
     events = [e for e in episode.log.adversary_events] if hasattr(episode.log, "adversary_events") else None
     assert gaps, events
     assert min(gaps) > 2.0, (min(gaps), first_seen[:3], events)
+
+
+def test_a_vehicle_made_long_is_observed_long():
+    """s27: the turning truck can be a queued car given a 12 m type (vehicle.setType); the frame reader
+    had cached the car's 5 m and the layer, the trace and the scores saw the front 5 m of the bus only."""
+    import libsumo as ls
+
+    from sncosim.sumo.adversaries.kinds import _ensure_type
+    from sncosim.sumo.observe import FrameReader, vehicle_resized
+
+    scene = _scene("turning_truck")
+    with SumoSession(sumo_config(scene)):
+        for _ in range(200):
+            ls.simulationStep()
+        vid = ls.vehicle.getIDList()[0]
+        reader = FrameReader()
+
+        def length():
+            frame = reader.read()
+            return float(frame.length[list(frame.ids).index(vid)])
+
+        assert length() == pytest.approx(ls.vehicle.getLength(vid))
+        _ensure_type("sncosim_test_bus_12", "bus", length=12.0)
+        ls.vehicle.setType(vid, "sncosim_test_bus_12")
+        vehicle_resized(vid)
+        assert length() == pytest.approx(12.0)

@@ -109,11 +109,24 @@ class RawFrame:
             return self._states4
 
 
+# Vehicles whose kind or size changed while in the simulation (vehicle.setType: the turning-truck
+# adversary makes a queued car a 12 m bus) -> how often; a FrameReader re-reads a vehicle's static data
+# when this count differs from the one it cached it with (s27: the bus was observed, traced and scored
+# as the 5 m car it had been, 7 m short).
+_RESIZED: dict[str, int] = {}
+
+
+def vehicle_resized(vid: str) -> None:
+    """Call after changing ``vid``'s type, length, width or class: every FrameReader reads them again."""
+    _RESIZED[vid] = _RESIZED.get(vid, 0) + 1
+
+
 class FrameReader:
     """Reads RawFrames from the running libsumo simulation (caches per-vehicle static data)."""
 
     def __init__(self) -> None:
-        self._static: dict[str, tuple[str, float, float]] = {}  # id -> (kind, length, width)
+        # id -> (kind, length, width, vehicle_resized count when read)
+        self._static: dict[str, tuple[str, float, float, int]] = {}
         self._tls_ids: tuple[str, ...] | None = None
         self._subscribed: tuple[str, float] | None = None
 
@@ -167,10 +180,12 @@ class FrameReader:
         lanes = []
         kinds = []
         static = self._static
+        resized = _RESIZED
         for i, vid in enumerate(ids):
             st = static.get(vid)
-            if st is None:
-                st = (kind_of_vclass(veh.getVehicleClass(vid)).value, veh.getLength(vid), veh.getWidth(vid))
+            if st is None or (resized and st[3] != resized.get(vid, 0)):
+                st = (kind_of_vclass(veh.getVehicleClass(vid)).value, veh.getLength(vid), veh.getWidth(vid),
+                      resized.get(vid, 0))
                 static[vid] = st
             kinds.append(st[0])
             ln[i] = st[1]
@@ -186,7 +201,7 @@ class FrameReader:
             i = n_v + j
             st = static.get(pid)
             if st is None:
-                st = (AgentKind.PEDESTRIAN.value, per.getLength(pid), per.getWidth(pid))
+                st = (AgentKind.PEDESTRIAN.value, per.getLength(pid), per.getWidth(pid), 0)
                 static[pid] = st
             kinds.append(st[0])
             ln[i] = st[1]

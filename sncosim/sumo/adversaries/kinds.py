@@ -16,6 +16,7 @@ from sncosim.roadmap import RoadMap
 from sncosim.sumo import ego as ego_mod
 from sncosim.sumo.adversaries import logic
 from sncosim.sumo.adversaries.junction import EgoView, JunctionTracker, LanePath, angle_between, conflict
+from sncosim.sumo.observe import vehicle_resized
 
 ADV_PREFIX = "adv"  # ids of spawned actors: adv<k>_<kind>[_<n>]
 CAR_TYPE = "sncosim_adv_car"
@@ -407,6 +408,7 @@ class TurningTruck(CrossingFoe):
             tid = f"sncosim_adv_{self.vclass}_{self.cfg.length_m:.0f}"
             _ensure_type(tid, self.vclass, length=self.cfg.length_m)
             ls.vehicle.setType(front, tid)
+            vehicle_resized(front)
             log(front, f"queued {front} on {ls.vehicle.getLaneID(front)} made a {self.cfg.length_m:.0f} m "
                        f"{self.vclass}", False)
             return front
