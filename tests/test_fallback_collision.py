@@ -21,7 +21,7 @@ from sncosim.fallback.prediction import (
     make_predictor,
 )
 from sncosim.geometry import project_to_extended_polyline
-from sncosim.types import Lane
+from sncosim.types import Lane, Trajectory
 from tests import junction_microscenes as ms
 
 RM = ms.roadmap()
@@ -289,6 +289,29 @@ def test_changing_lanes_in_front_of_a_faster_car_is_the_egos_collision():
     assert "collision_agent" in fails(obs, change)[0]
     cutting_in = ms.observation(v=8.0, agents=(_yawing("C", -6.0, ms.LANE_W, -0.12, 0.0, 14.0, "e_0"),))
     assert "collision_agent" not in fails(cutting_in, ms.constant(cutting_in))[0]  # its move: not the ego's
+
+
+def test_turning_in_front_of_a_crossing_car_is_the_egos_collision():
+    """s27, stress grid: the ego turned right (heading 70 deg -> 0) into the lane of a red-light runner
+    crossing from its left at 6.7 m/s and was caught from behind. In the ego's frame the runner's
+    eastward drive was a sideways move towards it, so it passed as a follower closing in; a follower
+    must already be heading the ego's way (within 60 deg) now. The same car coming up from behind in
+    line (heading as the ego) still is not the ego's collision."""
+    dt, v = 0.1, 4.4
+    t = dt * np.arange(41)
+    heading = np.radians(70.0) * (1.0 - np.clip(t / 1.5, 0.0, 1.0))
+    x = np.concatenate([[0.0], np.cumsum(v * dt * np.cos(heading[:-1]))])
+    y = np.concatenate([[0.0], np.cumsum(v * dt * np.sin(heading[:-1]))])
+    states = np.zeros((41, 7))
+    states[:, 0], states[:, 1], states[:, 2], states[:, 3] = x, y, heading, v
+    runner = ms.agent("R", -10.0, y[-1], theta=0.0, v=6.7)  # heading east in the lane the ego turns into
+    obs = dataclasses.replace(ms.observation(v=v, agents=(runner,)),
+                              ego=dataclasses.replace(ms.observation(v=v).ego, theta=heading[0]))
+    turn = Trajectory(t0=0.0, dt=dt, states=states)
+    assert "collision_agent" in fails(obs, turn)[0]
+    behind = ms.agent("B", -8.0, 0.0, v=12.0)  # in line behind an ego driving straight
+    straight = ms.observation(v=v, agents=(behind,))
+    assert "collision_agent" not in fails(straight, ms.constant(straight))[0]
 
 
 def test_agents_running_into_a_stopped_ego_are_not_its_collision_or_ttc():

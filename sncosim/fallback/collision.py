@@ -179,7 +179,7 @@ def collision_failures(
             rel_lon = dx[ni, ti, mi] * np.cos(eth[ni, ti]) + dy[ni, ti, mi] * np.sin(eth[ni, ti])
             rear = (rel_lon < 0) & (np.cos(ath[mi, ti] - eth[ni, ti]) > SAME_DIRECTION_COS)
             if rear.any():
-                rear &= _follower_closed_in(ex, ey, eth, ax, ay, vehicle.width, p_wid, ni, ti, mi)
+                rear &= _follower_closed_in(ex, ey, eth, ax, ay, ath, vehicle.width, p_wid, ni, ti, mi)
             pair = ni * len(sel) + mi
             order = np.lexsort((ti, pair))
             first_of_pair = np.ones(len(order), bool)
@@ -248,13 +248,17 @@ def collision_failures(
     return out, first
 
 
-def _follower_closed_in(ex, ey, eth, ax, ay, ego_width, agent_width, ni, ti, mi) -> np.ndarray:
+def _follower_closed_in(ex, ey, eth, ax, ay, ath, ego_width, agent_width, ni, ti, mi) -> np.ndarray:
     """For contacts (ni, ti, mi) with a same-direction agent behind the ego: True where the agent
-    closed in, False where the ego's own sideways move did (s26). In the frame of the ego now: the
-    agent was in line behind it (laterally overlapping) or moved towards it at least as far as the ego
-    moved towards the agent. A lane change in front of a faster car in the next lane was excused as
-    that car running into the ego's rear (ml+fallback, arterial, the held-out matrix's last collision)."""
+    closed in, False where the ego's own sideways move did (s26). The agent was a follower already
+    now (heading within 60 deg of the ego's, SAME_DIRECTION_COS), and in the frame of the ego now it
+    was in line behind it (laterally overlapping) or moved towards it at least as far as the ego moved
+    towards the agent. A lane change in front of a faster car in the next lane was excused as that car
+    running into the ego's rear (ml+fallback, arterial, the held-out matrix's last collision), and so
+    was a right turn in front of a red-light runner crossing from the left (s27, stress grid: the
+    runner's eastward drive is a sideways move towards an ego heading north-east)."""
     ox, oy, c0, s0 = ex[0, 0], ey[0, 0], np.cos(eth[0, 0]), np.sin(eth[0, 0])
+    following = np.cos(ath[mi, 0] - eth[0, 0]) > SAME_DIRECTION_COS
 
     def lateral(x, y):  # m, left of the ego's heading now, from its position now
         return -(x - ox) * s0 + (y - oy) * c0
@@ -262,7 +266,7 @@ def _follower_closed_in(ex, ey, eth, ax, ay, ego_width, agent_width, ni, ti, mi)
     start, at_contact = lateral(ax[mi, 0], ay[mi, 0]), lateral(ax[mi, ti], ay[mi, ti])
     side = np.where(start >= 0.0, 1.0, -1.0)
     in_line = np.abs(start) < 0.5 * (ego_width + agent_width[mi])
-    return in_line | ((start - at_contact) * side >= lateral(ex[ni, ti], ey[ni, ti]) * side)
+    return following & (in_line | ((start - at_contact) * side >= lateral(ex[ni, ti], ey[ni, ti]) * side))
 
 
 class LazyCollisionCheck:
