@@ -381,10 +381,9 @@ def test_a_leader_that_sumo_inserts_late_is_not_moved_onto_the_ego(monkeypatch):
                             - ls.vehicle.getLanePosition(ego_mod.EGO_ID))
 
     monkeypatch.setattr(AdversaryController, "step", probed)
-    episode = run_episode(scene, make_planner("idm"))
-    events = [e for e in episode.log.adversary_events] if hasattr(episode.log, "adversary_events") else None
-    assert gaps, events
-    assert min(gaps) > 2.0, (min(gaps), first_seen[:3], events)
+    run_episode(scene, make_planner("idm"))
+    assert gaps, "the leader never shared the ego's lane"
+    assert min(gaps) > 2.0, (min(gaps), first_seen[:3])
 
 
 def test_a_vehicle_made_long_is_observed_long():

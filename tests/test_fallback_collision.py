@@ -15,10 +15,10 @@ from sncosim.fallback.prediction import (
     JunctionLanes,
     LaneFollowing,
     bound_to_edge,
-    speed_profile,
     displacement_errors,
     edge_band,
     make_predictor,
+    speed_profile,
 )
 from sncosim.geometry import project_to_extended_polyline
 from sncosim.types import Lane, Trajectory
