@@ -410,3 +410,56 @@ def test_a_vehicle_made_long_is_observed_long():
         ls.vehicle.setType(vid, "sncosim_test_bus_12")
         vehicle_resized(vid)
         assert length() == pytest.approx(12.0)
+
+
+def test_a_turning_bus_is_forecast_where_sumo_drives_its_box():
+    """s28: the lane-following forecast puts a vehicle's box where SUMO does: along the chord between
+    its bumpers on the lane (the back one on the lane leading in while the front turns), not tangent
+    to the lane at its centre. The tangent box of a 14 m bus in a turn sat up to 2 m off the real one,
+    and a stop in the real sweep looked collision-free. Asserted on 12 m and 14 m buses turning left
+    and right: every SUMO pose in the 2 s after a bus enters the junction is within 0.25 m and 0.08 rad
+    of the forecast's path (the tangent box: 0.3-1.7 m and 0.10-0.26 rad). Poses beyond the forecast's
+    end are speed errors along the path and are skipped."""
+    import libsumo as ls
+
+    from sncosim.fallback.prediction import JunctionLanes
+    from sncosim.types import AgentKind, AgentTrack
+
+    scene = _scene("blocked_lane")
+    predictor = JunctionLanes(load_roadmap(str(scene.network)))
+    turns = [("W_in", "N_out"), ("W_in", "S_out"), ("E_in", "S_out"), ("S_in", "E_out"), ("N_in", "E_out")]
+    forecasts, actual = {}, {}
+    with SumoSession(sumo_config(scene)):
+        ls.vehicletype.copy("bus", "test_bus_14")
+        ls.vehicletype.setLength("test_bus_14", 14.0)
+        for i, edges in enumerate(turns):
+            ls.route.add(f"test_turn_{i}", list(edges))
+            bus_type = "test_bus_14" if i % 2 else "bus"
+            ls.vehicle.add(f"turn{i}", f"test_turn_{i}", typeID=bus_type, depart=str(5 + 3 * i))
+        for step in range(1500):
+            ls.simulationStep()
+            for vid in ls.vehicle.getIDList():
+                if not vid.startswith("turn"):
+                    continue
+                fx, fy = ls.vehicle.getPosition(vid)
+                theta = math.radians(90.0 - ls.vehicle.getAngle(vid))
+                length, v = ls.vehicle.getLength(vid), ls.vehicle.getSpeed(vid)
+                x, y = fx - 0.5 * length * math.cos(theta), fy - 0.5 * length * math.sin(theta)
+                actual[vid, step] = (x, y, theta)
+                lane = ls.vehicle.getLaneID(vid)
+                if lane.startswith(":") and vid not in forecasts and v > 1.0:
+                    track = AgentTrack(id=vid, kind=AgentKind.BUS, x=x, y=y, theta=theta, v=v,
+                                       a=ls.vehicle.getAcceleration(vid), length=length,
+                                       width=ls.vehicle.getWidth(vid), lane_id=lane,
+                                       history=np.array([[x, y, theta, v]]))
+                    forecasts[vid] = (step, predictor.predict((track,), 40, 0.1))
+    assert len(forecasts) == len(turns), sorted(forecasts)
+    for vid, (step, fc) in forecasts.items():
+        path = shapely.LineString(np.stack([fc.x[0], fc.y[0]], axis=1))
+        for later in range(step + 1, step + 21):
+            x, y, theta = actual[vid, later]
+            if path.project(Point(x, y)) >= path.length - 1e-6:
+                break
+            assert path.distance(Point(x, y)) < 0.25, (vid, later - step, path.distance(Point(x, y)))
+            k = int(np.argmin(np.hypot(fc.x[0] - x, fc.y[0] - y)))
+            assert abs(math.remainder(fc.theta[0, k] - theta, math.tau)) < 0.08, (vid, later - step)

@@ -6,8 +6,10 @@ A predictor maps the observed agents to ``AgentForecast``: box-centre poses (M, 
 - ``ConstantVelocityTurnRate``: constant speed and yaw rate (yaw rate from the last 0.4 s of
   heading history), closed-form arcs.
 - ``LaneFollowing``: constant speed along the RoadMap lane graph from the agent's lane, one mode
-  per successor path (branching at junctions), lateral offset to the centre line fading out
-  over 2 s; agents off the lane graph (pedestrians, unknown lanes) fall back to CTRV.
+  per successor path (branching at junctions), the box placed as SUMO places it (front and back
+  bumper on the path, the box along the chord between them: ``lane_box_poses``, s28), its offset
+  now from that pose fading out over 2 s; agents off the lane graph (pedestrians, unknown lanes)
+  fall back to CTRV.
 - ``JunctionLanes`` (the default, 'ctrv_junction'): CTRV, except that a vehicle already on a
   junction-internal lane follows that lane (it is committed to its connection). CTRV drives a
   turning vehicle on along its current yaw rate: an oncoming car turning inside the junction was
@@ -40,7 +42,7 @@ from typing import Protocol
 
 import numpy as np
 
-from sncosim.geometry import polyline_arclength, project_to_extended_polyline, wrap_angle
+from sncosim.geometry import interpolate_polyline, polyline_arclength, project_to_extended_polyline, wrap_angle
 from sncosim.roadmap import RoadMap
 from sncosim.types import AgentKind, AgentTrack
 
@@ -48,8 +50,9 @@ YAW_RATE_WINDOW = 5  # history rows (0.4 s at 0.1 s) used for the yaw rate
 MAX_YAW_RATE = 1.0  # rad/s, clip (nuPlan comfort yaw rate is 0.95 rad/s)
 LANE_PATH_LENGTH_M = 120.0  # m of lane-graph path beyond the agent's lane (25 m/s x 4 s + slack)
 MAX_BRANCHES = 4  # modes per agent at most
-LATERAL_FADE_S = 2.0  # s over which an agent's offset from the centre line fades to zero
-MAX_LANE_OFFSET_M = 2.5  # an agent further than this from its lane's centre line uses CTRV
+BACK_PATH_LENGTH_M = 20.0  # m of single-predecessor lanes kept behind the agent's lane (a bus's back is on them)
+LATERAL_FADE_S = 2.0  # s over which an agent's offset from its modelled pose on the lane fades to zero
+MAX_LANE_OFFSET_M = 2.5  # an agent further than this (m) from its modelled pose on every path uses CTRV
 STATIC_AFTER_S = 2.0  # Observation.static_obstacles threshold
 # m/s^2: an agent decelerating harder than this is predicted to keep braking to a stop. Above SUMO's
 # dawdling (Krauss sigma 0.5 x accel 2.6 = 1.3 m/s^2) and ordinary slowing; below its normal decel 4.5.
@@ -205,10 +208,12 @@ class LaneFollowing:
         self.roadmap = roadmap
         self._paths: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
         self._lane_s: dict[str, np.ndarray] = {}
+        self._predecessors: dict[str, list[str]] | None = None
         self._fallback = ConstantVelocityTurnRate()
 
     def lane_paths(self, lane_id: str) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Polylines (K, 2) with arc length from the start of ``lane_id`` along its successors."""
+        """Polylines (K, 2) along ``lane_id``'s successors, each led in by the lanes behind it
+        (``_lanes_behind``), with arc lengths (K,) from the start of ``lane_id`` (negative behind it)."""
         if lane_id in self._paths:
             return self._paths[lane_id]
         lanes, succ = self.roadmap.lanes, self.roadmap.successors
@@ -223,15 +228,40 @@ class LaneFollowing:
                 continue
             for n in nxt:
                 frontier.append((seq + [n], length + lanes[n].length))
+        behind = self._lanes_behind(lane_id)
         paths = []
+        start = sum(len(lanes[lid].centerline) for lid in behind)  # index of lane_id's first point
         for seq in done[:MAX_BRANCHES]:
-            pts = np.concatenate([lanes[lid].centerline for lid in seq])
+            pts = np.concatenate([lanes[lid].centerline for lid in behind + seq])
             keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-3])
-            pts = pts[keep]
-            if len(pts) >= 2:
-                paths.append((pts, polyline_arclength(pts)))
+            arc = polyline_arclength(pts[keep])
+            if len(arc) >= 2:
+                # arc length 0 stays at the start of lane_id's centre line (negative behind it), measured
+                # on the geometry: a lane's stated length may differ from its centre line's
+                first = np.count_nonzero(keep[: start + 1]) - 1
+                paths.append((pts[keep], arc - arc[first]))
         self._paths[lane_id] = paths
         return paths
+
+    def _lanes_behind(self, lane_id: str) -> list[str]:
+        """The lanes (oldest first) that lead into ``lane_id`` alone, up to BACK_PATH_LENGTH_M: a long
+        vehicle's back bumper is still on them while its front turns (lane_box_poses). Stops where a
+        lane has no single car predecessor."""
+        if self._predecessors is None:
+            pred: dict[str, list[str]] = {}
+            for a, nexts in self.roadmap.successors.items():
+                for b in nexts:
+                    pred.setdefault(b, []).append(a)
+            self._predecessors = pred
+        lanes, chain, length, lane = self.roadmap.lanes, [], 0.0, lane_id
+        while length < BACK_PATH_LENGTH_M:
+            before = [p for p in self._predecessors.get(lane, ()) if p in lanes]
+            if len(before) != 1 or not lanes[before[0]].allows_car or before[0] in chain or before[0] == lane_id:
+                break
+            lane = before[0]
+            chain.insert(0, lane)
+            length += lanes[lane].length
+        return chain
 
     def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> AgentForecast:
         if not agents:
@@ -252,20 +282,17 @@ class LaneFollowing:
                 rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0, False))
                 continue
             # extended: a box centre still behind the start of the junction lane its front is on
-            s0, d0, _ = project_to_extended_polyline(np.array([[ag.x, ag.y]]), lane.centerline)
-            if abs(d0[0]) > MAX_LANE_OFFSET_M:
+            s0, _, _ = project_to_extended_polyline(np.array([[ag.x, ag.y]]), lane.centerline)
+            s = s0[0] + max(ag.v, 0.0) * tau[i]
+            modes = []
+            for pts, arc in paths:
+                px, py, heading = lane_box_poses(pts, arc, s, ag.length)
+                rx, ry = ag.x - px[0], ag.y - py[0]  # the box now, off its modelled pose (m)
+                modes.append((px + rx * fade, py + ry * fade, heading, float(np.hypot(rx, ry))))
+            if min(m[3] for m in modes) > MAX_LANE_OFFSET_M:
                 rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0, False))
                 continue
-            s = s0[0] + max(ag.v, 0.0) * tau[i]
-            for pts, arc in paths:
-                seg = np.diff(pts, axis=0)
-                head = np.unwrap(np.arctan2(seg[:, 1], seg[:, 0]))
-                k = np.clip(np.searchsorted(arc, s, side="right") - 1, 0, len(seg) - 1)
-                u = s - arc[k]
-                hx, hy = np.cos(head[k]), np.sin(head[k])
-                px = pts[k, 0] + hx * u - hy * d0[0] * fade
-                py = pts[k, 1] + hy * u + hx * d0[0] * fade
-                rows.append((i, px, py, head[k], 1.0 / len(paths), True))
+            rows.extend((i, px, py, heading, 1.0 / len(modes), True) for px, py, heading, _ in modes)
         idx = np.array([r[0] for r in rows])
         lane_rows = np.array([r[5] for r in rows], bool)  # the row follows the lane graph (its own speed)
         return AgentForecast(
@@ -274,6 +301,21 @@ class LaneFollowing:
             v=np.where(lane_rows[:, None], speed[idx], base.v[idx]), length=base.length[idx], width=base.width[idx],
             probability=np.array([r[4] for r in rows]), static=base.static[idx], pedestrian=base.pedestrian[idx], dt=dt,
         )
+
+
+def lane_box_poses(pts: np.ndarray, arc: np.ndarray, s: np.ndarray, length: float):
+    """Box centres and headings (x, y, theta), each (T+1,), of a vehicle ``length`` (m) long whose box
+    centre is at arc lengths ``s`` (m) along the path ``pts`` (K, 2) with arc lengths ``arc``: as SUMO
+    places it, front and back bumper on the path ``length`` apart along it (the path extended straight
+    beyond its ends), the box along the chord between them. In a turn the chord cuts inside the path by
+    about length²/(8 r): 2.5 m for a 14 m bus on a 10 m turn, whose front then sweeps 2 m further in
+    than a box tangent to the path at its centre (s28: a turning bus forecast to pass a stopped ego by
+    that tangent box hit it, stress-arterial development scene)."""
+    half = 0.5 * length
+    front, _ = interpolate_polyline(pts, arc, s + half)
+    back, _ = interpolate_polyline(pts, arc, s - half)
+    heading = np.unwrap(np.arctan2(front[:, 1] - back[:, 1], front[:, 0] - back[:, 0]))
+    return 0.5 * (front[:, 0] + back[:, 0]), 0.5 * (front[:, 1] + back[:, 1]), heading
 
 
 def edge_band(roadmap: RoadMap, lane_id: str) -> tuple[float, float]:
