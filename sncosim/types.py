@@ -252,7 +252,8 @@ class Decision:
     """What the fallback layer decided at one step.
 
     ``label`` is 'feasible' (the proposal runs), 'fallback' (a candidate replaced it) or
-    'emergency' (no candidate was feasible; the least harmful stop runs).
+    'emergency' (no candidate was feasible; the least harmful stop runs, or, inside a junction where
+    every stop would be hit, a move that clears the foe's path: fallback.decide stage 6b).
     ``failed_checks`` names every check the proposal failed (the causes of the paper's Fig. 6).
     """
 

@@ -108,7 +108,8 @@ def test_a_lane_change_is_predicted_on_its_own_edge_not_into_the_oncoming_lane()
 def test_a_cut_in_within_the_edge_is_still_predicted():
     """A car on the left lane of a two-lane edge turning right keeps CTRV's path into the right lane
     (the ego's); only beyond the edge's right side is it held back."""
-    two = dataclasses.replace(RM, lanes={**RM.lanes, "e_1": Lane("e_1", "e", 1, np.array([(-100.0, ms.LANE_W), (ms.JUNCTION_X - 10.0, ms.LANE_W)]),
+    left_line = np.array([(-100.0, ms.LANE_W), (ms.JUNCTION_X - 10.0, ms.LANE_W)])
+    two = dataclasses.replace(RM, lanes={**RM.lanes, "e_1": Lane("e_1", "e", 1, left_line,
                                                                  ms.LANE_W, 13.89, True, False, 150.0)},
                               edge_lanes={**RM.edge_lanes, "e": ("e_0", "e_1")})
     cut_in = _yawing("C", -50.0, ms.LANE_W, 0.0, -0.1, 10.0, "e_1")
@@ -314,9 +315,17 @@ def test_turning_in_front_of_a_crossing_car_is_the_egos_collision():
     assert "collision_agent" not in fails(straight, ms.constant(straight))[0]
 
 
-def test_agents_running_into_a_stopped_ego_are_not_its_collision_or_ttc():
+def test_a_vehicle_running_into_a_stopped_ego_is_a_collision_but_a_pedestrian_and_ttc_are_not():
+    """s28: a stop is no refuge from a vehicle whose forecast runs into it (a turning bus's sweep hit
+    the ego the layer had stopped in it: that stop had passed as collision-free, being hit at rest
+    not being the ego's fault). A pedestrian walking into the stopped ego still does not count (the ego
+    can do nothing about it), and TTC is only the moving ego's."""
     oncoming = ms.agent("O", 20.0, 0.0, theta=np.pi, v=8.0)
     obs = ms.observation(v=0.0, agents=(oncoming,))
+    causes, first = fails(obs, ms.constant(obs))
+    assert causes == {"collision_agent"} and 15 <= first <= 25  # 20 m minus the boxes' 4.8 m at 8 m/s
+    walker = ms.agent("P", 6.0, 0.0, theta=np.pi, v=1.4, kind=ms.AgentKind.PEDESTRIAN, length=0.5, width=0.5)
+    obs = ms.observation(v=0.0, agents=(walker,))
     assert fails(obs, ms.constant(obs))[0] == set()
 
 
@@ -336,9 +345,9 @@ def test_creeping_into_a_car_that_stands_still_is_the_egos_collision():
         assert fails(far, ms.constant(far))[0] == set()
         close = ms.observation(v=0.0, agents=(dataclasses.replace(queue, x=front + 0.03),))
         assert fails(close, ms.constant(close))[0] == set()
-    # a moving agent that runs into the creeping ego is still not the ego's collision
-    oncoming = ms.agent("O", 20.0, 0.0, theta=np.pi, v=8.0)
-    obs = ms.observation(v=0.05, agents=(oncoming,))
+    # a car that comes up from behind the creeping ego still is not its collision
+    follower = ms.agent("F", -8.0, 0.0, v=6.0)
+    obs = ms.observation(v=0.05, agents=(follower,))
     assert not fails(obs, ms.constant(obs))[0] & {"collision_agent", "collision_static"}
 
 
@@ -357,3 +366,39 @@ def test_edge_bounding_on_straight_lanes_in_one_pass_is_bound_to_edge(y, theta, 
     x, yy, th = bound_to_edge(ref.x[0], ref.y[0], ref.theta[0], line, edge_band(rm, "e_0"), length / 2, agent.width / 2)
     assert np.allclose(got.x[0], x, atol=1e-9) and np.allclose(got.y[0], yy, atol=1e-9)
     assert np.allclose(np.cos(got.theta[0] - th), 1.0, atol=1e-12)
+
+
+def test_a_car_crossing_at_60_deg_into_the_side_of_a_stopped_ego_is_not_a_follower():
+    """s28, stress grid: stopped in a left turn 59.6 deg off a red-light runner's heading, the ego was
+    hit in the side by the runner coming up from behind-right; within 60 deg the runner passed as a
+    follower and every stop looked collision-free. A follower heads within 45 deg of the ego now (the
+    close-call metric's following encounter); one in line behind the stopped ego still is not its
+    collision."""
+    theta = 1.5708 + 1.04  # the ego's heading, 59.6 deg left of the runner's (north)
+    runner = ms.agent("R", -2.8, -16.3, theta=1.5708, v=6.0)
+    obs = dataclasses.replace(ms.observation(v=0.0, agents=(runner,)),
+                              ego=dataclasses.replace(ms.observation(v=0.0).ego, theta=theta))
+    assert "collision_agent" in fails(obs, ms.constant(obs))[0]
+    behind = ms.agent("B", -8.0 * np.cos(theta), -8.0 * np.sin(theta), theta=theta - 0.3, v=6.0)
+    obs = dataclasses.replace(ms.observation(v=0.0, agents=(behind,)),
+                              ego=dataclasses.replace(ms.observation(v=0.0).ego, theta=theta))
+    assert "collision_agent" not in fails(obs, ms.constant(obs))[0]
+
+
+def test_lane_paths_start_at_their_lane_measured_on_the_geometry():
+    """s28: a lane path is led in by the lanes behind its lane (a bus's back bumper is still on them);
+    arc length 0 stays at the start of the lane's own centre line even where a lane's stated length
+    differs from its centre line's (netconvert's lengths do, up to 4 m on Monaco's internal lanes).
+    The left turn ':j_3_0' is led in by ':j_2_0' and 'e_0'."""
+    from sncosim.fallback.prediction import JunctionLanes
+
+    lanes = dict(RM.lanes)
+    lanes["e_0"] = dataclasses.replace(lanes["e_0"], length=lanes["e_0"].length + 3.0)  # stated longer
+    predictor = JunctionLanes(dataclasses.replace(RM, lanes=lanes))
+    (pts, arc), = predictor.lane_paths(":j_3_0")
+    start = int(np.flatnonzero(np.all(np.isclose(pts, lanes[":j_3_0"].centerline[0]), axis=1))[0])
+    assert arc[start] == pytest.approx(0.0, abs=1e-9)
+    behind = float(np.hypot(*np.diff(np.concatenate([lanes["e_0"].centerline, lanes[":j_2_0"].centerline]),
+                                       axis=0).T).sum())
+    assert arc[0] == pytest.approx(-behind)
+    assert np.all(np.diff(arc) > 0)

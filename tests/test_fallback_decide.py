@@ -368,3 +368,52 @@ def test_an_imminent_threat_brakes_hard_at_once():
     obs = _stopped_car_ahead(12.0)  # a comfortable stop touches it within a second and a half
     d = decide(obs, ms.constant(obs), CONTEXT, harsh_before=False)
     assert not d.confirming and d.executed.states[:, 4].min() < -4.05
+
+
+def test_a_foe_that_would_hit_every_stop_is_cleared_by_breaking_only_right_of_way():
+    """Stage 6b (s28): the ego at 4 m/s stands across the path of a car coming from its right at
+    8 m/s that reaches it in 1.2 s. Every stop is hit there; the move that drives on clears the car's
+    path in time. It wins only if right_of_way is the one legality cause it breaks (a red light, the
+    kerb or the wrong way are never a way out), and no move wins whose boxes meet the car."""
+    from sncosim.fallback.collision import LazyCollisionCheck
+    from sncosim.fallback.decide import clearing_move
+    from sncosim.fallback.filters import CandidateScreen
+
+    crossing = ms.agent("X", 2.0, -13.0, theta=np.pi / 2, v=8.0)  # its front reaches the ego's side at 1.2 s
+    obs = ms.observation(v=4.0, agents=(crossing,))
+    stop = ms.constant(obs, a0=-3.0).states
+    stop[:, 3] = np.maximum(stop[:, 3], 0.0)
+    stop[:, 0] = np.concatenate([[0.0], np.cumsum(stop[:-1, 3] * 0.1)])
+    go = ms.constant(obs, a0=2.0).states
+    states = np.stack([stop, go])
+    check = LazyCollisionCheck(states, obs.vehicle, _ctrv_forecast(obs), CONTEXT.config.collision)
+    check.check(np.array([0]))
+    assert check.unsafe[0], "the stop should be hit where it ends"
+    ok = np.ones(2, bool)
+    only_yield = CandidateScreen(comfort_ok=ok, physical_ok=ok, legal_ok=~ok, failure_count=np.ones(2, int),
+                                 yield_only=ok)
+    assert clearing_move(ms.constant(obs).states, only_yield, check) == 1
+    other_rule = CandidateScreen(comfort_ok=ok, physical_ok=ok, legal_ok=~ok, failure_count=np.ones(2, int),
+                                 yield_only=~ok)
+    assert clearing_move(ms.constant(obs).states, other_rule, check) is None
+    too_slow = ms.constant(obs, a0=-1.5).states  # slowing on from 4 m/s: still in the car's path when it arrives
+    slow_check = LazyCollisionCheck(np.stack([stop, too_slow]), obs.vehicle, _ctrv_forecast(obs),
+                                    CONTEXT.config.collision)
+    assert clearing_move(ms.constant(obs).states, only_yield, slow_check) is None
+
+
+def _ctrv_forecast(obs, steps=40, dt=0.1):
+    return ConstantVelocityTurnRate().predict(obs.agents, steps, dt)
+
+
+def test_yield_only_is_right_of_way_and_nothing_else():
+    """Stage 6b's pool: a candidate failing right_of_way alone; one that also runs a red light, leaves
+    the road or drives the wrong way is not in it, nor one that breaks no rule (stage 5's)."""
+    from sncosim.fallback.filters import yield_only
+
+    masks = {cause: np.zeros(4, bool) for cause in ("red_light", "right_of_way", "off_drivable", "wrong_way")}
+    masks["right_of_way"][[0, 1, 2]] = True
+    masks["red_light"][1] = True
+    masks["wrong_way"][2] = True
+    assert yield_only(masks, 4).tolist() == [True, False, False, False]
+    assert not yield_only({}, 3).any()

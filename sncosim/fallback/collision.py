@@ -8,9 +8,10 @@ ego's corridor, bent by the ego's curvature) gives the bumper gap for the RSS sa
 time-to-collision (gap / closing speed) and time headway (gap / ego speed) are the close-call
 metric's (SUMO SSM's) following encounters only: a vehicle within 45 deg of the ego's heading in
 the band of half widths + 0.2 m, headway above 0.5 m/s (sncosim.metrics.footprints). State 0 (now) is
-not checked (no plan can change it); being run into from behind by a same-direction agent, or
-while at rest by a moving one, is not the ego's fault (nuPlan's at-fault rule) and does not count
-(creeping at rest speed closer to an agent that stands still does), and TTC is
+not checked (no plan can change it); being run into from behind by a same-direction agent is not
+the ego's fault (nuPlan's at-fault rule) and does not count, nor is a pedestrian walking into the
+ego at rest; a vehicle driving into the ego at rest counts (s28: a stop inside a turning bus's sweep is
+no refuge), and so does creeping at rest speed closer to an agent that stands still; TTC is
 only defined while the ego moves; a longitudinal metric fails only where it is both
 below its threshold and worse than at state 0, so a plan that resolves a cut-in passes.
 """
@@ -37,13 +38,14 @@ CAUSES = ("collision_agent", "collision_static", "unsafe_distance", "ttc", "head
 CORRIDOR_MARGIN_M = 0.3  # m added to the half widths when deciding "in the ego's path" (RSS)
 LEADER_RANGE_M = 80.0  # m, agents further ahead are not leaders
 SAME_DIRECTION_COS = 0.5  # |heading difference| < 60 deg: a leader for RSS
-MIN_SPEED = 0.1  # m/s, below this the ego is at rest (no TTC, not at fault when hit)
+MIN_SPEED = 0.1  # m/s, below this the ego is at rest (no TTC; a pedestrian walking into it does not count)
 # Creeping is not rest (s24): exempting every state below MIN_SPEED let speed keeping creep the ego at
 # 0.01-0.09 m/s into the stopped car ahead over seconds (10 of ml+fallback's 16 collisions in the
 # held-out evaluation, s23, all typed stopped_ego by nuPlan's rule and counted by the paper's). A
-# state at rest is box-checked (the same margin) against agents that stand still (< MIN_SPEED), and
-# a contact counts where the ego has come closer to the agent than it is now (centre distance,
-# by more than STILL_M): holding still, or backing off, is never the ego's collision.
+# state at rest is box-checked (the same margin) against agents that stand still (< MIN_SPEED) and
+# moving vehicles (s28), and a contact counts where the ego and the agent have come closer than they
+# are now (centre distance, by more than STILL_M): holding still next to a standing car, or backing
+# off, is never the ego's collision; a vehicle driving into the standing ego is.
 STILL_M = 1e-3  # m of approach below which a state at rest has not come closer
 # TTC and headway are the close-call metric's (sncosim.metrics.footprints.agent_encounters, SUMO's
 # SSM device): a FOLLOWING encounter is a vehicle ahead heading within 45 deg of the ego, inside
@@ -156,10 +158,11 @@ def collision_failures(
     d2 = dx * dx + dy * dy
     near = d2 < (r_e + r_a + config.margin) ** 2
     near[:, 0, :] = False
-    # at rest the ego is not at fault when a moving agent runs into it (below): those need no SAT; an
-    # agent that stands still is checked at rest too (creeping into it is the ego's doing)
+    # at rest a moving pedestrian walking into the ego needs no SAT (the ego cannot avoid it); a vehicle
+    # is checked at rest too: one that stands still (creeping into it is the ego's doing), and a moving
+    # one (s28): a stop inside a turning bus's sweep is no refuge, though the bus is at fault there
     moving = s[..., V] >= MIN_SPEED  # (N, T)
-    near &= moving[..., None] | (p_v < MIN_SPEED).T[None]
+    near &= moving[..., None] | ((p_v < MIN_SPEED) | ~p_ped[:, None]).T[None]
     ni, ti, mi = np.nonzero(near)
     if len(ni):
         hit = boxes_overlap(
@@ -171,9 +174,8 @@ def collision_failures(
             hit &= ~rest | (np.sqrt(d2[ni, ti, mi]) < np.sqrt(d2[ni, 0, mi]) - STILL_M)
         # not at fault (nuPlan's convention): a same-direction agent whose centre is behind the ego's
         # runs into the ego's rear; the ego cannot avoid it by braking, so it does not count
-        # (classified at the pair's first contact: CTRV drives such a follower on through the ego);
-        # nor is being hit while at rest (nuPlan's at-fault rule: at rest only agents that stand still are
-        # in ``near``, and only contacts the ego approached are kept above)
+        # (classified at the pair's first contact: CTRV drives such a follower on through the ego); at
+        # rest only the contacts where the ego and the agent came closer are kept above
         ni, ti, mi = ni[hit], ti[hit], mi[hit]
         if len(ni):
             rel_lon = dx[ni, ti, mi] * np.cos(eth[ni, ti]) + dy[ni, ti, mi] * np.sin(eth[ni, ti])
@@ -251,14 +253,17 @@ def collision_failures(
 def _follower_closed_in(ex, ey, eth, ax, ay, ath, ego_width, agent_width, ni, ti, mi) -> np.ndarray:
     """For contacts (ni, ti, mi) with a same-direction agent behind the ego: True where the agent
     closed in, False where the ego's own sideways move did (s26). The agent was a follower already
-    now (heading within 60 deg of the ego's, SAME_DIRECTION_COS), and in the frame of the ego now it
-    was in line behind it (laterally overlapping) or moved towards it at least as far as the ego moved
-    towards the agent. A lane change in front of a faster car in the next lane was excused as that car
-    running into the ego's rear (ml+fallback, arterial, the held-out matrix's last collision), and so
-    was a right turn in front of a red-light runner crossing from the left (s27, stress grid: the
-    runner's eastward drive is a sideways move towards an ego heading north-east)."""
+    now (heading within 45 deg of the ego's, FOLLOW_COS: the close-call metric's following encounter;
+    60 deg excused a red-light runner hitting the side of an ego turning 59.6 deg off its heading, s28),
+    and in the frame of the ego now it was in line behind it (laterally overlapping) or moved towards
+    it at least as far as the ego moved towards the agent. A lane change in front of a faster car in
+    the next lane was excused as that car running into the ego's rear (ml+fallback, arterial, the
+    held-out matrix's last collision), and so was a right turn in front of a red-light runner crossing
+    from the left (s27, stress grid: the runner's eastward drive is a sideways move towards an ego
+    heading north-east). Moving or at rest alike: a car that follows a turning ego on straight, 45-60
+    deg off its heading now, is no longer excused either."""
     ox, oy, c0, s0 = ex[0, 0], ey[0, 0], np.cos(eth[0, 0]), np.sin(eth[0, 0])
-    following = np.cos(ath[mi, 0] - eth[0, 0]) > SAME_DIRECTION_COS
+    following = np.cos(ath[mi, 0] - eth[0, 0]) > FOLLOW_COS
 
     def lateral(x, y):  # m, left of the ego's heading now, from its position now
         return -(x - ox) * s0 + (y - oy) * c0

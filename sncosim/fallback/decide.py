@@ -12,7 +12,9 @@
    harder than 3 m/s³) go first, and one that keeps out of the kerb buffer (as stage 2b asks of the
    proposal) before one that enters it;
 6. emergency: when none is feasible, the least-harmful stop (emergency.py), labelled 'emergency': a
-   comfortable stop where nothing is in the way, else the jerk-limited maximum-braking stop.
+   comfortable stop where nothing is in the way, else the jerk-limited maximum-braking stop;
+   6b: inside the junction, where even that stop is forecast to be hit, a move that clears the foe's
+   path and breaks only right of way, if one keeps clear (``clearing_move``);
 7. confirm harsh braking: a choice that brakes in harder than the gentle bound (selection.GENTLE_JERK)
    right after a step that did not is replaced, for this one step, by the firmest comfortable stop
    when that stop is legal and its first predicted contact is at least CONFIRM_AFTER_S away (or
@@ -39,7 +41,7 @@ from sncosim.fallback.collision import LazyCollisionCheck
 from sncosim.fallback.context import FallbackContext
 from sncosim.fallback.filters import screen_candidates
 from sncosim.fallback.legality import bumper_travel, footprint_corners, past_route_end
-from sncosim.fallback.selection import gentle
+from sncosim.fallback.selection import COLLISION_CHUNK, gentle, l2_distances
 from sncosim.types import A, Decision, Observation, Trajectory
 
 # a proposal failing these has a bad path, not a bad speed: slowing down along it only stops short of
@@ -102,6 +104,10 @@ def decide(
     if chosen is None:
         # 6 emergency
         label, chosen = "emergency", context.emergency.choose(candidates, screen, collisions)
+        # 6b in the junction, every stop is run into: clear the foe's path
+        if collisions.first_hit[chosen] < candidates.states.shape[1] and in_junction(observation):
+            way_out = clearing_move(finite_reference(proposal, observation), screen, collisions)
+            chosen = chosen if way_out is None else way_out
 
     # 7 confirm harsh braking
     waiting = False
@@ -111,6 +117,37 @@ def decide(
             chosen, waiting = wait, True
     return Decision(label, failed, _executed(proposal, candidates.states[chosen]), proposal,
                     str(candidates.family[chosen]), confirming=waiting)
+
+
+def clearing_move(reference: np.ndarray, screen, collisions: LazyCollisionCheck) -> int | None:
+    """Stage 6b: when even the least-harmful stop is forecast to be hit (and the ego is inside the
+    junction: ``in_junction``), the physically feasible candidate whose only failed legality cause is
+    right_of_way and whose boxes stay clear with the RSS distance kept (a close call by TTC or headway
+    allowed): comfort-feasible before physically feasible, gentle before harsh, then closest to the
+    proposal (L2, eq. 6's distance), as stage 5 walks them; None when there is none. Yielding keeps
+    the ego out of a foe's way; where the ego is in it already, a stop is where the foe hits it (s28,
+    stress grid: stopped in a left turn across the lane of a red-light runner that had stopped and
+    pulled away again), and clearing the foe's path is the only move that avoids the contact."""
+    if screen.yield_only is None:
+        return None
+    pool = np.flatnonzero(screen.physical_ok & screen.yield_only)
+    if not len(pool):
+        return None
+    states = collisions.states[pool]
+    pool = pool[np.lexsort((l2_distances(states, reference), ~gentle(states), ~screen.comfort_ok[pool]))]
+    for start in range(0, len(pool), COLLISION_CHUNK):
+        chunk = pool[start : start + COLLISION_CHUNK]
+        collisions.check(chunk)
+        clear = chunk[~collisions.unsafe[chunk]]
+        if len(clear):
+            return int(clear[0])
+    return None
+
+
+def in_junction(observation: Observation) -> bool:
+    """The ego's lane is a junction-internal one (it is past its stop line, inside the junction)."""
+    lane = next((lane for lane in observation.lanes if lane.id == observation.ego_lane_id), None)
+    return lane is not None and lane.is_internal
 
 
 def waiting_stop(candidates: Candidates, screen, collisions: LazyCollisionCheck, dt: float) -> int | None:

@@ -9,7 +9,8 @@ the kerb) and nothing is in the way, a maximum-braking stop avoids nothing and i
 discomfort-braking event (session 21: 42 of ml+fallback's 49 discomfort-braking scenes in the
 held-out evaluation followed such a stop, 30 of them with no collision cause failed). With
 something in the way, the stop that collides latest still wins; where every stop collides at the
-same state, the hardest braking does (it meets the collision slower).
+same state while moving, the hardest braking does (it meets the collision slower); where it stands
+when hit (a vehicle driving into it, s28), the comfortable one does.
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from sncosim.fallback.candidates import COMFORT_STOP, EMERGENCY_STOP, Candidates
-from sncosim.fallback.collision import LazyCollisionCheck
+from sncosim.fallback.collision import MIN_SPEED, LazyCollisionCheck
 from sncosim.fallback.filters import CandidateScreen
+from sncosim.types import V
 
 
 @dataclass(frozen=True)
@@ -38,9 +40,11 @@ class LeastHarmfulStop:
         collisions.check(stops)
         hard = candidates.family[stops] == self.family
         first_hit = collisions.first_hit[stops]
-        # the gentle stop only where no stop collides; where the collision comes anyway, harder braking
-        # meets it slower
-        gentle_last = np.where(first_hit >= candidates.states.shape[1], hard, ~hard)  # T: none
+        # the gentle stop where no stop collides, or where it stands when hit (s28: a vehicle driving into
+        # the ego at rest counts); where the collision comes while moving, harder braking meets it slower
+        steps = candidates.states.shape[1]
+        at_rest = candidates.states[stops, np.minimum(first_hit, steps - 1), V] < MIN_SPEED
+        gentle_last = np.where((first_hit >= steps) | at_rest, hard, ~hard)  # T: none
         firmness = candidates.states[stops, :, 4].min(axis=1)  # most negative acceleration (m/s²)
         order = np.lexsort((firmness, gentle_last, screen.failure_count[stops], collisions.unsafe[stops],
                             -first_hit))

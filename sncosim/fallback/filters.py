@@ -29,6 +29,8 @@ class CandidateScreen:
     physical_ok: np.ndarray  # bool: within the physical preset
     legal_ok: np.ndarray  # bool: no legality cause fails (False where legality was not checked)
     failure_count: np.ndarray  # int: physical-feasibility plus legality causes failed
+    # bool: right_of_way is the only legality cause that fails (stage 6's way out, decide.clearing_move)
+    yield_only: np.ndarray | None = None
 
 
 ARC_STEP_M = 0.1  # m between the arc-length samples of a candidate's footprint (footprint_states_by_arc)
@@ -127,4 +129,12 @@ def screen_candidates(candidates: Candidates, dt: float, observation: Observatio
         physical_ok=physical_ok,
         legal_ok=~any_failure(legality_masks, count),
         failure_count=np.asarray(failure_count),
+        yield_only=yield_only(legality_masks, count),
     )
+
+
+def yield_only(legality_masks: dict[str, np.ndarray], count: int) -> np.ndarray:
+    """(count,) True where right_of_way is the one legality cause that fails (masks by cause, as
+    legality_failures gives them; a missing cause passes)."""
+    others = {cause: mask for cause, mask in legality_masks.items() if cause != "right_of_way"}
+    return legality_masks.get("right_of_way", np.zeros(count, bool)) & ~any_failure(others, count)
