@@ -373,8 +373,8 @@ def test_an_imminent_threat_brakes_hard_at_once():
 def test_a_foe_that_would_hit_every_stop_is_cleared_by_breaking_only_right_of_way():
     """Stage 6b (s28): the ego at 4 m/s stands across the path of a car coming from its right at
     8 m/s that reaches it in 1.2 s. Every stop is hit there; the move that drives on clears the car's
-    path in time. It wins only if right_of_way is the one legality cause it breaks (a red light, the
-    kerb or the wrong way are never a way out), and no move wins whose boxes meet the car."""
+    path in time and wins; a move whose boxes still meet the car never does. Which candidates may
+    try (right_of_way the only rule broken): test_yield_only_is_right_of_way_and_nothing_else."""
     from sncosim.fallback.collision import LazyCollisionCheck
     from sncosim.fallback.decide import clearing_move
     from sncosim.fallback.filters import CandidateScreen
@@ -393,9 +393,6 @@ def test_a_foe_that_would_hit_every_stop_is_cleared_by_breaking_only_right_of_wa
     only_yield = CandidateScreen(comfort_ok=ok, physical_ok=ok, legal_ok=~ok, failure_count=np.ones(2, int),
                                  yield_only=ok)
     assert clearing_move(ms.constant(obs).states, only_yield, check) == 1
-    other_rule = CandidateScreen(comfort_ok=ok, physical_ok=ok, legal_ok=~ok, failure_count=np.ones(2, int),
-                                 yield_only=~ok)
-    assert clearing_move(ms.constant(obs).states, other_rule, check) is None
     too_slow = ms.constant(obs, a0=-1.5).states  # slowing on from 4 m/s: still in the car's path when it arrives
     slow_check = LazyCollisionCheck(np.stack([stop, too_slow]), obs.vehicle, _ctrv_forecast(obs),
                                     CONTEXT.config.collision)

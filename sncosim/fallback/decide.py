@@ -96,7 +96,8 @@ def decide(
     def kerb(rows: np.ndarray) -> np.ndarray:
         return entering_kerb_buffer(candidates.states[rows], observation, legality_map)
 
-    chosen = context.selector.select(finite_reference(proposal, observation), screen, collisions,
+    reference = finite_reference(proposal, observation)
+    chosen = context.selector.select(reference, screen, collisions,
                                      kerb_entries=kerb if config.uses("legality") else None)
     if buffer_only and (chosen is None or not screen.comfort_ok[chosen]):
         return feasible
@@ -106,7 +107,7 @@ def decide(
         label, chosen = "emergency", context.emergency.choose(candidates, screen, collisions)
         # 6b in the junction, every stop is run into: clear the foe's path
         if collisions.first_hit[chosen] < candidates.states.shape[1] and in_junction(observation):
-            way_out = clearing_move(finite_reference(proposal, observation), screen, collisions)
+            way_out = clearing_move(reference, screen, collisions)
             chosen = chosen if way_out is None else way_out
 
     # 7 confirm harsh braking

@@ -207,7 +207,6 @@ class LaneFollowing:
     def __init__(self, roadmap: RoadMap) -> None:
         self.roadmap = roadmap
         self._paths: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-        self._lane_s: dict[str, np.ndarray] = {}
         self._predecessors: dict[str, list[str]] | None = None
         self._fallback = ConstantVelocityTurnRate()
 
