@@ -493,6 +493,22 @@ def test_an_ego_standing_across_a_foes_path_must_leave_before_the_foe_comes():
     assert fails(edge, ms.constant(edge)) == set()  # at the zone's edge, short of the foe's path: a waiting place
 
 
+def test_a_foe_arriving_after_the_egos_rear_has_left_the_zone_is_no_violation():
+    """s29, stress arterial J2: SUMO still listed a crossing car as a foe the ego must yield to after the
+    ego's rear had left the conflict zone; its arrival within the 1 s gap after the ego's (past) exit failed
+    every candidate, and the layer emergency-braked the ego from 7.4 to 3.5 m/s in the junction."""
+    foe = ms.agent("F", ms.JUNCTION_X + 1.6, -8.0, theta=np.pi / 2, v=6.0, lane_id="n_0")
+    obs = ms.observation(v=7.0, x=10.0, agents=(foe,))
+    rear_out = obs.vehicle.length + 1.0  # front 1 m + one length past the zone's exit
+    past = _with(obs, junction_foes=(ms.junction_foe("F", ego_distance=-3.0 - rear_out, foe_distance=5.0,
+                                                     size=3.0),))
+    assert fails(past, ms.constant(past)) == set()
+    assert fails(past, braking(past, 3.0)) == set()
+    inside = _with(obs, junction_foes=(ms.junction_foe("F", ego_distance=-3.0 - obs.vehicle.length + 1.0,
+                                                       foe_distance=5.0, size=3.0),))
+    assert fails(inside, ms.constant(inside)) == {"right_of_way"}  # its rear still in the zone, the foe 0.8 s off
+
+
 def test_a_plan_still_moving_at_its_horizon_is_taken_on_to_clear_the_zone():
     """s25, arterial J3: a plan at 3 m/s that could not clear its zone within its 4 s 'never' left it,
     so the ego crept towards a permissive left behind a foe 95 m away; at its last speed it clears in time."""

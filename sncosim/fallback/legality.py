@@ -426,7 +426,13 @@ def _yield_violation(travel, times, ego_dist, ego_exit, foe_dist, foe_exit, foe_
     """(N,) the ego enters the conflict zone while a priority foe is there or due within the gap.
 
     Distances (m) are front-bumper distances to the zone's entry / exit; exits include the
-    vehicle's own length (its rear must clear), so SUMO's exit distances get it added."""
+    vehicle's own length (its rear must clear), so SUMO's exit distances get it added. An ego whose
+    rear has already left the zone (``ego_exit`` <= 0) is past the conflict whatever the foe does: SUMO
+    still lists the foe until it reaches the conflict point, and its arrival 1 s after the ego had left
+    was a "violation" every candidate shared, so the layer emergency-braked the ego from 7.4 to 3.5 m/s
+    inside the junction it had crossed (s29, stress arterial J2, idm+fallback passiveness)."""
+    if ego_exit <= 0:
+        return np.zeros(travel.shape[0], bool)
     # an ego already at the zone's edge (waiting at an internal junction) enters it only by moving on
     t_in_e = _first_reach(travel, max(ego_dist, MOVE_ON_M), times)
     t_out_e = _exit_time(travel, ego_exit, times)
