@@ -399,6 +399,37 @@ def test_a_foe_that_would_hit_every_stop_is_cleared_by_breaking_only_right_of_wa
     assert clearing_move(ms.constant(obs).states, only_yield, slow_check) is None
 
 
+def test_where_every_stop_is_hit_a_move_touching_nothing_beats_it_inside_the_rss_distance():
+    """Stage 6b's second pass (s29, stress intersection, dev seed 1): crossing 3 m behind a cyclist at
+    4.5 m/s, with a car from the right forecast into every stop, no move keeps the RSS distance (about
+    5 m at 5 m/s); driving on at 5 m/s closes to 1 m behind the cyclist but touches nothing, and beats
+    the stop that is hit. The move breaks no rule, so it is not right_of_way-only."""
+    from sncosim.fallback.collision import LazyCollisionCheck
+    from sncosim.fallback.decide import clearing_move
+    from sncosim.fallback.filters import CandidateScreen
+    from sncosim.types import AgentKind, VehicleParams
+
+    crossing = ms.agent("X", 3.0, -13.0, theta=np.pi / 2, v=8.0)
+    bike = ms.agent("B", VehicleParams().front_from_rear_axle + 3.0 + 0.9, 0.0, v=4.5, kind=AgentKind.CYCLIST,
+                    length=1.8, width=0.6)
+    obs = ms.observation(v=5.0, agents=(crossing, bike))
+    stop = ms.constant(obs, a0=-3.0).states
+    stop[:, 3] = np.maximum(stop[:, 3], 0.0)
+    stop[:, 0] = np.concatenate([[0.0], np.cumsum(stop[:-1, 3] * 0.1)])
+    follow = ms.constant(obs, a0=0.0).states
+    check = LazyCollisionCheck(np.stack([stop, follow]), obs.vehicle, _ctrv_forecast(obs), CONTEXT.config.collision)
+    check.check(np.arange(2))
+    steps = stop.shape[0]
+    assert check.first_hit[0] < steps, "the stop should be hit"
+    assert check.unsafe[1] and check.first_hit[1] == steps, "following should break RSS and touch nothing"
+    ok = np.ones(2, bool)
+    legal = CandidateScreen(comfort_ok=ok, physical_ok=ok, legal_ok=ok, failure_count=np.zeros(2, int),
+                            yield_only=~ok)
+    assert clearing_move(ms.constant(obs).states, legal, check) == 1
+    hit_only = LazyCollisionCheck(np.stack([stop, stop]), obs.vehicle, _ctrv_forecast(obs), CONTEXT.config.collision)
+    assert clearing_move(ms.constant(obs).states, legal, hit_only) is None
+
+
 def _ctrv_forecast(obs, steps=40, dt=0.1):
     return ConstantVelocityTurnRate().predict(obs.agents, steps, dt)
 

@@ -14,7 +14,8 @@
 6. emergency: when none is feasible, the least-harmful stop (emergency.py), labelled 'emergency': a
    comfortable stop where nothing is in the way, else the jerk-limited maximum-braking stop;
    6b: inside the junction, where even that stop is forecast to be hit, a move that clears the foe's
-   path and breaks only right of way, if one keeps clear (``clearing_move``);
+   path, legal or breaking only right of way, if one keeps clear (``clearing_move``: the RSS distance
+   kept if it can be, else touching nothing);
 7. confirm harsh braking: a choice that brakes in harder than the gentle bound (selection.GENTLE_JERK)
    right after a step that did not is replaced, for this one step, by the firmest comfortable stop
    when that stop is legal and its first predicted contact is at least CONFIRM_AFTER_S away (or
@@ -122,16 +123,20 @@ def decide(
 
 def clearing_move(reference: np.ndarray, screen, collisions: LazyCollisionCheck) -> int | None:
     """Stage 6b: when even the least-harmful stop is forecast to be hit (and the ego is inside the
-    junction: ``in_junction``), the physically feasible candidate whose only failed legality cause is
-    right_of_way and whose boxes stay clear with the RSS distance kept (a close call by TTC or headway
-    allowed): comfort-feasible before physically feasible, gentle before harsh, then closest to the
-    proposal (L2, eq. 6's distance), as stage 5 walks them; None when there is none. Yielding keeps
-    the ego out of a foe's way; where the ego is in it already, a stop is where the foe hits it (s28,
-    stress grid: stopped in a left turn across the lane of a red-light runner that had stopped and
-    pulled away again), and clearing the foe's path is the only move that avoids the contact."""
+    junction: ``in_junction``), the physically feasible candidate that is legal or fails right_of_way
+    only, in two passes: first one whose boxes stay clear with the RSS distance kept (a close call by
+    TTC or headway allowed), then one whose boxes touch nothing at all (the RSS distance to a leader
+    broken: a close call, not a contact); within a pass comfort-feasible before physically feasible,
+    gentle before harsh, then closest to the proposal (L2, eq. 6's distance), as stage 5 walks them;
+    None when there is none. Yielding keeps the ego out of a foe's way; where the ego is in it already,
+    a stop is where the foe hits it (s28, stress grid: stopped in a left turn across the lane of a
+    red-light runner that had stopped and pulled away again), and clearing the foe's path is the only
+    move that avoids the contact. The second pass (s29, stress intersection, dev seed 1): crossing
+    behind a cyclist at 5 m/s, the ego could neither stop (an oncoming left-turner that did not yield
+    was forecast into every stop) nor keep the RSS distance to the cyclist; it stopped and was hit."""
     if screen.yield_only is None:
         return None
-    pool = np.flatnonzero(screen.physical_ok & screen.yield_only)
+    pool = np.flatnonzero(screen.physical_ok & (screen.legal_ok | screen.yield_only))
     if not len(pool):
         return None
     states = collisions.states[pool]
@@ -142,7 +147,8 @@ def clearing_move(reference: np.ndarray, screen, collisions: LazyCollisionCheck)
         clear = chunk[~collisions.unsafe[chunk]]
         if len(clear):
             return int(clear[0])
-    return None
+    untouched = pool[collisions.first_hit[pool] >= collisions.states.shape[1]]
+    return int(untouched[0]) if len(untouched) else None
 
 
 def in_junction(observation: Observation) -> bool:
