@@ -89,6 +89,41 @@ def _yawing(agent_id, x, y, theta, yaw_rate, v, lane_id):
     return dataclasses.replace(ms.agent(agent_id, x, y, theta=theta, v=v, lane_id=lane_id), history=hist)
 
 
+def _cut_in_forecast(obs, gap_m=6.0, v=10.2, lateral_m=ms.LANE_W, merge_s=1.5, steps=40, dt=0.1):
+    """A car ``lateral_m`` to the ego's left, its rear bumper ``gap_m`` ahead of the ego's front, driving
+    straight at ``v`` and sliding into the ego's lane over ``merge_s`` (a lateral move of its own)."""
+    from sncosim.fallback.prediction import AgentForecast
+
+    t = dt * np.arange(steps + 1)
+    x = obs.vehicle.front_from_rear_axle + obs.ego.x + gap_m + 2.25 + v * t
+    y = lateral_m * np.clip(1.0 - t / merge_s, 0.0, 1.0)
+    one = np.ones(1)
+    return AgentForecast(("C",), np.zeros(1, int), x[None], y[None], np.zeros((1, steps + 1)), np.full((1, steps + 1), v),
+                         4.5 * one, 1.8 * one, one, np.zeros(1, bool), np.zeros(1, bool), dt)
+
+
+def test_a_cut_in_is_judged_from_its_gap_now_not_as_a_new_violation():
+    """s29, stress intersection (dev seed 2): a car cutting in 6 m ahead at about the ego's speed broke
+    the RSS distance and the headway the moment it entered the ego's corridor, a relation that had no
+    value "now", so every plan but maximum braking failed and the layer emergency-braked (passiveness
+    and discomfort braking). Judged from its gap now along the ego's heading, keeping speed or easing
+    off passes; closing in on it fails; the ego's own lane change into the same short gap fails too."""
+    obs = ms.observation(v=10.0)
+    cut_in = _cut_in_forecast(obs)
+    fails = lambda plan, f: {k for k, m in collision_failures(plan.states[None], obs.vehicle, f)[0].items() if m[0]}
+    assert fails(ms.constant(obs), cut_in) == set()
+    assert fails(ms.constant(obs, a0=-1.5), cut_in) == set()
+    assert {"unsafe_distance", "headway"} <= fails(ms.constant(obs, a0=1.5), cut_in)
+    # the same car driving straight on in the next lane, and the ego moving over behind it
+    beside = _cut_in_forecast(obs, lateral_m=ms.LANE_W, merge_s=1e9)
+    beside = dataclasses.replace(beside, y=np.full_like(beside.y, ms.LANE_W))
+    change = ms.constant(obs).states.copy()
+    k = np.arange(len(change))
+    change[:, 1] = ms.LANE_W * np.clip(k / 15.0, 0.0, 1.0)
+    change[1:, 2] = np.arctan2(np.diff(change[:, 1]), np.diff(change[:, 0]))
+    assert "unsafe_distance" in fails(Trajectory(0.0, 0.1, change), beside)
+
+
 def test_a_lane_change_is_predicted_on_its_own_edge_not_into_the_oncoming_lane():
     """s25, arterial J3: CTRV carried an oncoming car's move into its leftmost lane on across the centre
     line into the ego's lane 3 s ahead (the layer slowed the ego from 8 to 4 m/s); SUMO never moves a

@@ -13,7 +13,11 @@ the ego's fault (nuPlan's at-fault rule) and does not count, nor is a pedestrian
 ego at rest; a vehicle driving into the ego at rest counts (s28: a stop inside a turning bus's sweep is
 no refuge), and so does creeping at rest speed closer to an agent that stands still; TTC is
 only defined while the ego moves; a longitudinal metric fails only where it is both
-below its threshold and worse than at state 0, so a plan that resolves a cut-in passes.
+below its threshold and worse than at state 0, so a plan that resolves a cut-in passes. An agent
+that cuts in (it was beside the ego now and moves sideways into its path by itself) is judged from
+its gap now measured along the ego's heading (s29): entering the corridor 6 m ahead it broke the RSS
+distance and the headway against no value at all, and only maximum braking passed. The ego's own
+move into a short gap is judged from state 0 as before.
 """
 
 from __future__ import annotations
@@ -201,7 +205,7 @@ def collision_failures(
     # runs on every (candidate, state, agent) triple, the metrics only on the triples inside it
     if len(corridor) < len(sel):
         dx, dy, d2 = dx[..., corridor], dy[..., corridor], d2[..., corridor]
-        r_a, ath, p_len, p_wid, p_v, p_ped = (a[corridor] for a in (r_a, ath, p_len, p_wid, p_v, p_ped))
+        r_a, ath, p_len, p_wid, p_v, p_ped, ax, ay = (a[corridor] for a in (r_a, ath, p_len, p_wid, p_v, p_ped, ax, ay))
     c, sn = np.cos(eth).astype(f4)[..., None], np.sin(eth).astype(f4)[..., None]
     lon = dx * c + dy * sn
     lat = -dx * sn + dy * c - (0.5 * s[..., KAPPA]).astype(f4)[..., None] * lon * lon
@@ -225,13 +229,13 @@ def collision_failures(
               & (np.abs(lat) < 0.5 * vehicle.width + ext_lat + LEADER_LATERAL_MARGIN_M))
     closing = v_e - v_lon
     ttc_ok = follow & (v_e > MIN_SPEED) & (closing > MIN_CLOSING_SPEED_MPS)  # TTC is the moving ego's
+    ttc_tr = np.where(ttc_ok, gap / np.where(ttc_ok, closing, 1.0), np.inf)
     ttc = np.full((n, t), np.inf)
-    np.minimum.at(ttc, (ni[ttc_ok], ti[ttc_ok]), gap[ttc_ok] / closing[ttc_ok])
-    gf = np.full((n, t), np.inf)
-    np.minimum.at(gf, (ni[follow], ti[follow]), gap[follow])
-    v = s[..., V]
-    headway = np.where(np.isfinite(gf) & (v > HEADWAY_MIN_SPEED_MPS), gf / np.maximum(v, HEADWAY_MIN_SPEED_MPS),
-                       np.inf)
+    np.minimum.at(ttc, (ni, ti), ttc_tr)
+    hw_ok = follow & (v_e > HEADWAY_MIN_SPEED_MPS)
+    hw_tr = np.where(hw_ok, gap / np.maximum(v_e, HEADWAY_MIN_SPEED_MPS), np.inf)
+    headway = np.full((n, t), np.inf)
+    np.minimum.at(headway, (ni, ti), hw_tr)
     # RSS: the nearest same-direction (60 deg) vehicle in the wider corridor, and its speed
     same = (cd > SAME_DIRECTION_COS) & ~p_ped[mi]
     g = np.full((n, t), np.inf)
@@ -241,13 +245,64 @@ def collision_failures(
     is_lead[same] = gap[same] <= g[ni[same], ti[same]]
     vf[ni[is_lead], ti[is_lead]] = v_lon[is_lead]
     has = np.isfinite(g)
+    v = s[..., V]
     dmin = rss_safe_distance(v, vf, config.rss, accel_rear=s[..., A])
     deficit = np.where(has, dmin - np.where(has, g, 0.0), -np.inf)
+    # each relation is judged against how it starts: state 0 for an agent in the corridor now; for one
+    # that cuts in (it moves sideways into the ego's path by itself, s29) its gap now, measured along
+    # the ego's heading as if it were in line already
+    b_ttc, b_hw, b_def = _cut_in_baselines(s, vehicle, dx, dy, ath, p_len, p_wid, p_v, p_ped, config)
+    cut_in = _cuts_in(ex, ey, eth, ax, ay, vehicle.width, p_wid, ni, ti, mi)
+    late = ti > 0
     tol = 1e-6
-    out["ttc"] = ((ttc[:, 1:] < config.ttc_s) & (ttc[:, 1:] < ttc[:, :1] - tol)).any(1)
-    out["headway"] = ((headway[:, 1:] < config.headway_s) & (headway[:, 1:] < headway[:, :1] - tol)).any(1)
-    out["unsafe_distance"] = ((deficit[:, 1:] > 0) & (deficit[:, 1:] > deficit[:, :1] + tol)).any(1)
+    base_ttc = np.where(cut_in, b_ttc[mi], ttc[ni, 0])
+    base_hw = np.where(cut_in, b_hw[mi], headway[ni, 0])
+    out["ttc"][ni[late & (ttc_tr < config.ttc_s) & (ttc_tr < base_ttc - tol)]] = True
+    out["headway"][ni[late & (hw_tr < config.headway_s) & (hw_tr < base_hw - tol)]] = True
+    lead = is_lead & late
+    base_def = np.where(cut_in[lead], b_def[mi[lead]], deficit[ni[lead], 0])
+    d_lead = deficit[ni[lead], ti[lead]]
+    out["unsafe_distance"][ni[lead][(d_lead > 0) & (d_lead > base_def + tol)]] = True
     return out, first
+
+
+def _cut_in_baselines(s, vehicle, dx, dy, ath, p_len, p_wid, p_v, p_ped, config):
+    """Per agent mode (M,): its TTC, headway and RSS deficit now (state 0, the same for every
+    candidate), its gap measured along the ego's heading alone (no corridor test: it is not in the
+    ego's path yet); behind or beside the ego the gap is 0. Conventions as in collision_failures."""
+    c0, s0 = math.cos(float(s[0, 0, THETA])), math.sin(float(s[0, 0, THETA]))
+    lon0 = dx[0, 0].astype(float) * c0 + dy[0, 0].astype(float) * s0
+    dth = ath[:, 0] - float(s[0, 0, THETA])
+    cd, sd = np.cos(dth), np.abs(np.sin(dth))
+    gap0 = np.maximum(lon0 - 0.5 * vehicle.length - (0.5 * p_len * np.abs(cd) + 0.5 * p_wid * sd), 0.0)
+    v0, a0 = float(s[0, 0, V]), float(s[0, 0, A])
+    v_lon = p_v[:, 0] * cd
+    follow = (cd > FOLLOW_COS) & ~p_ped
+    closing = v0 - v_lon
+    ttc_ok = follow & (v0 > MIN_SPEED) & (closing > MIN_CLOSING_SPEED_MPS)
+    b_ttc = np.where(ttc_ok, gap0 / np.where(ttc_ok, closing, 1.0), np.inf)
+    b_hw = np.where(follow & (v0 > HEADWAY_MIN_SPEED_MPS), gap0 / max(v0, HEADWAY_MIN_SPEED_MPS), np.inf)
+    same = (cd > SAME_DIRECTION_COS) & ~p_ped
+    b_def = np.where(same, rss_safe_distance(v0, np.where(same, v_lon, 0.0), config.rss, accel_rear=a0) - gap0,
+                     -np.inf)
+    return b_ttc, b_hw, b_def
+
+
+def _cuts_in(ex, ey, eth, ax, ay, ego_width, agent_width, ni, ti, mi) -> np.ndarray:
+    """For triples (ni, ti, mi) of an agent in the ego's corridor: True where the agent was not in line
+    with the ego now (laterally apart in the frame of the ego now) and has moved towards it by more
+    than the ego moved towards the agent: it cut in. Where the ego's own move brought it behind the
+    agent (a lane change into a short gap), False: the ego made the relation, so it is judged from
+    state 0 as before."""
+    ox, oy, c0, s0 = ex[0, 0], ey[0, 0], np.cos(eth[0, 0]), np.sin(eth[0, 0])
+
+    def lateral(x, y):  # m, left of the ego's heading now, from its position now
+        return -(x - ox) * s0 + (y - oy) * c0
+
+    start, now = lateral(ax[mi, 0], ay[mi, 0]), lateral(ax[mi, ti], ay[mi, ti])
+    side = np.where(start >= 0.0, 1.0, -1.0)
+    apart = np.abs(start) >= 0.5 * (ego_width + agent_width[mi])
+    return apart & ((start - now) * side > lateral(ex[ni, ti], ey[ni, ti]) * side)
 
 
 def _follower_closed_in(ex, ey, eth, ax, ay, ath, ego_width, agent_width, ni, ti, mi) -> np.ndarray:
