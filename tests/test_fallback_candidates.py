@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sncosim.fallback import FallbackConfig, FallbackContext, failed_checks
-from sncosim.fallback.candidates import emergency_profile, generate_candidates, quartic_speed, quintic
+from sncosim.fallback.candidates import EMERGENCY_MARGIN, emergency_profile, generate_candidates, quartic_speed, quintic
 from sncosim.fallback.feasibility import feasibility_failures
 from sncosim.fallback.limits import COMFORT, PHYSICAL
 from sncosim.fallback.prediction import ConstantVelocityTurnRate
@@ -96,10 +96,10 @@ def test_emergency_stop_stops_within_physical_limits():
     f = feasibility_failures(em, 0.1, obs.ego, PHYSICAL)
     assert not any(v.any() for v in f.values())
     assert np.allclose(em[:, -1, 3], 0.0)
-    assert em[:, :, 4].min() == pytest.approx(-PHYSICAL.max_decel, abs=1e-3)
+    assert em[:, :, 4].min() == pytest.approx(-EMERGENCY_MARGIN * PHYSICAL.max_decel, abs=1e-3)
     assert any(v.any() for v in feasibility_failures(em, 0.1, obs.ego, COMFORT).values())
     s, v, a, _ = emergency_profile(0.0, 15.0, 0.0, T)
-    assert s[0, -1] == pytest.approx(15.0**2 / 16 + 15.0 * 0.8 / 2, rel=0.15)  # ≈ v²/2b + ramp delays
+    assert s[0, -1] == pytest.approx(15.0**2 / (2 * EMERGENCY_MARGIN * 8.0) + 15.0 * 0.8 / 2, rel=0.15)  # ≈ v²/2b + ramp delays
 
 
 def test_footprint_legality_by_arc_length_matches_every_state():

@@ -71,7 +71,12 @@ REF_SMOOTH_S = 0.5
 # at 10 m/s broke the curvature-rate bound (0.16 > 0.153 1/(m s)) and only the emergency stop was left
 # (ml+fallback, s18). The heading itself is smoothed once: smoothing it twice made it lag the path in
 # tight turns (footprints turned against the kerb).
-EMERGENCY_MARGIN = 0.95  # jerk used below the limit: the Frenet -> Cartesian scaling adds a little
+# Jerk and deceleration are used this far below the physical limit: the Frenet -> Cartesian scaling
+# adds a little. With the full 8 m/s² the emergency stop came out a hair beyond the limit wherever the
+# route bends or the ego is off its centre line, failed physical feasibility, and so lost stage 6 to the
+# comfortable stops even where every stop was hit while moving (s29, stress Monaco: a left-turner
+# appearing 14 m ahead met at 3.6 m/s² instead of 8).
+EMERGENCY_MARGIN = 0.95
 EMERGENCY_STOP = "emergency_stop"  # the family name of the emergency stops
 COMFORT_STOP = "comfort_stop"  # the family name of the comfortable stops
 STOP_FAMILIES = (COMFORT_STOP, EMERGENCY_STOP)  # the stops stage 6 chooses from
@@ -205,9 +210,10 @@ def _poly_then_hold(s0, v0, a0, c3, c4, c5, T, t):
 
 
 def emergency_profile(s0, v0, a0, t, limits: FeasibilityLimits = PHYSICAL):
-    """Brake at the physical maximum, jerk-limited on the way in and out, to rest; (1, T) arrays."""
+    """Brake at the physical maximum (less EMERGENCY_MARGIN), jerk-limited on the way in and out, to rest;
+    (1, T) arrays."""
     return smooth_stops(s0, v0, min(a0, limits.max_accel), t, EMERGENCY_MARGIN * limits.max_lon_jerk,
-                        [limits.max_decel])
+                        [EMERGENCY_MARGIN * limits.max_decel])
 
 
 def smooth_stops(s0: float, v0: float, a0, t: np.ndarray, jerk, decels) -> tuple[np.ndarray, ...]:
@@ -408,7 +414,7 @@ def generate_candidates(obs: Observation, steps: int, dt: float,
     n_comfort = len(COMFORT_STOP_DECELS) if COMFORT_STOP not in off else 0
     stops = smooth_stops(s0, sd0, [sdd0] * n_comfort + [min(sdd0, PHYSICAL.max_accel)], t,
                          [COMFORT_STOP_JERK] * n_comfort + [EMERGENCY_MARGIN * PHYSICAL.max_lon_jerk],
-                         [*COMFORT_STOP_DECELS[:n_comfort], PHYSICAL.max_decel])
+                         [*COMFORT_STOP_DECELS[:n_comfort], EMERGENCY_MARGIN * PHYSICAL.max_decel])
     if n_comfort:
         lon.append((COMFORT_STOP, *(x[:n_comfort] for x in stops)))
     lon.append((EMERGENCY_STOP, *(x[n_comfort:] for x in stops)))
