@@ -435,8 +435,9 @@ def _ctrv_forecast(obs, steps=40, dt=0.1):
 
 
 def test_yield_only_is_right_of_way_and_nothing_else():
-    """Stage 6b's pool: a candidate failing right_of_way alone; one that also runs a red light, leaves
-    the road or drives the wrong way is not in it, nor one that breaks no rule (stage 5's)."""
+    """yield_only: a candidate failing right_of_way alone; one that also runs a red light, leaves the
+    road or drives the wrong way is not, nor one that breaks no rule (stage 6b's pool adds the legal
+    ones to it, s29)."""
     from sncosim.fallback.filters import yield_only
 
     masks = {cause: np.zeros(4, bool) for cause in ("red_light", "right_of_way", "off_drivable", "wrong_way")}

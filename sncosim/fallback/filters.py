@@ -29,7 +29,7 @@ class CandidateScreen:
     physical_ok: np.ndarray  # bool: within the physical preset
     legal_ok: np.ndarray  # bool: no legality cause fails (False where legality was not checked)
     failure_count: np.ndarray  # int: physical-feasibility plus legality causes failed
-    # bool: right_of_way is the only legality cause that fails (stage 6's way out, decide.clearing_move)
+    # bool: right_of_way is the only legality cause that fails (with legal_ok, stage 6b's pool: decide.clearing_move)
     yield_only: np.ndarray | None = None
 
 
