@@ -99,7 +99,8 @@ def test_emergency_stop_stops_within_physical_limits():
     assert em[:, :, 4].min() == pytest.approx(-EMERGENCY_MARGIN * PHYSICAL.max_decel, abs=1e-3)
     assert any(v.any() for v in feasibility_failures(em, 0.1, obs.ego, COMFORT).values())
     s, v, a, _ = emergency_profile(0.0, 15.0, 0.0, T)
-    assert s[0, -1] == pytest.approx(15.0**2 / (2 * EMERGENCY_MARGIN * 8.0) + 15.0 * 0.8 / 2, rel=0.15)  # ≈ v²/2b + ramp delays
+    b = EMERGENCY_MARGIN * 8.0
+    assert s[0, -1] == pytest.approx(15.0**2 / (2 * b) + 15.0 * 0.8 / 2, rel=0.15)  # ≈ v²/2b + ramp delays
 
 
 def test_footprint_legality_by_arc_length_matches_every_state():

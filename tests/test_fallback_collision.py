@@ -98,7 +98,8 @@ def _cut_in_forecast(obs, gap_m=6.0, v=10.2, lateral_m=ms.LANE_W, merge_s=1.5, s
     x = obs.vehicle.front_from_rear_axle + obs.ego.x + gap_m + 2.25 + v * t
     y = lateral_m * np.clip(1.0 - t / merge_s, 0.0, 1.0)
     one = np.ones(1)
-    return AgentForecast(("C",), np.zeros(1, int), x[None], y[None], np.zeros((1, steps + 1)), np.full((1, steps + 1), v),
+    zeros = np.zeros((1, steps + 1))
+    return AgentForecast(("C",), np.zeros(1, int), x[None], y[None], zeros, zeros + v,
                          4.5 * one, 1.8 * one, one, np.zeros(1, bool), np.zeros(1, bool), dt)
 
 
@@ -110,7 +111,9 @@ def test_a_cut_in_is_judged_from_its_gap_now_not_as_a_new_violation():
     off passes; closing in on it fails; the ego's own lane change into the same short gap fails too."""
     obs = ms.observation(v=10.0)
     cut_in = _cut_in_forecast(obs)
-    fails = lambda plan, f: {k for k, m in collision_failures(plan.states[None], obs.vehicle, f)[0].items() if m[0]}
+    def fails(plan, forecast):
+        return {k for k, m in collision_failures(plan.states[None], obs.vehicle, forecast)[0].items() if m[0]}
+
     assert fails(ms.constant(obs), cut_in) == set()
     assert fails(ms.constant(obs, a0=-1.5), cut_in) == set()
     assert {"unsafe_distance", "headway"} <= fails(ms.constant(obs, a0=1.5), cut_in)
