@@ -227,13 +227,9 @@ def collision_failures(
     # oncoming and crossing agents are the box check's (and right_of_way's), as SSM has no oncoming TTC
     follow = ((cd > FOLLOW_COS) & ~p_ped[mi]
               & (np.abs(lat) < 0.5 * vehicle.width + ext_lat + LEADER_LATERAL_MARGIN_M))
-    closing = v_e - v_lon
-    ttc_ok = follow & (v_e > MIN_SPEED) & (closing > MIN_CLOSING_SPEED_MPS)  # TTC is the moving ego's
-    ttc_tr = np.where(ttc_ok, gap / np.where(ttc_ok, closing, 1.0), np.inf)
+    ttc_tr, hw_tr = _ttc_headway(gap, v_e, v_lon, follow)
     ttc = np.full((n, t), np.inf)
     np.minimum.at(ttc, (ni, ti), ttc_tr)
-    hw_ok = follow & (v_e > HEADWAY_MIN_SPEED_MPS)
-    hw_tr = np.where(hw_ok, gap / np.maximum(v_e, HEADWAY_MIN_SPEED_MPS), np.inf)
     headway = np.full((n, t), np.inf)
     np.minimum.at(headway, (ni, ti), hw_tr)
     # RSS: the nearest same-direction (60 deg) vehicle in the wider corridor, and its speed
@@ -266,6 +262,18 @@ def collision_failures(
     return out, first
 
 
+def _ttc_headway(gap, v_ego, v_lon, follow):
+    """TTC (s) and time headway (s) of following encounters (``follow``), element-wise; inf elsewhere.
+    TTC is gap / closing speed while the ego moves (> MIN_SPEED) and closes in; headway gap / v_ego
+    above HEADWAY_MIN_SPEED_MPS (the close-call metric's SSM conventions)."""
+    closing = v_ego - v_lon
+    ttc_ok = follow & (v_ego > MIN_SPEED) & (closing > MIN_CLOSING_SPEED_MPS)
+    ttc = np.where(ttc_ok, gap / np.where(ttc_ok, closing, 1.0), np.inf)
+    headway = np.where(follow & (v_ego > HEADWAY_MIN_SPEED_MPS), gap / np.maximum(v_ego, HEADWAY_MIN_SPEED_MPS),
+                       np.inf)
+    return ttc, headway
+
+
 def _cut_in_baselines(s, vehicle, dx, dy, ath, p_len, p_wid, p_v, p_ped, config):
     """Per agent mode (M,): its TTC, headway and RSS deficit now (state 0, the same for every
     candidate), its gap measured along the ego's heading alone (no corridor test: it is not in the
@@ -277,32 +285,35 @@ def _cut_in_baselines(s, vehicle, dx, dy, ath, p_len, p_wid, p_v, p_ped, config)
     gap0 = np.maximum(lon0 - 0.5 * vehicle.length - (0.5 * p_len * np.abs(cd) + 0.5 * p_wid * sd), 0.0)
     v0, a0 = float(s[0, 0, V]), float(s[0, 0, A])
     v_lon = p_v[:, 0] * cd
-    follow = (cd > FOLLOW_COS) & ~p_ped
-    closing = v0 - v_lon
-    ttc_ok = follow & (v0 > MIN_SPEED) & (closing > MIN_CLOSING_SPEED_MPS)
-    b_ttc = np.where(ttc_ok, gap0 / np.where(ttc_ok, closing, 1.0), np.inf)
-    b_hw = np.where(follow & (v0 > HEADWAY_MIN_SPEED_MPS), gap0 / max(v0, HEADWAY_MIN_SPEED_MPS), np.inf)
+    b_ttc, b_hw = _ttc_headway(gap0, np.full_like(gap0, v0), v_lon, (cd > FOLLOW_COS) & ~p_ped)
     same = (cd > SAME_DIRECTION_COS) & ~p_ped
     b_def = np.where(same, rss_safe_distance(v0, np.where(same, v_lon, 0.0), config.rss, accel_rear=a0) - gap0,
                      -np.inf)
     return b_ttc, b_hw, b_def
 
 
-def _cuts_in(ex, ey, eth, ax, ay, ego_width, agent_width, ni, ti, mi) -> np.ndarray:
-    """For triples (ni, ti, mi) of an agent in the ego's corridor: True where the agent was not in line
-    with the ego now (laterally apart in the frame of the ego now) and has moved towards it by more
-    than the ego moved towards the agent: it cut in. Where the ego's own move brought it behind the
-    agent (a lane change into a short gap), False: the ego made the relation, so it is judged from
-    state 0 as before."""
+def _sideways(ex, ey, eth, ax, ay, ego_width, agent_width, ni, ti, mi) -> tuple[np.ndarray, np.ndarray]:
+    """For triples (ni, ti, mi), in the frame of the ego now: whether the agent was in line with the ego
+    now (laterally overlapping), and whether by state ti it had moved sideways towards the ego at
+    least as far as the ego moved towards it (the agent made the approach, not the ego)."""
     ox, oy, c0, s0 = ex[0, 0], ey[0, 0], np.cos(eth[0, 0]), np.sin(eth[0, 0])
 
     def lateral(x, y):  # m, left of the ego's heading now, from its position now
         return -(x - ox) * s0 + (y - oy) * c0
 
-    start, now = lateral(ax[mi, 0], ay[mi, 0]), lateral(ax[mi, ti], ay[mi, ti])
+    start, later = lateral(ax[mi, 0], ay[mi, 0]), lateral(ax[mi, ti], ay[mi, ti])
     side = np.where(start >= 0.0, 1.0, -1.0)
-    apart = np.abs(start) >= 0.5 * (ego_width + agent_width[mi])
-    return apart & ((start - now) * side > lateral(ex[ni, ti], ey[ni, ti]) * side)
+    in_line = np.abs(start) < 0.5 * (ego_width + agent_width[mi])
+    return in_line, (start - later) * side >= lateral(ex[ni, ti], ey[ni, ti]) * side
+
+
+def _cuts_in(ex, ey, eth, ax, ay, ego_width, agent_width, ni, ti, mi) -> np.ndarray:
+    """For triples (ni, ti, mi) of an agent in the ego's corridor: True where the agent was not in line
+    with the ego now and moved sideways into its path itself (``_sideways``): it cut in. Where the ego's
+    own move brought it behind the agent (a lane change into a short gap), False: the ego made the
+    relation, so it is judged from state 0 as before."""
+    in_line, agent_moved = _sideways(ex, ey, eth, ax, ay, ego_width, agent_width, ni, ti, mi)
+    return ~in_line & agent_moved
 
 
 def _follower_closed_in(ex, ey, eth, ax, ay, ath, ego_width, agent_width, ni, ti, mi) -> np.ndarray:
@@ -317,16 +328,9 @@ def _follower_closed_in(ex, ey, eth, ax, ay, ath, ego_width, agent_width, ni, ti
     from the left (s27, stress grid: the runner's eastward drive is a sideways move towards an ego
     heading north-east). Moving or at rest alike: a car that follows a turning ego on straight, 45-60
     deg off its heading now, is no longer excused either."""
-    ox, oy, c0, s0 = ex[0, 0], ey[0, 0], np.cos(eth[0, 0]), np.sin(eth[0, 0])
     following = np.cos(ath[mi, 0] - eth[0, 0]) > FOLLOW_COS
-
-    def lateral(x, y):  # m, left of the ego's heading now, from its position now
-        return -(x - ox) * s0 + (y - oy) * c0
-
-    start, at_contact = lateral(ax[mi, 0], ay[mi, 0]), lateral(ax[mi, ti], ay[mi, ti])
-    side = np.where(start >= 0.0, 1.0, -1.0)
-    in_line = np.abs(start) < 0.5 * (ego_width + agent_width[mi])
-    return following & (in_line | ((start - at_contact) * side >= lateral(ex[ni, ti], ey[ni, ti]) * side))
+    in_line, agent_moved = _sideways(ex, ey, eth, ax, ay, ego_width, agent_width, ni, ti, mi)
+    return following & (in_line | agent_moved)
 
 
 class LazyCollisionCheck:
