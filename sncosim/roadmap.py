@@ -24,6 +24,7 @@ ENVELOPE_STEP_M = 0.25  # m between the sampled positions of the swept car
 # m the kerb lies outside the swept path at least: the paper's 5 cm (COLLISION_DISTANCE_M) plus
 # 1 cm for the sampling (chord scallops < 1 mm at 0.25 m) and the buffer's polygonal arcs
 ENVELOPE_MARGIN_M = COLLISION_DISTANCE_M + 0.01
+JOINT_TOLERANCE_M = 0.05  # m: a successor starting this close to a lane's end is joined to it (lane_joints)
 
 
 class RouteError(ValueError):
@@ -88,7 +89,7 @@ def assemble_roadmap(
     drivable area (car lanes, then the shapes of ``road_junctions``), the lane index and stop lines."""
     successors = {lane_id: tuple(dict.fromkeys(c.via or c.to_lane for c in cs)) for lane_id, cs in connections.items()}
     tree_ids = tuple(lid for lid, lane in lanes.items() if lane.allows_car and len(lane.centerline) >= 2)
-    area = drivable_area(lanes, [junction_shapes[j] for j in road_junctions])
+    area = drivable_area(lanes, [junction_shapes[j] for j in road_junctions], successors)
     return RoadMap(
         path=path,
         lanes=lanes,
@@ -107,14 +108,17 @@ def assemble_roadmap(
     )
 
 
-def drivable_area(lanes: dict[str, Lane], junction_polygons: list[np.ndarray]):
+def drivable_area(lanes: dict[str, Lane], junction_polygons: list[np.ndarray],
+                  successors: dict[str, tuple[str, ...]] | None = None):
     """The road surface as one prepared shapely geometry: car lanes (internal too, each its
-    centre line buffered by half its width) and junction polygons (N, 2)."""
+    centre line buffered by half its width), the joints between a lane and each successor that
+    starts where it ends (``lane_joints``) and junction polygons (N, 2)."""
     parts = [
         LineString(lane.centerline).buffer(lane.width / 2, cap_style="flat")
         for lane in lanes.values()
         if lane.allows_car and len(lane.centerline) >= 2
     ]
+    parts += lane_joints(lanes, successors or {})
     for outline in junction_polygons:
         poly = Polygon(outline)
         if poly.is_valid and poly.area > 0:
@@ -122,6 +126,41 @@ def drivable_area(lanes: dict[str, Lane], junction_polygons: list[np.ndarray]):
     area = unary_union(parts)
     shapely.prepare(area)
     return area
+
+
+def lane_joints(lanes: dict[str, Lane], successors: dict[str, tuple[str, ...]]) -> list:
+    """Bevel joints between consecutive car lanes: the convex hull of a lane's end cap and its
+    successor's start cap, where the successor starts within JOINT_TOLERANCE_M of the lane's end.
+    Each lane polygon ends square to its last segment, so where the next one goes on at an angle
+    the two leave a wedge open on the outside of the bend. s30, Monaco (development seeds 1, 4, 5):
+    a wedge 5 cm wide at the kerb and reaching the lane's centre line, at an internal lane's exit,
+    made every plan "off the drivable area" for 4 s and the ego's box touched the "kerb" while on its
+    lane's centre (a kerb collision, at fault, for both planners with and without the layer). The
+    shipped city networks have such wedges at about 1 seam in 5 (Monaco 212 of 1158, up to 1.3 m²)."""
+    joints = []
+    for a, nexts in successors.items():
+        la = lanes.get(a)
+        if la is None or not la.allows_car or len(la.centerline) < 2:
+            continue
+        for b in nexts:
+            lb = lanes.get(b)
+            if lb is None or not lb.allows_car or len(lb.centerline) < 2:
+                continue
+            if float(np.hypot(*(la.centerline[-1] - lb.centerline[0]))) > JOINT_TOLERANCE_M:
+                continue
+            caps = np.concatenate([_cap(la.centerline[-1], la.centerline[-1] - la.centerline[-2], la.width),
+                                   _cap(lb.centerline[0], lb.centerline[1] - lb.centerline[0], lb.width)])
+            hull = shapely.MultiPoint(caps).convex_hull
+            if hull.area > 0:
+                joints.append(hull)
+    return joints
+
+
+def _cap(point: np.ndarray, direction: np.ndarray, width: float) -> np.ndarray:
+    """(2, 2): the two corners of a lane's square end at ``point`` across ``direction``."""
+    d = direction / max(float(np.hypot(*direction)), 1e-9)
+    n = np.array([-d[1], d[0]]) * width / 2.0
+    return np.stack([point + n, point - n])
 
 
 def turning_envelopes(

@@ -71,3 +71,30 @@ def test_drivable_area_covers_lanes_and_junctions_on_bologna():
     inside = shapely.contains_xy(rm.drivable_area, np.array(mids)[:, 0], np.array(mids)[:, 1])
     assert inside.mean() > 0.99
     assert not shapely.contains_xy(rm.drivable_area, -1e4, -1e4)
+
+
+def test_a_lane_going_on_at_an_angle_leaves_no_wedge_open_at_its_joint():
+    """s30, Monaco (development seeds): each lane polygon ends square to its last segment, so where the
+    next lane goes on at an angle the two left a wedge open on the outside of the bend, 5 cm wide at the
+    kerb and reaching the centre line. A car on the centre line touched that "kerb" (an at-fault kerb
+    collision) and every fallback plan was off the drivable area. The joint is now road."""
+    import shapely
+
+    from sncosim.roadmap import drivable_area
+    from sncosim.types import Lane
+
+    def lane(lid, pts):
+        pts = np.asarray(pts, float)
+        return Lane(lid, lid, 0, pts, 3.2, 13.9, True, False, float(np.hypot(*(pts[-1] - pts[0]))))
+
+    bend = np.radians(10.0)
+    lanes = {"a": lane("a", [(0, 0), (20, 0)]), "b": lane("b", [(20, 0), (20 + 20 * np.cos(bend), 20 * np.sin(bend))])}
+    wedge = (20.0 + 0.05, -1.5)  # outside of the bend, just past the joint, near the kerb line (y = -1.6)
+    assert not shapely.contains_xy(drivable_area(lanes, []), *wedge)
+    joined = drivable_area(lanes, [], {"a": ("b",)})
+    assert shapely.contains_xy(joined, *wedge)
+    assert not shapely.contains_xy(joined, 20.0, -1.7)  # the kerb itself stays where it was
+    rm = load_roadmap(str(ROOT / "networks" / "monaco" / "monaco.net.xml"))
+    car = shapely.box(-2.4, -0.95, 2.4, 0.95)  # the ego's box, centred on the lane's centre line at the wedge
+    pose = shapely.affinity.translate(shapely.affinity.rotate(car, 1.10, use_radians=True, origin=(0, 0)), 576.5, 640.3)
+    assert rm.drivable_area.contains(pose) and rm.road_surface.contains(pose)
