@@ -13,9 +13,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sncosim.roadmap import RoadMap, RouteError, route_lane_sequence
+import numpy as np
 
-__all__ = ["DIRECTIONS", "Approach", "approaches", "free_flow_time", "signalized_junctions"]
+from sncosim.geometry import interpolate_polyline, polyline_arclength
+from sncosim.roadmap import RoadMap, RouteError, route_lane_sequence
+from sncosim.types import VehicleParams
+
+__all__ = ["DIRECTIONS", "Approach", "approaches", "free_flow_time", "signalized_junctions", "tightest_turn"]
 
 DIRECTIONS = {"s": "straight", "l": "left", "L": "left", "r": "right", "R": "right"}
 MIN_APPROACH_M = 120.0  # m of road before the stop line: the 3 s lead-in and 1 s of history fit before it
@@ -28,6 +32,10 @@ TURN_DECEL_MPS2 = 1.0
 # s of free-flow driving from insertion to the stop line: the 3 s lead-in (runner.episode.LEAD_IN_S)
 # plus 3 s in which the planner under test drives up to the junction
 MIN_ARRIVAL_S = 6.0
+# the ego's size and turning circle (sncosim/data/ego_vtype.add.xml): an approach whose lanes turn
+# tighter than it can over its own length is skipped (tightest_turn)
+EGO = VehicleParams()
+TURN_SAMPLE_M = 0.5  # m between the points tightest_turn samples along the lanes
 
 
 @dataclass(frozen=True)
@@ -181,6 +189,8 @@ def _approach(roadmap, prev, node, in_edge, out_edge, direction, min_approach_m,
     conn = [c for c in roadmap.connections.get(lane, ()) if roadmap.lanes[c.to_lane].edge_id == out_edge]
     if not conn or not conn[0].tls_id or conn[0].link_index < 0:
         return None
+    if tightest_turn(roadmap, seq, EGO.length) > EGO.max_curvature:
+        return None  # no car of the ego's size follows these lanes: every planner would leave the road
     approach_m, arrival_s = free_flow_time(roadmap, seq, k)
     arrival_s += turn_slowdown_s(roadmap, seq, k)
     if approach_m < min_approach_m or approach_m > max_approach_m or arrival_s < MIN_ARRIVAL_S:
@@ -189,3 +199,34 @@ def _approach(roadmap, prev, node, in_edge, out_edge, direction, min_approach_m,
                     link_index=conn[0].link_index, route=tuple(route), approach_m=approach_m, arrival_s=arrival_s,
                     upstream_signals=sum(_signalized_edge(roadmap, e) for e in route[:route.index(in_edge)]),
                     stop_lane=lane)
+
+
+def tightest_turn(roadmap: RoadMap, lanes: list[str], window_m: float) -> float:
+    """1/m: the largest heading change over any ``window_m`` of the lanes' centre lines, divided by
+    ``window_m`` (the mean curvature a car that long needs there). Lanes are chained where one starts
+    at the end of the one before; a lane change between them starts a new chain. s30, Monaco
+    (OpenStreetMap): 19 of the 80 stress approaches turned at 0.21-0.39 1/m over 4.8 m (netconvert
+    cannot fit its 8 m kerb radius into the tight junctions), beyond the ego's 0.197 (a 5.1 m turning
+    circle): the base planners drove over the kerb there and the layer, whose every plan was then
+    infeasible, stopped in the junction."""
+    chains: list[list[np.ndarray]] = []
+    for lid in lanes:
+        line = roadmap.lanes[lid].centerline
+        if chains and float(np.hypot(*(chains[-1][-1][-1] - line[0]))) < 0.1:
+            chains[-1].append(line)
+        else:
+            chains.append([line])
+    worst = 0.0
+    n = max(int(round(window_m / TURN_SAMPLE_M)), 1)
+    for chain in chains:
+        pts = np.concatenate(chain)
+        keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
+        pts = pts[keep]
+        if len(pts) < 2:
+            continue
+        arc = polyline_arclength(pts)
+        xy, _ = interpolate_polyline(pts, arc, np.arange(0.0, arc[-1], TURN_SAMPLE_M))
+        heading = np.unwrap(np.arctan2(*np.diff(xy, axis=0).T[::-1]))
+        if len(heading) > n:
+            worst = max(worst, float(np.abs(heading[n:] - heading[:-n]).max()) / window_m)
+    return worst
