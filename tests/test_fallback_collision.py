@@ -222,6 +222,41 @@ def test_a_vehicle_whose_centre_is_behind_its_junction_lane_is_predicted_along_i
     assert q.x[0, 10] == pytest.approx(entering.x + 11.4, abs=1e-6)
 
 
+def _shifting_junction():
+    """The micro road's junction as SUMO builds a lane shift: two parallel connections on one internal
+    edge ':k', the right one straight on y = 0, the left one from y = LANE_W to 2 LANE_W (3.2 m left)."""
+    jx, h, w = ms.JUNCTION_X, 2 * ms.LANE_W, ms.LANE_W
+    k0 = Lane(":k_0", ":k", 0, np.array([(jx - h, 0.0), (jx + h, 0.0)]), w, 13.89, True, True, 2 * h)
+    k1 = Lane(":k_1", ":k", 1, np.array([(jx - h, w), (jx + h, 2 * w)]), w, 13.89, True, True, 2 * h)
+    return dataclasses.replace(RM, lanes={**RM.lanes, ":k_0": k0, ":k_1": k1},
+                               successors={**RM.successors, ":k_0": ("e2_0",)},
+                               edge_lanes={**RM.edge_lanes, ":k": (":k_0", ":k_1")})
+
+
+def test_a_vehicle_changing_lanes_inside_the_junction_is_also_forecast_along_the_lane_it_moves_to():
+    """s30, stress intersection (development seed 2): a car cutting in from the left entered its junction
+    lane, which shifts 3.2 m left, while SUMO went on sliding it right into the ego's connection. Followed
+    along its own lane it was forecast to pull away from the ego's path; the layer kept the base plan and
+    the ego ran into its side. Heading off its lane's path towards the right, it is now also forecast
+    along the right-hand lane of its edge, and the ego's constant-speed plan behind it fails."""
+    rm = _shifting_junction()
+    jx, h, w = ms.JUNCTION_X, 2 * ms.LANE_W, ms.LANE_W
+    lane_heading = np.arctan2(w, 2 * h)
+    x0 = jx - h + 1.0
+    on_lane = w + (x0 - (jx - h)) * np.tan(lane_heading)
+    sliding = ms.agent("C", x0, on_lane - 0.1, theta=lane_heading - 0.08, v=8.0, lane_id=":k_1")
+    aligned = ms.agent("C", x0, on_lane, theta=lane_heading, v=8.0, lane_id=":k_1")
+    predictor = make_predictor("ctrv_junction", rm)
+    p = predictor.predict((sliding,), 40, 0.1)
+    assert len(p.agent_ids) == 2
+    ends = sorted(p.y[:, -1])
+    assert ends[0] == pytest.approx(0.0, abs=0.05) and ends[1] > 2 * w  # on the right-hand lane; on its own
+    assert len(predictor.predict((aligned,), 40, 0.1).agent_ids) == 1
+    obs = ms.observation(v=11.0, x=x0 - 14.0, agents=(sliding,))
+    assert "collision_agent" in fails(obs, ms.constant(obs), predictor)[0]
+    assert "collision_agent" not in fails(dataclasses.replace(obs, agents=(aligned,)), ms.constant(obs), predictor)[0]
+
+
 def test_the_extended_projection_measures_points_beyond_the_ends_along_the_end_segments():
     line = np.array([(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)])
     s, d, k = project_to_extended_polyline(np.array([(-2.0, 1.0), (5.0, -1.0), (11.0, 13.0)]), line)

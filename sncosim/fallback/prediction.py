@@ -24,6 +24,8 @@ A predictor maps the observed agents to ``AgentForecast``: box-centre poses (M, 
   rate turned a truck's 0.2 m drift back to its centre into a cut-in 1.1 m into the ego's lane.
   Lane positions are measured on the lane extended beyond its ends (a box centre still behind the
   start of the junction lane its front is on was 1.4 m "off" it and predicted sideways into the ego).
+  A lane-followed vehicle heading off every path of its lane is changing lanes (SUMO goes on with a
+  lane change inside the junction): it is also forecast along the neighbouring lane it heads for (s30).
 
 Speed along the predicted path: constant, except for a vehicle braking harder than
 BRAKING_PREDICT_MPS2, which keeps its deceleration until it stops (s20), and one inside a junction
@@ -69,6 +71,10 @@ ACCEL_PREDICT_S = 1.5
 # m: an agent further than this off its lane's centre line and heading back towards it is realigning
 # (bound_to_edge); nearer, the offset is projection noise
 REALIGN_MIN_OFFSET_M = 0.01
+# rad: a lane-followed vehicle heading further than this off every path of its lane is changing lanes
+# (_lane_change_mode). Background traffic on junction lanes of two development scenes: p99 0.034 rad
+# (grid, no lane change), its larger values SUMO's lane changes continued in the junction (arterial)
+LANE_CHANGE_HEADING_RAD = 0.03
 MIN_ACCEL_SPEED_MPS = 0.1  # m/s: tau is distance over speed, so a standing agent is not accelerated
 
 
@@ -262,6 +268,32 @@ class LaneFollowing:
             length += lanes[lane].length
         return chain
 
+    def _lane_change_modes(self, ag: AgentTrack, lane, modes: list[tuple], s: np.ndarray, fade: np.ndarray
+                           ) -> list[tuple]:
+        """A vehicle heading more than LANE_CHANGE_HEADING_RAD off every path of its lane (``modes``) is
+        changing lanes towards the side it heads to (SUMO's continuous lane change goes on inside a
+        junction): the paths of that neighbouring lane of its edge (its offset from them fading out like
+        any other, ``s`` (T+1,) m its arc lengths along its own lane). s30, stress intersection (development
+        seed 2): a car cutting in from the left lane entered its junction lane, which shifts 3.2 m left,
+        while SUMO went on sliding it right into the ego's connection. Followed along its own lane it was
+        forecast to pull away, the layer kept the base plan, and the ego ran into its side 1.3 s later."""
+        dth = [float(wrap_angle(ag.theta - heading[0])) for _, _, heading, _ in modes]
+        turn = min(dth, key=abs)
+        siblings = self.roadmap.edge_lanes.get(lane.edge_id, ())
+        k = lane.index + (1 if turn > 0 else -1)  # index 0 is the rightmost lane
+        if abs(turn) <= LANE_CHANGE_HEADING_RAD or not 0 <= k < len(siblings):
+            return []
+        target = self.roadmap.lanes.get(siblings[k])
+        if target is None or not target.allows_car:
+            return []
+        s_target, _, _ = project_to_extended_polyline(np.array([[ag.x, ag.y]]), target.centerline)
+        out = []
+        for pts, arc in self.lane_paths(target.id):
+            px, py, heading = lane_box_poses(pts, arc, s_target[0] + (s - s[0]), ag.length)
+            rx, ry = ag.x - px[0], ag.y - py[0]
+            out.append((px + rx * fade, py + ry * fade, heading, float(np.hypot(rx, ry))))
+        return out
+
     def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> AgentForecast:
         if not agents:
             return AgentForecast.empty(steps, dt)
@@ -291,6 +323,7 @@ class LaneFollowing:
             if min(m[3] for m in modes) > MAX_LANE_OFFSET_M:
                 rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0, False))
                 continue
+            modes += self._lane_change_modes(ag, lane, modes, s, fade)
             rows.extend((i, px, py, heading, 1.0 / len(modes), True) for px, py, heading, _ in modes)
         idx = np.array([r[0] for r in rows])
         lane_rows = np.array([r[5] for r in rows], bool)  # the row follows the lane graph (its own speed)
