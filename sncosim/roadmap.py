@@ -148,8 +148,8 @@ def lane_joints(lanes: dict[str, Lane], successors: dict[str, tuple[str, ...]]) 
                 continue
             if float(np.hypot(*(la.centerline[-1] - lb.centerline[0]))) > JOINT_TOLERANCE_M:
                 continue
-            caps = np.concatenate([_cap(la.centerline[-1], la.centerline[-1] - la.centerline[-2], la.width),
-                                   _cap(lb.centerline[0], lb.centerline[1] - lb.centerline[0], lb.width)])
+            start = _cap(lb.centerline[0], lb.centerline[1] - lb.centerline[0], lb.width)
+            caps = np.concatenate([stop_line(la), start])
             hull = shapely.MultiPoint(caps).convex_hull
             if hull.area > 0:
                 joints.append(hull)
@@ -157,10 +157,10 @@ def lane_joints(lanes: dict[str, Lane], successors: dict[str, tuple[str, ...]]) 
 
 
 def _cap(point: np.ndarray, direction: np.ndarray, width: float) -> np.ndarray:
-    """(2, 2): the two corners of a lane's square end at ``point`` across ``direction``."""
+    """(2, 2): the right and left corners of a lane's square end at ``point`` across ``direction``."""
     d = direction / max(float(np.hypot(*direction)), 1e-9)
     n = np.array([-d[1], d[0]]) * width / 2.0
-    return np.stack([point + n, point - n])
+    return np.stack([point - n, point + n])
 
 
 def turning_envelopes(
@@ -260,12 +260,8 @@ def road_surface(
 
 
 def stop_line(lane: Lane) -> np.ndarray:
-    """(2, 2) end points of the line across the end of ``lane``."""
-    end = lane.centerline[-1]
-    d = lane.centerline[-1] - lane.centerline[-2]
-    d = d / max(float(np.hypot(*d)), 1e-9)
-    nrm = np.array([-d[1], d[0]]) * lane.width / 2.0
-    return np.stack([end - nrm, end + nrm])
+    """(2, 2) end points (right, left) of the line across the end of ``lane``."""
+    return _cap(lane.centerline[-1], lane.centerline[-1] - lane.centerline[-2], lane.width)
 
 
 def _car_connections(roadmap: RoadMap, edge: str, next_edge: str) -> list[Connection]:

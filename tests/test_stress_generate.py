@@ -137,7 +137,7 @@ def test_no_approach_turns_tighter_than_the_ego_can():
     assert tightest_turn(rm, ["in", "kink"], EGO.length) > EGO.max_curvature
     assert tightest_turn(rm, ["in", "bend"], EGO.length) == pytest.approx(1 / 20.0, rel=0.15)  # 3° chords
     assert tightest_turn(rm, ["in", "jump"], EGO.length) > EGO.max_curvature  # measured on its own chain
-    for name in ("monaco", "arterial", "grid"):
+    for name in ("monaco", "bologna", "arterial", "grid"):
         scene_file = tomllib.loads((REPO / "scenarios" / "stress" / f"{name}.toml").read_text())
         net = (REPO / "scenarios" / "stress" / scene_file["network"]).resolve()
         rm = load_roadmap(str(net))

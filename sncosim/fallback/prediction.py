@@ -46,7 +46,7 @@ import numpy as np
 
 from sncosim.geometry import interpolate_polyline, polyline_arclength, project_to_extended_polyline, wrap_angle
 from sncosim.roadmap import RoadMap
-from sncosim.types import AgentKind, AgentTrack
+from sncosim.types import AgentKind, AgentTrack, Lane
 
 YAW_RATE_WINDOW = 5  # history rows (0.4 s at 0.1 s) used for the yaw rate
 MAX_YAW_RATE = 1.0  # rad/s, clip (nuPlan comfort yaw rate is 0.95 rad/s)
@@ -72,7 +72,7 @@ ACCEL_PREDICT_S = 1.5
 # (bound_to_edge); nearer, the offset is projection noise
 REALIGN_MIN_OFFSET_M = 0.01
 # rad: a lane-followed vehicle heading further than this off every path of its lane is changing lanes
-# (_lane_change_mode). Background traffic on junction lanes of two development scenes: p99 0.034 rad
+# (LaneFollowing._lane_change_modes). Background traffic on junction lanes of two development scenes: p99 0.034 rad
 # (grid, no lane change), its larger values SUMO's lane changes continued in the junction (arterial)
 LANE_CHANGE_HEADING_RAD = 0.03
 MIN_ACCEL_SPEED_MPS = 0.1  # m/s: tau is distance over speed, so a standing agent is not accelerated
@@ -268,7 +268,7 @@ class LaneFollowing:
             length += lanes[lane].length
         return chain
 
-    def _lane_change_modes(self, ag: AgentTrack, lane, modes: list[tuple], s: np.ndarray, fade: np.ndarray
+    def _lane_change_modes(self, ag: AgentTrack, lane: Lane, modes: list[tuple], s: np.ndarray, fade: np.ndarray
                            ) -> list[tuple]:
         """A vehicle heading more than LANE_CHANGE_HEADING_RAD off every path of its lane (``modes``) is
         changing lanes towards the side it heads to (SUMO's continuous lane change goes on inside a

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sncosim.geometry import interpolate_polyline, polyline_arclength
-from sncosim.roadmap import RoadMap, RouteError, route_lane_sequence
+from sncosim.roadmap import JOINT_TOLERANCE_M, RoadMap, RouteError, route_lane_sequence
 from sncosim.types import VehicleParams
 
 __all__ = ["DIRECTIONS", "Approach", "approaches", "free_flow_time", "signalized_junctions", "tightest_turn"]
@@ -204,15 +204,15 @@ def _approach(roadmap, prev, node, in_edge, out_edge, direction, min_approach_m,
 def tightest_turn(roadmap: RoadMap, lanes: list[str], window_m: float) -> float:
     """1/m: the largest heading change over any ``window_m`` of the lanes' centre lines, divided by
     ``window_m`` (the mean curvature a car that long needs there). Lanes are chained where one starts
-    at the end of the one before; a lane change between them starts a new chain. s30, Monaco
-    (OpenStreetMap): 19 of the 80 stress approaches turned at 0.21-0.39 1/m over 4.8 m (netconvert
+    at the end of the one before (within JOINT_TOLERANCE_M); a lane change between them starts a new
+    chain. s30, Monaco (OpenStreetMap): 24 of the 80 stress approaches turned at up to 0.39 1/m over 4.8 m (netconvert
     cannot fit its 8 m kerb radius into the tight junctions), beyond the ego's 0.197 (a 5.1 m turning
     circle): the base planners drove over the kerb there and the layer, whose every plan was then
     infeasible, stopped in the junction."""
     chains: list[list[np.ndarray]] = []
     for lid in lanes:
         line = roadmap.lanes[lid].centerline
-        if chains and float(np.hypot(*(chains[-1][-1][-1] - line[0]))) < 0.1:
+        if chains and float(np.hypot(*(chains[-1][-1][-1] - line[0]))) <= JOINT_TOLERANCE_M:
             chains[-1].append(line)
         else:
             chains.append([line])
