@@ -1,6 +1,6 @@
 """Throughput of a fixed small matrix: ego-miles per core-hour per planner and where the time goes.
 
-    python bench/throughput.py [--scenarios intersection grid arterial] [--scenes 0 1] [--seed 1]
+    python bench/throughput.py [--scenarios intersection grid arterial] [--scenes 0 1] [--seeds 1]
                                [--planners ml ml+fallback idm expert] [--out /tmp/sncosim-throughput]
 
 Runs the matrix (the given scenarios x scenes x planners, the scenarios' own duration and warm-up)
@@ -181,7 +181,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", nargs="+", default=["intersection", "grid", "arterial"])
     ap.add_argument("--scenes", type=int, nargs="+", default=[0, 1])
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seeds", "--seed", dest="seeds", type=int, nargs="+", default=[1],
+                    help="seeds of every scene (several: the later cells of a scene reuse what a worker keeps per network)")
     ap.add_argument("--planners", nargs="+", default=["ml", "ml+fallback", "idm", "expert"])
     ap.add_argument("--out", default=None, help="results folder (default: a temporary one, removed)")
     ap.add_argument("--no-bare", action="store_true", help="skip the bare SUMO step runs")
@@ -194,7 +195,7 @@ def main() -> int:
     from sncosim.runner.spec import expand_cells, parse_matrix
 
     raw = {"name": "throughput", "scenarios": [str(REPO / "scenarios" / f"{s}.toml") for s in args.scenarios],
-           "planners": list(args.planners), "seeds": [args.seed], "scenes": list(args.scenes)}
+           "planners": list(args.planners), "seeds": list(args.seeds), "scenes": list(args.scenes)}
     spec = parse_matrix(raw, "bench", REPO)
     cells = expand_cells(spec)
     out = Path(args.out or tempfile.mkdtemp(prefix="sncosim-throughput-"))
@@ -206,7 +207,7 @@ def main() -> int:
         run = run_matrix(spec, out, executor="sequential", progress=False, report=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     df = run.results
-    print(f"{len(cells)} cells ({', '.join(args.scenarios)}; scenes {args.scenes}, seed {args.seed}; "
+    print(f"{len(cells)} cells ({', '.join(args.scenarios)}; scenes {args.scenes}, seeds {args.seeds}; "
           f"{', '.join(args.planners)}), sequential, 1 core: {wall:.1f} s wall, {cpu:.1f} s CPU, "
           f"{run.failed} failed")
     print("mi/core-h: miles per hour of wall time of this one process (on a busy machine, mi/CPU-h: "

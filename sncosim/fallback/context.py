@@ -3,13 +3,18 @@
 ``FallbackContext.build(roadmap, config)`` makes the stage objects ``decide`` calls every step:
 the agent predictor (the one place it is chosen, from ``config.predictor``), the legality checks'
 map geometry (drivable-area raster tiles, lane crossings), the eq. 6 selector and the emergency
-stop. The raster tiles, lane crossings and lane-following paths fill in lazily within the
-episode; nothing is shared between episodes.
+stop. The raster tiles, lane crossings and lane-following paths fill in lazily, and they depend on
+the RoadMap alone: the map geometry and the predictor are built once per network and process
+(``shared``) and every later episode on that network reads the tiles the earlier ones built (the
+same values whoever built them, so a decision does not depend on what ran before it in the worker).
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 from sncosim.fallback.config import DEFAULT_CONFIG, FallbackConfig
 from sncosim.fallback.emergency import LeastHarmfulStop
@@ -17,6 +22,27 @@ from sncosim.fallback.legality_map import LegalityMap
 from sncosim.fallback.prediction import Predictor, make_predictor
 from sncosim.fallback.selection import ClosestFeasibleSelector
 from sncosim.roadmap import RoadMap
+
+# (RoadMap, what) pairs a process keeps: a map and a predictor for each of 8 networks, as many as
+# sumo.network.load_roadmap keeps RoadMaps; the least recently used pair goes first
+SHARED_ENTRIES = 16
+_shared: OrderedDict[tuple, tuple[RoadMap, object]] = OrderedDict()
+T = TypeVar("T")
+
+
+def shared(roadmap: RoadMap, what: tuple, make: Callable[[], T]) -> T:
+    """``make()`` once per ``roadmap`` (the object, not an equal one) and key ``what`` in this process,
+    then the same object again."""
+    key = (id(roadmap), *what)
+    hit = _shared.get(key)
+    if hit is not None and hit[0] is roadmap:  # the RoadMap is kept with it, so its id is not reused
+        _shared.move_to_end(key)
+        return hit[1]  # type: ignore[return-value]
+    value = make()
+    _shared[key] = (roadmap, value)
+    while len(_shared) > SHARED_ENTRIES:
+        _shared.popitem(last=False)
+    return value
 
 
 @dataclass(frozen=True)
@@ -31,11 +57,18 @@ class FallbackContext:
 
     @staticmethod
     def build(roadmap: RoadMap | None = None, config: FallbackConfig = DEFAULT_CONFIG) -> FallbackContext:
-        """The context for one episode on ``roadmap`` ('lane' prediction needs one)."""
-        legality_map = None if roadmap is None else LegalityMap.build(roadmap, config.legality.off_drivable_tol)
+        """The context for one episode on ``roadmap`` ('lane' prediction needs one); its map geometry and
+        predictor are the ones earlier episodes on the same RoadMap object used (``shared``)."""
+        tol = config.legality.off_drivable_tol
+        if roadmap is None:
+            legality_map, predictor = None, make_predictor(config.predictor, None)
+        else:
+            legality_map = shared(roadmap, ("legality_map", tol), lambda: LegalityMap.build(roadmap, tol))
+            predictor = shared(roadmap, ("predictor", config.predictor),
+                               lambda: make_predictor(config.predictor, roadmap))
         return FallbackContext(
             config=config,
-            predictor=make_predictor(config.predictor, roadmap),
+            predictor=predictor,
             legality_map=legality_map,
             selector=ClosestFeasibleSelector(),
             emergency=LeastHarmfulStop(),

@@ -1,4 +1,4 @@
-"""The legality checks' map geometry, built once per episode from the RoadMap.
+"""The legality checks' map geometry, built once per RoadMap and process (fallback.context.shared).
 
 - ``DrivableRaster``: the road surface of the collision metric's kerb rule (``roadmap.road_surface``:
   lanes, junctions and the swept turning envelopes) shrunk by the paper's 5 cm, or without one the
@@ -10,7 +10,7 @@
   wrong-way check reads.
 - ``LaneCrossings``: where two lane centre lines (or chains of junction-internal lanes) first
   cross (arc lengths, m), computed on demand.
-- ``LegalityMap``: all three, for one RoadMap; held by the fallback's per-episode context.
+- ``LegalityMap``: all three, for one RoadMap; held by the fallback's context (one per network and process).
 """
 
 from __future__ import annotations
