@@ -182,7 +182,7 @@ def main() -> int:
     ap.add_argument("--scenarios", nargs="+", default=["intersection", "grid", "arterial"])
     ap.add_argument("--scenes", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--seeds", "--seed", dest="seeds", type=int, nargs="+", default=[1],
-                    help="seeds of every scene (several: the later cells of a scene reuse what a worker keeps per network)")
+                    help="seeds of every scene (several: later cells reuse what a worker keeps per network)")
     ap.add_argument("--planners", nargs="+", default=["ml", "ml+fallback", "idm", "expert"])
     ap.add_argument("--out", default=None, help="results folder (default: a temporary one, removed)")
     ap.add_argument("--no-bare", action="store_true", help="skip the bare SUMO step runs")

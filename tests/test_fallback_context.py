@@ -68,5 +68,6 @@ def test_a_warm_shared_map_decides_as_a_fresh_one(scene_list):
     fresh_map = LegalityMap.build(roadmap, warm.config.legality.off_drivable_tol)
     fresh = FallbackContext(warm.config, type(warm.predictor)(roadmap), fresh_map, warm.selector, warm.emergency)
     got, want = decide(obs, ms.constant(obs, jerk=jerk), warm), decide(obs, ms.constant(obs, jerk=jerk), fresh)
-    assert (got.label, got.failed_checks, got.candidate_family) == (want.label, want.failed_checks, want.candidate_family)
+    for field in ("label", "failed_checks", "candidate_family", "confirming"):
+        assert getattr(got, field) == getattr(want, field), field
     assert np.array_equal(got.executed.states, want.executed.states)

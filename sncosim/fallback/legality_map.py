@@ -254,6 +254,10 @@ class TileCache:
     def read(self, where: CellIndex, with_slots: bool = False):
         """:meth:`lookup` at the cells ``where`` (from :func:`locate` with this cache's tile size)."""
         tx0, tx1, ty0, ty1 = where.tiles
+        if tx0 == tx1 and ty0 == ty1:  # one tile (most plans): its cells alone
+            slot = self.slot(tx0, ty0)
+            values = self.block[slot].reshape(-1)[where.cell].reshape(where.shape)
+            return (values, np.full(where.shape, slot)) if with_slots else values
         if (tx1 - tx0 + 1) * (ty1 - ty0 + 1) <= DENSE_TILE_TABLE:  # a few neighbouring tiles: a dense table
             table = np.array([self.slot(kx, ky) for kx in range(tx0, tx1 + 1) for ky in range(ty0, ty1 + 1)])
             slots = table[(where.tx - tx0) * (ty1 - ty0 + 1) + (where.ty - ty0)]

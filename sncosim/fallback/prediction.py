@@ -300,38 +300,54 @@ class LaneFollowing:
         base = self._fallback.predict(agents, steps, dt)
         t = dt * np.arange(steps + 1)
         lanes = self.roadmap.lanes
-        in_junction = np.array([ag.lane_id in lanes and lanes[ag.lane_id].is_internal for ag in agents], bool)
-        tau, speed = speed_profile(np.array([max(a.v, 0.0) for a in agents]), np.array([a.a for a in agents]), t,
-                                  may_accelerate=in_junction & ~base.static)
-        fade = np.clip(1.0 - t / LATERAL_FADE_S, 0.0, 1.0)
-        rows: list[tuple] = []
+        follow = []  # (agent index, its lane, the lane's paths) of the vehicles that follow the lane graph
         for i, ag in enumerate(agents):
-            lane = self.roadmap.lanes.get(ag.lane_id)
-            follows = lane is not None and lane.allows_car and (lane.is_internal or not self.internal_only)
-            paths = self.lane_paths(ag.lane_id) if follows else []
-            if ag.kind == AgentKind.PEDESTRIAN or base.static[i] or not paths:
-                rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0, False))
+            lane = lanes.get(ag.lane_id)
+            if (lane is None or not lane.allows_car or (self.internal_only and not lane.is_internal)
+                    or ag.kind == AgentKind.PEDESTRIAN or base.static[i]):
                 continue
+            paths = self.lane_paths(ag.lane_id)
+            if paths:
+                follow.append((i, lane, paths))
+        if not follow:
+            return base
+        # speed profiles of the followers only (each row is its agent's own: the same floats as over all)
+        who = np.array([i for i, _, _ in follow])
+        tau, speed = speed_profile(np.array([max(agents[i].v, 0.0) for i in who]), np.array([agents[i].a for i in who]),
+                                   t, may_accelerate=np.array([lane.is_internal for _, lane, _ in follow], bool))
+        fade = np.clip(1.0 - t / LATERAL_FADE_S, 0.0, 1.0)
+        modes_of: dict[int, list[tuple]] = {}  # agent index -> its lane modes (x, y, heading) and speed row
+        for k, (i, lane, paths) in enumerate(follow):
+            ag = agents[i]
             # extended: a box centre still behind the start of the junction lane its front is on
             s0, _, _ = project_to_extended_polyline(np.array([[ag.x, ag.y]]), lane.centerline)
-            s = s0[0] + max(ag.v, 0.0) * tau[i]
+            s = s0[0] + max(ag.v, 0.0) * tau[k]
             modes = []
             for pts, arc in paths:
                 px, py, heading = lane_box_poses(pts, arc, s, ag.length)
                 rx, ry = ag.x - px[0], ag.y - py[0]  # the box now, off its modelled pose (m)
                 modes.append((px + rx * fade, py + ry * fade, heading, float(np.hypot(rx, ry))))
             if min(m[3] for m in modes) > MAX_LANE_OFFSET_M:
-                rows.append((i, base.x[i], base.y[i], base.theta[i], 1.0, False))
                 continue
             modes += self._lane_change_modes(ag, lane, modes, s, fade)
-            rows.extend((i, px, py, heading, 1.0 / len(modes), True) for px, py, heading, _ in modes)
-        idx = np.array([r[0] for r in rows])
-        lane_rows = np.array([r[5] for r in rows], bool)  # the row follows the lane graph (its own speed)
+            modes_of[i] = [(m[0], m[1], m[2], speed[k]) for m in modes]
+        if not modes_of:
+            return base
+        idx = np.concatenate([[i] * len(modes_of[i]) if i in modes_of else [i] for i in range(len(agents))]).astype(int)
+        x, y, theta, v = base.x[idx], base.y[idx], base.theta[idx], base.v[idx]  # every row CTRV's, then the lane rows
+        probability = np.ones(len(idx))
+        row = 0
+        for i in range(len(agents)):
+            for px, py, heading, sp in modes_of.get(i, ()):
+                x[row], y[row], theta[row], v[row] = px, py, heading, sp
+                probability[row] = 1.0 / len(modes_of[i])
+                row += 1
+            if i not in modes_of:
+                row += 1
         return AgentForecast(
-            agent_ids=tuple(agents[i].id for i in idx), agent_index=idx,
-            x=np.stack([r[1] for r in rows]), y=np.stack([r[2] for r in rows]), theta=np.stack([r[3] for r in rows]),
-            v=np.where(lane_rows[:, None], speed[idx], base.v[idx]), length=base.length[idx], width=base.width[idx],
-            probability=np.array([r[4] for r in rows]), static=base.static[idx], pedestrian=base.pedestrian[idx], dt=dt,
+            agent_ids=tuple(agents[i].id for i in idx), agent_index=idx, x=x, y=y, theta=theta, v=v,
+            length=base.length[idx], width=base.width[idx], probability=probability, static=base.static[idx],
+            pedestrian=base.pedestrian[idx], dt=dt,
         )
 
 
@@ -344,8 +360,8 @@ def lane_box_poses(pts: np.ndarray, arc: np.ndarray, s: np.ndarray, length: floa
     than a box tangent to the path at its centre (s28: a turning bus forecast to pass a stopped ego by
     that tangent box hit it, stress-arterial development scene)."""
     half = 0.5 * length
-    front, _ = interpolate_polyline(pts, arc, s + half)
-    back, _ = interpolate_polyline(pts, arc, s - half)
+    ends, _ = interpolate_polyline(pts, arc, np.concatenate([s + half, s - half]))  # both bumpers in one pass
+    front, back = ends[: len(s)], ends[len(s):]
     heading = np.unwrap(np.arctan2(front[:, 1] - back[:, 1], front[:, 0] - back[:, 0]))
     return 0.5 * (front[:, 0] + back[:, 0]), 0.5 * (front[:, 1] + back[:, 1]), heading
 
