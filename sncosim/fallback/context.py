@@ -23,9 +23,11 @@ from sncosim.fallback.prediction import Predictor, make_predictor
 from sncosim.fallback.selection import ClosestFeasibleSelector
 from sncosim.roadmap import RoadMap
 
-# (RoadMap, what) pairs a process keeps: a map and a predictor for each of 8 networks, as many as
-# sumo.network.load_roadmap keeps RoadMaps; the least recently used pair goes first
-SHARED_ENTRIES = 16
+# (RoadMap, what) pairs a process keeps: a map and a predictor for each of 4 networks (a matrix runs its
+# cells network by network); the least recently used pair goes first. The tiles grow with the area
+# the episodes visit: 35 MiB after 16 Monaco stress scenes in one process (11 MiB after the first),
+# and a worker is replaced after MAX_TASKS_PER_CHILD cells anyway
+SHARED_ENTRIES = 8
 _shared: OrderedDict[tuple, tuple[RoadMap, object]] = OrderedDict()
 T = TypeVar("T")
 
