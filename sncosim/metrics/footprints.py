@@ -41,7 +41,8 @@ ROAD_CLIP_MARGIN_M = 10.0  # m around the episode's footprints kept when clippin
 def _once_per_log(fn):
     """Memoise ``fn(log)`` on the identity of the last few logs: every event of an episode asks for
     the same clearances (collision, at-fault collision, close call and kerb collision each read the
-    kerb clearance; on Monaco one read cost 16 s). Arrays come back read-only."""
+    kerb clearance; on Monaco one read cost 16 s) and the same boxes and box distances (6 reads per
+    episode, 13 ms each on a demo cell). Arrays come back read-only."""
     memo: dict[int, tuple] = {}
 
     def wrapper(log):
@@ -64,6 +65,7 @@ def _once_per_log(fn):
 # --------------------------------------------------------------------------------------------
 # Boxes and distances
 # --------------------------------------------------------------------------------------------
+@_once_per_log
 def ego_footprints(log: EpisodeLog) -> np.ndarray:
     """Ego boxes (N,) as shapely polygons: centre = rear axle + center_from_rear_axle ahead."""
     veh = log.vehicle
@@ -72,6 +74,7 @@ def ego_footprints(log: EpisodeLog) -> np.ndarray:
     return shapely.polygons(box_corners(cx, cy, ego[:, THETA], veh.length, veh.width))
 
 
+@_once_per_log
 def agent_footprints(log: EpisodeLog) -> np.ndarray:
     """Agent boxes (M,) as shapely polygons, one per AgentTable row."""
     ag = log.agents
@@ -80,6 +83,7 @@ def agent_footprints(log: EpisodeLog) -> np.ndarray:
     return shapely.polygons(box_corners(ag.x, ag.y, ag.theta, ag.length, ag.width))
 
 
+@_once_per_log
 def agent_distances(log: EpisodeLog) -> np.ndarray:
     """Shapely distance (M,) between each agent row's box and the ego box at the same step (m).
 
