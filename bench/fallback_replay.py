@@ -13,7 +13,8 @@ ms per step of all steps, of the steps whose proposal passes ('feasible') and of
 ('replaced': candidates, screen, selection), p50 / p95 / mean over all rounds, the ratio of the
 means, and whether every decision (label, failed checks, candidate family, confirming, executed
 states) is the same. Exit status 1 on any difference. Unlike bench/fallback.py's micro-scenes, these
-are the steps a matrix pays for: SUMO's agents, real kerbs, 90 % of them proposals that pass.
+are the steps a matrix pays for: SUMO's agents, real kerbs, 91 % of them proposals that pass (the
+default cells). Each step is decided under the config its cell ran with (ablations included).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ sys.path.insert(len(sys.path) if "--worker" in sys.argv else 0, str(ROOT))  # a 
 
 
 def record(scenarios: list[str], scenes: list[int], seed: int, planners: list[str]) -> list[tuple]:
-    """(network path, observation, proposal, decide keywords) of every step of the cells, in order."""
+    """(network path, config, observation, proposal, decide keywords) of every step of the cells, in order."""
     import sncosim.planners.fallback as wrapper
     from sncosim.planners.registry import make_planner
     from sncosim.runner.episode import run_episode
@@ -50,7 +51,7 @@ def record(scenarios: list[str], scenes: list[int], seed: int, planners: list[st
     decide = wrapper.decide
 
     def spy(observation, proposal, context, **kw):
-        steps.append((network[0], observation, proposal, kw))
+        steps.append((network[0], context.config, observation, proposal, kw))
         return decide(observation, proposal, context, **kw)
 
     wrapper.decide = spy
@@ -71,13 +72,16 @@ def worker(step_file: str, out_file: str) -> None:
     from sncosim.sumo.network import load_roadmap
 
     steps = pickle.loads(Path(step_file).read_bytes())
-    contexts = {net: FallbackContext.build(load_roadmap(net)) for net in dict.fromkeys(s[0] for s in steps)}
-    for net, obs, prop, kw in steps[:: max(1, len(steps) // 50)]:  # build the tiles the steps read
-        decide(obs, prop, contexts[net], **kw)
+    contexts = {}
+    for net, config, *_ in steps:
+        if (net, config) not in contexts:
+            contexts[net, config] = FallbackContext.build(load_roadmap(net), config)
+    for net, config, obs, prop, kw in steps[:: max(1, len(steps) // 50)]:  # build the tiles the steps read
+        decide(obs, prop, contexts[net, config], **kw)
     records, ms = [], []
-    for net, obs, prop, kw in steps:
+    for net, config, obs, prop, kw in steps:
         t0 = time.perf_counter()
-        d = decide(obs, prop, contexts[net], **kw)
+        d = decide(obs, prop, contexts[net, config], **kw)
         ms.append((time.perf_counter() - t0) * 1e3)
         records.append((d.label, d.failed_checks, d.candidate_family, d.confirming, d.executed.states))
     Path(out_file).write_bytes(pickle.dumps((records, ms)))
@@ -113,7 +117,7 @@ def main() -> None:
         return
     key = "_".join([*(s.replace("/", "-") for s in args.scenarios), *map(str, args.scenes), str(args.seed),
                     *args.planners])
-    step_file = Path(args.cache) / f"steps_{key}.pkl"
+    step_file = Path(args.cache) / f"steps2_{key}.pkl"  # steps2: with each step's config
     if not step_file.is_file():
         step_file.parent.mkdir(parents=True, exist_ok=True)
         steps = record(args.scenarios, args.scenes, args.seed, args.planners)

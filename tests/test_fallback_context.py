@@ -31,8 +31,36 @@ def test_the_process_keeps_a_bounded_number_of_entries_least_recently_used_first
     for rm in maps[1:]:
         FallbackContext.build(rm)  # two entries each: the first map's pair is pushed out
     assert len(context_module._shared) <= context_module.SHARED_ENTRIES
+    kept = {key[0] for key in context_module._shared}
+    assert id(maps[-1]) in kept and id(maps[0]) not in kept  # the newest stay, the oldest went first
     assert FallbackContext.build(maps[0]).legality_map is not first.legality_map
-    assert FallbackContext.build(maps[-1]).legality_map is FallbackContext.build(maps[-1]).legality_map
+
+
+def test_a_tile_whose_build_failed_leaves_every_later_verdict_as_a_fresh_map_gives_it(monkeypatch):
+    """An episode that dies halfway through building a tile (a cell timeout, an error) must not shift
+    which exact geometry later lookups on the shared map read."""
+    roadmap = ms.roadmap()
+    shared_map = LegalityMap.build(roadmap, 0.1).drivable
+    rng = np.random.default_rng(3)
+    x, y = rng.uniform(-100.0, 300.0, 4000), rng.uniform(-8.0, 11.0, 4000)  # tiles -2 .. 5, near the kerbs
+    shared_map.contains(x[:10], y[:10])  # one tile built
+    build, calls = shared_map.cache.build, {"n": 0}
+
+    def failing(ix, iy):  # the next tile's build fails at its very end (a cell timeout, an error)
+        tile = build(ix, iy)
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise TimeoutError("cell timeout")
+        return tile
+
+    monkeypatch.setattr(shared_map.cache, "build", failing)
+    try:
+        shared_map.contains(x, y)
+    except TimeoutError:
+        pass
+    monkeypatch.setattr(shared_map.cache, "build", build)
+    fresh = LegalityMap.build(roadmap, 0.1).drivable
+    assert np.array_equal(shared_map.contains(x, y), fresh.contains(x, y))
 
 
 @st.composite

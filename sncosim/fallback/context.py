@@ -4,9 +4,11 @@
 the agent predictor (the one place it is chosen, from ``config.predictor``), the legality checks'
 map geometry (drivable-area raster tiles, lane crossings), the eq. 6 selector and the emergency
 stop. The raster tiles, lane crossings and lane-following paths fill in lazily, and they depend on
-the RoadMap alone: the map geometry and the predictor are built once per network and process
-(``shared``) and every later episode on that network reads the tiles the earlier ones built (the
-same values whoever built them, so a decision does not depend on what ran before it in the worker).
+the RoadMap alone: the map geometry and the predictor are built once per RoadMap object while it
+stays among the process's SHARED_ENTRIES (``shared``), and every later episode on that network reads
+the tiles the earlier ones built (the same values whoever built them, and each tile's exact geometry
+is found by its key, so a decision does not depend on what ran before it in the worker, an episode
+that failed halfway through a tile included).
 """
 
 from __future__ import annotations
@@ -23,16 +25,17 @@ from sncosim.fallback.prediction import Predictor, make_predictor
 from sncosim.fallback.selection import ClosestFeasibleSelector
 from sncosim.roadmap import RoadMap
 
-# (RoadMap, what) pairs a process keeps: a map and a predictor for each of 4 networks (a matrix runs its
-# cells network by network); the least recently used pair goes first. The tiles grow with the area
+# (RoadMap, what) pairs a process keeps: with one predictor and tolerance, a map and a predictor for each
+# of 4 networks (a matrix runs its cells network by network; a predictor ablation adds an entry per
+# network); the least recently used pair goes first. The tiles grow with the area
 # the episodes visit: 35 MiB after 16 Monaco stress scenes in one process (11 MiB after the first),
 # and a worker is replaced after MAX_TASKS_PER_CHILD cells anyway
 SHARED_ENTRIES = 8
 _shared: OrderedDict[tuple, tuple[RoadMap, object]] = OrderedDict()
-T = TypeVar("T")
+_T = TypeVar("_T")
 
 
-def shared(roadmap: RoadMap, what: tuple, make: Callable[[], T]) -> T:
+def shared(roadmap: RoadMap, what: tuple, make: Callable[[], _T]) -> _T:
     """``make()`` once per ``roadmap`` (the object, not an equal one) and key ``what`` in this process,
     then the same object again."""
     key = (id(roadmap), *what)

@@ -55,8 +55,6 @@ class DrivableRaster:
     def __init__(self, area, tol: float, cell: float = RASTER_CELL_M, tile: int = RASTER_TILE_CELLS) -> None:
         self.area, self.tol, self.cell, self.tile = area, tol, cell, tile
         self.cache = TileCache(self._tile, tile, np.int8)
-        self.exact: list = []  # per tile slot (in build order): the tile's buffered geometry, prepared
-        self.reflex: list = []  # per tile slot: (K, 2) reflex boundary vertices inside the tile's square
         self._geometry: dict[tuple[int, int], tuple] = {}  # (ix, iy) -> _tile_geometry
         # m from each cell to the nearest reflex boundary vertex at least (inf: none in the 3 x 3 tiles
         # around), float32 rounded down: which boxes can hold a vertex at all (boxes_inside)
@@ -81,9 +79,7 @@ class DrivableRaster:
         return self._geometry[key]
 
     def _tile(self, ix: int, iy: int) -> np.ndarray:
-        exact, reflex, local = self._tile_geometry(ix, iy)
-        self.exact.append(exact)
-        self.reflex.append(reflex)
+        exact, _, local = self._tile_geometry(ix, iy)
         if exact is None:
             return np.zeros((self.tile, self.tile), np.int8)
         size = self.cell * self.tile
@@ -126,9 +122,9 @@ class DrivableRaster:
         edge = np.flatnonzero(code.ravel() == BOUNDARY)
         if len(edge):
             flat, xs, ys, slots = out.reshape(-1), np.ravel(x)[edge], np.ravel(y)[edge], slot.ravel()[edge]
-            for k in np.unique(slots):
+            for k in np.unique(slots):  # each tile's exact geometry, found by its key (not by build order)
                 m = slots == k
-                flat[edge[m]] = shapely.contains_xy(self.exact[k], xs[m], ys[m])
+                flat[edge[m]] = shapely.contains_xy(self._tile_geometry(*self.cache.keys[k])[0], xs[m], ys[m])
         return out
 
     def boxes_inside(self, corners: np.ndarray, where: CellIndex | None = None) -> np.ndarray:
@@ -234,6 +230,7 @@ class TileCache:
         self.build, self.tile = build, tile
         self.block = np.zeros((0, tile, tile), dtype)
         self.slots: dict[tuple[int, int], int] = {}
+        self.keys: list[tuple[int, int]] = []  # slot -> (ix, iy), written with the slot once its tile is in
 
     def slot(self, ix: int, iy: int) -> int:
         key = (ix, iy)
@@ -244,6 +241,7 @@ class TileCache:
                 grown[: len(self.block)] = self.block
                 self.block = grown
             self.block[len(self.slots)] = tile
+            self.keys.append(key)
             self.slots[key] = len(self.slots)
         return self.slots[key]
 

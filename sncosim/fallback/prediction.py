@@ -295,6 +295,7 @@ class LaneFollowing:
         return out
 
     def predict(self, agents: tuple[AgentTrack, ...], steps: int, dt: float) -> AgentForecast:
+        """CTRV rows, with the modes along the lane graph in place of the row of each vehicle that follows it."""
         if not agents:
             return AgentForecast.empty(steps, dt)
         base = self._fallback.predict(agents, steps, dt)
@@ -333,17 +334,15 @@ class LaneFollowing:
             modes_of[i] = [(m[0], m[1], m[2], speed[k]) for m in modes]
         if not modes_of:
             return base
-        idx = np.concatenate([[i] * len(modes_of[i]) if i in modes_of else [i] for i in range(len(agents))]).astype(int)
+        counts = np.array([len(modes_of.get(i, ())) or 1 for i in range(len(agents))])  # rows per agent
+        idx = np.repeat(np.arange(len(agents)), counts)
+        first = np.cumsum(counts) - counts  # each agent's first row
         x, y, theta, v = base.x[idx], base.y[idx], base.theta[idx], base.v[idx]  # every row CTRV's, then the lane rows
         probability = np.ones(len(idx))
-        row = 0
-        for i in range(len(agents)):
-            for px, py, heading, sp in modes_of.get(i, ()):
+        for i, modes in modes_of.items():
+            for row, (px, py, heading, sp) in enumerate(modes, start=int(first[i])):
                 x[row], y[row], theta[row], v[row] = px, py, heading, sp
-                probability[row] = 1.0 / len(modes_of[i])
-                row += 1
-            if i not in modes_of:
-                row += 1
+                probability[row] = 1.0 / len(modes)
         return AgentForecast(
             agent_ids=tuple(agents[i].id for i in idx), agent_index=idx, x=x, y=y, theta=theta, v=v,
             length=base.length[idx], width=base.width[idx], probability=probability, static=base.static[idx],

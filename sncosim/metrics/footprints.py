@@ -38,11 +38,14 @@ PENETRATION_GRID_M = 0.02  # m: sampling step of the true kerb penetration depth
 ROAD_CLIP_MARGIN_M = 10.0  # m around the episode's footprints kept when clipping drivable_area
 
 
-def _once_per_log(fn):
-    """Memoise ``fn(log)`` on the identity of the last few logs: every event of an episode asks for
+def _once_per_log(fn=None, *, keep: int = 4):
+    """Memoise ``fn(log)`` on the identity of the last ``keep`` logs: every event of an episode asks for
     the same clearances (collision, at-fault collision, close call and kerb collision each read the
     kerb clearance; on Monaco one read cost 16 s) and the same boxes and box distances (6 reads per
-    episode, 13 ms each on a demo cell). Arrays come back read-only."""
+    episode, 13 ms each on a demo cell; those keep one log: their polygons take ~0.8 KiB a box).
+    Arrays come back read-only. ``@_once_per_log`` or ``@_once_per_log(keep=K)``."""
+    if fn is None:
+        return lambda f: _once_per_log(f, keep=keep)
     memo: dict[int, tuple] = {}
 
     def wrapper(log):
@@ -53,7 +56,7 @@ def _once_per_log(fn):
         for a in out if isinstance(out, tuple) else (out,):
             if isinstance(a, np.ndarray):
                 a.flags.writeable = False
-        if len(memo) >= 4:
+        if len(memo) >= keep:
             memo.pop(next(iter(memo)))
         memo[id(log)] = (log, out)
         return out
@@ -65,7 +68,7 @@ def _once_per_log(fn):
 # --------------------------------------------------------------------------------------------
 # Boxes and distances
 # --------------------------------------------------------------------------------------------
-@_once_per_log
+@_once_per_log(keep=1)
 def ego_footprints(log: EpisodeLog) -> np.ndarray:
     """Ego boxes (N,) as shapely polygons: centre = rear axle + center_from_rear_axle ahead."""
     veh = log.vehicle
@@ -74,7 +77,7 @@ def ego_footprints(log: EpisodeLog) -> np.ndarray:
     return shapely.polygons(box_corners(cx, cy, ego[:, THETA], veh.length, veh.width))
 
 
-@_once_per_log
+@_once_per_log(keep=1)
 def agent_footprints(log: EpisodeLog) -> np.ndarray:
     """Agent boxes (M,) as shapely polygons, one per AgentTable row."""
     ag = log.agents
@@ -83,7 +86,7 @@ def agent_footprints(log: EpisodeLog) -> np.ndarray:
     return shapely.polygons(box_corners(ag.x, ag.y, ag.theta, ag.length, ag.width))
 
 
-@_once_per_log
+@_once_per_log(keep=1)
 def agent_distances(log: EpisodeLog) -> np.ndarray:
     """Shapely distance (M,) between each agent row's box and the ego box at the same step (m).
 
