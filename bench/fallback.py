@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # this checkout's sncosim and the tests' micro-scenes; a --worker takes sncosim from PYTHONPATH (ROOT last)
 sys.path.insert(len(sys.path) if "--worker" in sys.argv else 0, str(ROOT))
 
+from bench.revision import export_sncosim  # noqa: E402
 from sncosim.fallback import FallbackConfig, FallbackContext, decide  # noqa: E402
 from sncosim.fallback.candidates import generate_candidates  # noqa: E402
 from sncosim.types import AgentKind, Observation  # noqa: E402
@@ -122,11 +123,7 @@ def side_by_side(rev: str, rounds: int, n: int, predictor: str) -> dict[str, dic
     """REV's and the working tree's measure() over ``rounds`` alternating pairs of fresh processes."""
     runs: dict[str, dict[str, dict]] = {rev: {}, "working tree": {}}
     with tempfile.TemporaryDirectory(prefix="fallback_bench_") as tmp:
-        base_src = Path(tmp) / "baseline"
-        base_src.mkdir()
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "sncosim"], check=True,
-                                 capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(base_src)], input=archive, check=True)
+        base_src = export_sncosim(rev, Path(tmp))
         for _ in range(rounds):
             for label, src in ((rev, base_src), ("working tree", ROOT)):
                 env = {**os.environ, "PYTHONPATH": str(src)}

@@ -37,6 +37,8 @@ ROOT = Path(__file__).resolve().parent.parent
 # ROOT last, for the tests' micro-scenes
 sys.path.insert(0 if "--worker" not in sys.argv else len(sys.path), str(ROOT))
 
+from bench.revision import export_sncosim  # noqa: E402
+
 CONFIGS = {  # name -> FallbackConfig keyword arguments
     "ctrv": {},
     "lane": {"predictor": "lane"},
@@ -220,11 +222,7 @@ def main() -> None:
         worker(*args.worker)
         return
     with tempfile.TemporaryDirectory(prefix="fallback_equiv_") as tmp:
-        base_src = Path(tmp) / "baseline"
-        base_src.mkdir()
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.baseline, "sncosim"], check=True,
-                                 capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(base_src)], input=archive, check=True)
+        base_src = export_sncosim(args.baseline, Path(tmp))
         job_file = Path(tmp) / "jobs.pkl"
         todo = jobs(args.seeds, args.n, [str(ROOT / "scenarios" / f"{name}.toml")
                                          for name in args.scenarios.split(",") if name])

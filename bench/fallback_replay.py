@@ -37,6 +37,8 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(len(sys.path) if "--worker" in sys.argv else 0, str(ROOT))  # a worker's sncosim: PYTHONPATH
 
+from bench.revision import export_sncosim  # noqa: E402
+
 
 def record(scenarios: list[str], scenes: list[int], seed: int, planners: list[str]) -> list[tuple]:
     """(network path, config, observation, proposal, decide keywords) of every step of the cells, in order."""
@@ -125,11 +127,7 @@ def main() -> None:
     n_steps = len(pickle.loads(step_file.read_bytes()))
     got: dict[str, tuple[list, list]] = {args.baseline: ([], []), "working tree": ([], [])}
     with tempfile.TemporaryDirectory(prefix="fallback_replay_") as tmp:
-        base_src = Path(tmp) / "baseline"
-        base_src.mkdir()
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.baseline, "sncosim"], check=True,
-                                 capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(base_src)], input=archive, check=True)
+        base_src = export_sncosim(args.baseline, Path(tmp))
         for _ in range(args.rounds):
             for label, src in ((args.baseline, base_src), ("working tree", ROOT)):
                 out = Path(tmp) / "out.pkl"

@@ -109,12 +109,9 @@ def main() -> None:
     )
     if args.baseline:
         with tempfile.TemporaryDirectory(prefix="ml_plan_bench_") as tmp:
-            base_src = Path(tmp) / "baseline"
-            base_src.mkdir()
-            archive = subprocess.run(
-                ["git", "-C", str(ROOT), "archive", args.baseline, "sncosim"], check=True, capture_output=True
-            ).stdout
-            subprocess.run(["tar", "-x", "-C", str(base_src)], input=archive, check=True)
+            from revision import export_sncosim  # bench/revision.py (this script's folder; ROOT stays off the path)
+
+            base_src = export_sncosim(args.baseline, Path(tmp))
             obs_file = Path(tmp) / "observations.pkl"
             obs_file.write_bytes(pickle.dumps(observations))
             runs: dict[str, list[float]] = {args.baseline: [], "working tree": []}

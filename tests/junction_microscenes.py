@@ -15,7 +15,7 @@ from shapely.geometry import LineString, box
 
 from sncosim.geometry import polyline_arclength, project_to_polyline
 from sncosim.kinematics import KinematicLimits, rollout
-from sncosim.roadmap import Connection, RoadMap
+from sncosim.roadmap import Connection, RoadMap, stop_line
 from sncosim.types import (
     AgentKind,
     AgentTrack,
@@ -77,17 +77,10 @@ def roadmap(junction_x: float = JUNCTION_X) -> RoadMap:
         crosswalks={}, junction_shapes={}, edge_lanes={lg.edge_id: (lid,) for lid, lg in lanes.items()},
         edge_to_node={"e": "j", "n": "j", "w": "j0", "wa": "j"}, edge_from_node={"e2": "j", "n2": "j"},
         lane_tree=shapely.STRtree([LineString(lanes[i].centerline) for i in ids]), lane_tree_ids=ids,
-        stop_lines={lid: _stop_line(lg.centerline) for lid, lg in lanes.items()},
+        stop_lines={lid: stop_line(lg) for lid, lg in lanes.items()},
     )
     known = {f.name for f in dataclasses.fields(RoadMap)}
     return RoadMap(**{k: v for k, v in fields.items() if k in known})
-
-
-def _stop_line(shape: np.ndarray) -> np.ndarray:
-    d = shape[-1] - shape[-2]
-    d = d / max(float(np.hypot(*d)), 1e-9)
-    nrm = np.array([-d[1], d[0]]) * LANE_W / 2.0
-    return np.stack([shape[-1] - nrm, shape[-1] + nrm])
 
 
 def route(junction_x: float = JUNCTION_X) -> Route:
