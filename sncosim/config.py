@@ -443,3 +443,4 @@ seed_int = cli_number(int, 0, True, MAX_SEED)
 positive_seconds = cli_number(float, 0.0, False, MAX_TIME_S)  # s
 non_negative_seconds = cli_number(float, 0.0, True, MAX_TIME_S)  # s
 positive_float = cli_number(float, 0.0, False, 1e9)
+non_negative_float = cli_number(float, 0.0, True, 1e9)

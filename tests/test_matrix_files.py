@@ -26,3 +26,14 @@ def test_ablation_matrix_switches_off_every_family_once_on_evaluation_scenes():
     off = [p.split("[no-")[1].rstrip("]") for p in ab.planners if "[no-" in p]
     assert sorted(off) == sorted(ABLATIONS)
     assert {"ml", "ml+fallback"} <= set(ab.planners)
+
+
+def test_ml_test_seeds_were_never_used_to_train_validate_or_develop():
+    """The ML planner's test set (issue 11): seeds disjoint from the DAgger rounds' (1-6), its
+    development seeds (201-210), the validation seeds (401-402) and the fallback's sets."""
+    test = load_matrix(MATRICES / "ml_test.matrix.toml")
+    used = set(range(1, 7)) | set(range(201, 211)) | {401, 402}
+    for name in ("fallback_dev", "fallback_eval", "fallback_fresh"):
+        used |= set(load_matrix(MATRICES / f"{name}.matrix.toml").seeds)
+    assert len(test.seeds) * 12 >= 360 and not set(test.seeds) & used
+    assert {"ml", "expert"} <= set(test.planners)

@@ -72,10 +72,10 @@ def _legacy_file(tmp_path):
     torch.manual_seed(5)
     m = SafetyNetModel(replace(TINY_MODEL, ego_dim=3)).eval()
     p = tmp_path / "legacy.pt"
-    save_checkpoint(p, m, replace(TINY_FEATURES, lane_relative=False, route_polylines=1))
+    save_checkpoint(p, m, replace(TINY_FEATURES, lane_relative=False, leader_inputs=False, route_polylines=1))
     blob = torch.load(p, weights_only=True)
     del blob["feature_config"]["lane_relative"], blob["model_config"]["ego_dim"]
-    del blob["feature_config"]["route_polylines"]
+    del blob["feature_config"]["route_polylines"], blob["feature_config"]["leader_inputs"]
     torch.save(blob, p)
     return p, m
 

@@ -31,13 +31,13 @@ def test_lane_offset_is_the_signed_lateral_offset_and_heading_error(lateral, dth
     d, h = lane_offset(_shifted(make_obs(theta=0.4), lateral, dtheta))
     assert d == pytest.approx(lateral, abs=1e-9) and h == pytest.approx(dtheta, abs=1e-9)
     f = extract_features(_shifted(make_obs(theta=0.4), lateral, dtheta), TINY_FEATURES)
-    assert f.ego.shape == (5,)
+    assert f.ego.shape == (TINY_FEATURES.ego_dim,)
     assert f.ego[EGO_LATERAL] == pytest.approx(lateral, abs=1e-5)
     assert f.ego[EGO_HEADING] == pytest.approx(dtheta, abs=1e-6)
 
 
 def test_legacy_features_have_three_ego_inputs():
-    f = extract_features(make_obs(), replace(TINY_FEATURES, lane_relative=False))
+    f = extract_features(make_obs(), replace(TINY_FEATURES, lane_relative=False, leader_inputs=False))
     assert f.ego.shape == (3,)
 
 

@@ -8,10 +8,15 @@ from sncosim.ml.features import (
     ATTR_ON_ROUTE,
     ATTR_SIGNAL,
     ATTR_TYPE,
+    EGO_GAP,
+    EGO_LEAD_SPEED,
+    LEADER_MIN_GAP_M,
+    LEADER_RANGE_M,
     POINT_DIM,
     SIGNAL_CLASSES,
     FeatureConfig,
     extract_features,
+    leader_ahead,
 )
 from tests.test_ml_helpers import TINY_FEATURES, make_obs
 
@@ -133,3 +138,30 @@ def test_route_pieces_stop_at_the_route_end():
     near_end = dataclasses.replace(obs, route_progress=185.0)
     g = extract_features(near_end, cfg)
     assert g.poly_mask[sl].tolist() == [True, True, False, False]  # pieces [175, 197.5] [197.5, 200]
+
+
+def test_leader_gap_and_speed_from_the_box_in_the_ego_path():
+    obs = make_obs(theta=0.7, agent_ahead=12.0)
+    gap, speed = leader_ahead(obs)
+    # agent centre 12 m ahead of the rear axle: its rear 12 - 2.25, the ego's front 4.8 - 1.0 ahead
+    np.testing.assert_allclose([gap, speed], [12.0 - 2.25 - 3.8, 5.0], atol=1e-6)
+    f = extract_features(obs, FeatureConfig())
+    np.testing.assert_allclose(f.ego[[EGO_GAP, EGO_LEAD_SPEED]], [gap, speed], atol=1e-5)
+
+
+def test_leader_ignores_agents_beside_or_behind_and_reports_none():
+    from dataclasses import replace
+
+    obs = make_obs(theta=0.0, agent_ahead=12.0, n_agents=1)
+    car = obs.agents[0]
+    beside = replace(car, y=car.y + 3.2)  # in the next lane: its box ends 2.3 m left of the route line
+    assert leader_ahead(replace(obs, agents=(beside,))) == (LEADER_RANGE_M, 13.9)
+    behind = replace(car, x=obs.ego.x - 8.0)
+    assert leader_ahead(replace(obs, agents=(behind,))) == (LEADER_RANGE_M, 13.9)
+    # a car mid lane change, its centre 2.3 m left but angled in: one corner reaches the ego's path
+    angled = replace(car, y=car.y + 2.3, theta=-0.35)
+    gap, _ = leader_ahead(replace(obs, agents=(angled,)))
+    assert gap < LEADER_RANGE_M
+    # overlapping boxes clip at LEADER_MIN_GAP_M
+    assert leader_ahead(replace(obs, agents=(replace(car, x=obs.ego.x + 3.0),)))[0] == LEADER_MIN_GAP_M
+

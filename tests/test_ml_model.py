@@ -1,6 +1,7 @@
 """The network: shapes, masks, gradients, and that a tiny model overfits a tiny dataset."""
 
 import numpy as np
+import pytest
 import torch
 
 from sncosim.ml.features import FEATURE_FIELDS, Features, extract_features
@@ -109,3 +110,56 @@ def test_perturbation_keeps_ego_at_origin_and_moves_world_consistently():
     assert not torch.allclose(out["target"], b["target"])
     # the recovery target starts where the displaced ego is: its first point is one 1 m step ahead
     torch.testing.assert_close(out["target"][:, 0, :2].norm(dim=-1), torch.ones(4), rtol=0.05, atol=0.05)
+
+
+def test_a_stopping_sample_displaced_ahead_waits_and_never_enters_the_leader():
+    """Stopping samples (the demonstrator comes to rest) are displaced by up to
+    perturb_stop_longitudinal_m; one displaced ahead holds where it is until the demonstrated path
+    passes it, so the model learns that a stop is at a place, not a last metre to creep."""
+    from sncosim.ml.features import EGO_GAP
+
+    n, T = 256, TINY_MODEL.horizon
+    b = _batch(n=n)
+    b["ego"][:, 0] = 0.5
+    b["ego"][:, EGO_GAP] = 1.5
+    creep = torch.linspace(0.05, 0.9, T).clamp(max=0.6)
+    b["target"] = torch.zeros(n, T, 4)
+    b["target"][..., 0] = creep  # creeps 0.6 m to its stop
+    cfg = TrainConfig(perturb_prob=1.0, perturb_lateral_m=0.0, perturb_heading_rad=0.0, perturb_longitudinal_m=0.0)
+    out = perturb(b, cfg, torch.Generator().manual_seed(3))
+    gap = out["ego"][:, EGO_GAP]
+    dx = 1.5 - gap  # the displacement, read back from the leader gap
+    assert float(dx.max()) <= 1.4 + 1e-5 and float(dx.min()) < -1.0  # never into the leader's box
+    ahead = dx > 0.05
+    assert ahead.sum() > 20
+    # in the displaced frame: hold at 0 until the demonstrated path passes, then follow it to its stop
+    want = torch.clamp(creep[None] - dx[ahead, None], min=0.0)
+    torch.testing.assert_close(out["target"][ahead, :, 0], want, atol=1e-4, rtol=0)
+    off = TrainConfig(**{**cfg.__dict__, "perturb_stop_longitudinal_m": 0.0})
+    same = perturb(b, off, torch.Generator().manual_seed(3))
+    torch.testing.assert_close(same["target"][..., 0], b["target"][..., 0])  # longitudinal 0: untouched
+    behind = dx < -0.05
+    end = out["target"][behind, -1, 0]
+    torch.testing.assert_close(end, 0.6 - dx[behind], atol=1e-4, rtol=0)  # drives up to the same stop
+    assert float(out["target"][behind, 0, 0].abs().max()) < 0.1  # from where it is, no jump
+
+
+def test_samples_coming_to_rest_from_moving_weigh_stop_weight_in_the_loss():
+    from sncosim.ml.model import Prediction
+    from sncosim.ml.train import sample_weights
+
+    T = TINY_MODEL.horizon
+    target = torch.zeros(3, T, 4)
+    target[2, :, 0] = torch.arange(1, T + 1) * 1.0  # still moving at the end
+    ego = torch.tensor([[0.6, 0, 0], [0.0, 0, 0], [0.6, 0, 0]])  # creeping, standing, creeping
+    w = sample_weights({"ego": ego, "target": target}, TrainConfig(stop_weight=4.0))
+    torch.testing.assert_close(w, torch.tensor([4.0, 1.0, 1.0]))
+    assert sample_weights({"ego": ego, "target": target}, TrainConfig(stop_weight=1.0)) is None
+    states = torch.zeros(3, T + 1, 7)
+    states[0, 1:, 0] = 1.0  # only the creeping sample is wrong, by 1 m a step
+    pred = Prediction(torch.zeros(3, T), torch.zeros(3, T), states)
+    per = (states[:, 1:, :3] - target[..., :3]).abs().sum(dim=(1, 2))
+    plain, _ = loss_fn(pred, target, TrainConfig(), None)
+    weighted, _ = loss_fn(pred, target, TrainConfig(), w)
+    assert float(plain) == pytest.approx(float(per.mean()))
+    assert float(weighted) == pytest.approx(float((w * per).sum() / w.sum()))

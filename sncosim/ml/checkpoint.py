@@ -100,7 +100,7 @@ def _legacy(data: dict, key: str, value) -> dict:
 
 def _legacy_features(data: dict) -> dict:
     """A stored feature config with the values of the keys added since (older checkpoints)."""
-    return _legacy(_legacy(data, "lane_relative", False), "route_polylines", 1)
+    return _legacy(_legacy(_legacy(data, "lane_relative", False), "route_polylines", 1), "leader_inputs", False)
 
 
 def _diff(a: dict, b: dict) -> list[str]:

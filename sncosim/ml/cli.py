@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from sncosim.config import (
+    non_negative_float,
     non_negative_int,
     non_negative_seconds,
     positive_float,
@@ -80,9 +81,11 @@ def _samples(args, folder: str = ""):
 def _train_config(args):
     from sncosim.ml.train import TrainConfig
 
+    stop = {k: v for k, v in (("perturb_stop_longitudinal_m", args.perturb_stop), ("stop_weight", args.stop_weight))
+            if v is not None}
     return TrainConfig(
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, max_steps=args.max_steps,
-        time_budget_s=args.time_budget, device=args.device, patience=args.patience,
+        time_budget_s=args.time_budget, device=args.device, patience=args.patience, **stop,
     )
 
 
@@ -183,6 +186,12 @@ def _common_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--patience", type=non_negative_int, default=0,
                    help="stop at a validation plateau: this many epochs without a 1 %% drop of ADE@4s; "
                         "the checkpoint keeps the best epoch (--epochs is then the most; default 0 = off)")
+    p.add_argument("--perturb-stop", type=non_negative_float, default=None,
+                   help="m: longitudinal perturbation of the samples that come to rest, held at their stop "
+                        "(docs/ml.md, 'Leader'; default TrainConfig's 2; 0 = off, as before session 32)")
+    p.add_argument("--stop-weight", type=positive_float, default=None,
+                   help="loss weight of the samples that come to rest from moving (default TrainConfig's 4; "
+                        "1 = unweighted)")
 
 
 def register(subparsers) -> None:

@@ -21,6 +21,10 @@ Layout of one sample (P = total polylines, N = ``points_per_polyline``), all flo
   wrapped); see :func:`lane_offset`. These two
   are what keeps a planner in its lane: in the polylines a 1 m offset is a 0.05 change of a point
   coordinate (scale 1/20 m) and the model learnt to ignore it (docs/ml.md, "Drift").
+  With ``FeatureConfig.leader_inputs`` (default) two more: the gap (m) from the ego's front bumper to
+  the nearest agent box ahead in its path along the route and that agent's speed along the route
+  (m/s); see :func:`leader_ahead`. In the polylines a stopped car 2 m ahead differs from one 5 m
+  ahead by 0.15 of a point coordinate, and the model crept into queues at red (docs/ml.md, "Leader").
 
 Polyline slots are fixed: ``[ego | agents | lanes | crosswalks | stop lines | route]`` with the
 caps of :class:`FeatureConfig`; each group is filled nearest first and padded with masks.
@@ -33,14 +37,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from sncosim.geometry import polyline_arclength, wrap_angle
+from sncosim.geometry import polyline_arclength, project_to_polyline, wrap_angle
 from sncosim.types import AgentKind, Observation
 
 POINT_DIM = 6
 # bump when extract_features computes something else for the same FeatureConfig: the dataset's
 # feature caches are keyed on it (2: ego lateral offset / heading error to the current lane;
-# 3: the route in route_polylines pieces)
-FEATURES_VERSION = 3
+# 3: the route in route_polylines pieces; 4: the leader gap and speed)
+FEATURES_VERSION = 4
 # polyline element types
 ELEMENT_TYPES = ("ego", "agent", "lane", "crosswalk", "stop_line", "route")
 AGENT_KINDS = tuple(k.value for k in AgentKind)  # car bus truck cyclist motorcycle pedestrian
@@ -69,8 +73,13 @@ ATTR_INTERNAL = ATTR_ON_ROUTE + 1
 ATTR_SIGNAL = ATTR_INTERNAL + 1
 ATTR_DIM = ATTR_SIGNAL + len(SIGNAL_CLASSES)  # 23
 EGO_DIM_LEGACY = 3  # v, a, speed limit (checkpoints written before lane_relative)
-EGO_DIM = 5  # + lateral offset, heading error to the route centre line
+EGO_DIM_LANE = 5  # + lateral offset, heading error to the route centre line (checkpoints before leader_inputs)
+EGO_DIM = 7  # + gap to the leader in the ego's path, its speed along the route
 EGO_LATERAL, EGO_HEADING = 3, 4
+EGO_GAP, EGO_LEAD_SPEED = 5, 6
+LEADER_RANGE_M = 60.0  # m of route ahead searched for a leader; also the gap when there is none
+LEADER_MIN_GAP_M = -2.0  # m: the gap input is clipped here (boxes overlapping)
+LEADER_PATH_MARGIN_M = 0.3  # m either side of the ego's half width: an agent box reaching in is in its path
 LANE_OFFSET_CLIP_M = 4.0  # m: beyond this the ego is not on the route lane any more
 ROUTE_PROJECTION_WINDOW_M = 30.0  # m of route either side of route_progress searched for the foot point
 
@@ -97,12 +106,16 @@ class FeatureConfig:
     # spaces its points 10 m apart, and its chords cut a tight turn's inside by up to 1.7 m (arterial
     # J1's right turn); 4 cut it by 0.26 m (docs/ml.md, "Route resolution"). 1: checkpoints before.
     route_polylines: int = 4
+    # the leader gap / speed ego inputs (False: checkpoints before them); needs lane_relative
+    leader_inputs: bool = True
 
     def __post_init__(self) -> None:
         if self.points_per_polyline < self.history_steps:
             raise ValueError("FeatureConfig: points_per_polyline must be >= history_steps")
         if self.route_polylines < 1:
             raise ValueError("FeatureConfig: route_polylines must be >= 1")
+        if self.leader_inputs and not self.lane_relative:
+            raise ValueError("FeatureConfig: leader_inputs needs lane_relative")
 
     @property
     def num_polylines(self) -> int:
@@ -125,7 +138,9 @@ class FeatureConfig:
 
     @property
     def ego_dim(self) -> int:
-        return EGO_DIM if self.lane_relative else EGO_DIM_LEGACY
+        if not self.lane_relative:
+            return EGO_DIM_LEGACY
+        return EGO_DIM if self.leader_inputs else EGO_DIM_LANE
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -421,6 +436,8 @@ def extract_features(obs: Observation, cfg: FeatureConfig) -> Features:
     ego = [e.v, e.a, obs.speed_limit]
     if cfg.lane_relative:
         ego += list(lane_offset(obs))
+    if cfg.leader_inputs:
+        ego += list(leader_ahead(obs))
     return Features(pts.astype(np.float32), pmask, attrs, polymask, np.array(ego, dtype=np.float32))
 
 
@@ -463,3 +480,54 @@ def lane_offset(obs: Observation) -> tuple[float, float]:
         line = route[lo : max(hi, lo + 1) + 1]
     d, h = _signed_offset(line, e.x, e.y)
     return float(np.clip(d, -LANE_OFFSET_CLIP_M, LANE_OFFSET_CLIP_M)), float(wrap_angle(e.theta - h))
+
+
+def leader_ahead(obs: Observation) -> tuple[float, float]:
+    """(gap m, speed m/s) of the nearest agent ahead in the ego's path: the gap from the ego's front
+    bumper to the nearest corner of the agent's box, along the route centre line, clipped to
+    [LEADER_MIN_GAP_M, LEADER_RANGE_M]; the speed is the agent's along the route there. In the path:
+    a box corner within the ego's half width + LEADER_PATH_MARGIN_M of the route line, or the box
+    straddling it (corners on both sides). The route line, not the ego's lane: an ego in another lane
+    of a route edge sees that lane's leader only where its box reaches the route line's corridor
+    (docs/ml.md, "Leader": a shifted corridor was tried and not kept). None within LEADER_RANGE_M:
+    (LEADER_RANGE_M, speed limit)."""
+    none = (LEADER_RANGE_M, float(obs.speed_limit))
+    route = np.asarray(obs.route.centerline, dtype=float)
+    if len(route) < 2 or not obs.agents:
+        return none
+    arc = np.asarray(obs.route.arclength, dtype=float)
+    if len(arc) != len(route):
+        arc = polyline_arclength(route)
+    front = float(obs.route_progress) + obs.vehicle.front_from_rear_axle
+    lo = max(int(np.searchsorted(arc, obs.route_progress - 5.0)) - 1, 0)
+    hi = min(int(np.searchsorted(arc, front + LEADER_RANGE_M)) + 1, len(route) - 1)
+    if hi <= lo:
+        return none
+    line, sub_arc = route[lo : hi + 1], arc[lo : hi + 1]
+    a = obs.agents
+    xy = np.array([[ag.x, ag.y] for ag in a])
+    near = np.hypot(xy[:, 0] - obs.ego.x, xy[:, 1] - obs.ego.y) <= LEADER_RANGE_M + 10.0
+    if not near.any():
+        return none
+    idx = np.nonzero(near)[0]
+    th = np.array([a[i].theta for i in idx])
+    hl = np.array([a[i].length for i in idx]) / 2
+    hw = np.array([a[i].width for i in idx]) / 2
+    c, s_ = np.cos(th), np.sin(th)
+    sx, sy = np.array([1, 1, -1, -1]), np.array([1, -1, 1, -1])
+    cx = xy[idx, 0:1] + sx * hl[:, None] * c[:, None] - sy * hw[:, None] * s_[:, None]  # (M, 4)
+    cy = xy[idx, 1:2] + sx * hl[:, None] * s_[:, None] + sy * hw[:, None] * c[:, None]
+    s_c, d_c, seg = project_to_polyline(np.stack([cx.ravel(), cy.ravel()], axis=-1), line, sub_arc)
+    s_c, d_c = s_c.reshape(-1, 4), d_c.reshape(-1, 4)
+    reach = obs.vehicle.width / 2 + LEADER_PATH_MARGIN_M
+    in_path = (np.abs(d_c).min(axis=1) <= reach) | ((d_c.min(axis=1) < 0) & (d_c.max(axis=1) > 0))
+    ahead = s_c.max(axis=1) > front  # some of the box is ahead of the front bumper
+    ok = in_path & ahead & (s_c.min(axis=1) < sub_arc[-1] - 1e-6)  # not merely clamped to the window's end
+    if not ok.any():
+        return none
+    gaps = s_c.min(axis=1) - front
+    j = int(np.argmin(np.where(ok, gaps, np.inf)))
+    seg_j = int(seg.reshape(-1, 4)[j, int(np.argmin(s_c[j]))])
+    heading = np.arctan2(line[seg_j + 1, 1] - line[seg_j, 1], line[seg_j + 1, 0] - line[seg_j, 0])
+    speed = float(a[idx[j]].v * np.cos(th[j] - heading))
+    return float(np.clip(gaps[j], LEADER_MIN_GAP_M, LEADER_RANGE_M)), speed

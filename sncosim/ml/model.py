@@ -26,8 +26,9 @@ from sncosim.types import PLAN_DT_S, PLAN_HORIZON_STEPS, VehicleParams
 # Fixed input scales (features are SI; the network sees values of order one).
 POINT_SCALE = (1 / 20.0, 1 / 20.0, 1.0, 1.0, 1 / 10.0, 1.0)  # x y cos sin v t
 ATTR_SCALE_HEAD = (1 / 5.0, 1 / 5.0, 1 / 15.0)  # length width speed-limit; the rest are flags
-# v a speed-limit, lateral offset from the route (1 m -> 2: the closed loop must see 0.1 m), heading error
-EGO_SCALE = (1 / 10.0, 1 / 3.0, 1 / 15.0, 1 / 0.5, 1 / 0.1)
+# v a speed-limit, lateral offset from the route (1 m -> 2: the closed loop must see 0.1 m), heading error,
+# leader gap (10 m -> 1), leader speed
+EGO_SCALE = (1 / 10.0, 1 / 3.0, 1 / 15.0, 1 / 0.5, 1 / 0.1, 1 / 10.0, 1 / 10.0)
 
 
 def _default_limits() -> dict:

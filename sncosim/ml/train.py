@@ -26,10 +26,21 @@ import torch
 
 from sncosim.ml.checkpoint import load_into, save_checkpoint
 from sncosim.ml.dataset import SampleSet
-from sncosim.ml.features import EGO_HEADING, EGO_LATERAL, FEATURE_FIELDS, LANE_OFFSET_CLIP_M, FeatureConfig
+from sncosim.ml.features import (
+    EGO_GAP,
+    EGO_HEADING,
+    EGO_LATERAL,
+    FEATURE_FIELDS,
+    LANE_OFFSET_CLIP_M,
+    LEADER_MIN_GAP_M,
+    LEADER_RANGE_M,
+    FeatureConfig,
+)
 from sncosim.ml.model import ModelConfig, Prediction, SafetyNetModel, count_parameters
+from sncosim.types import PLAN_DT_S
 
 ADE_HORIZONS_S = (1.0, 2.0, 3.0, 4.0)
+STOP_MOVING_MPS = 0.05  # m/s: slower counts as standing (sample_weights)
 RECOVERY_MIN_STEP_M = 0.05  # m per 0.1 s step below which the recovery path's heading is not used
 
 
@@ -55,6 +66,18 @@ class TrainConfig:
     # asking for the demonstrator's path 0.1 s later (an infeasible sideways jump for 1.5 m)
     recovery_base_m: float = 10.0  # m
     recovery_time_s: float = 1.5  # s of the current speed added to it
+    # stopping samples (the demonstrator ends its horizon at rest, starting below stop_max_v0): a stop
+    # is at a world-fixed place (a stopped leader, a stop line), so their longitudinal displacement is
+    # uniform in +-perturb_stop_longitudinal_m (never into the leader's box) and an ego displaced
+    # ahead stays where it is until the demonstrator's path passes it, one displaced behind drives up
+    # to the same stop, instead of creeping the demonstrator's last metre again from wherever it is
+    # (docs/ml.md, "Leader"). 0 = off.
+    perturb_stop_longitudinal_m: float = 2.0
+    stop_end_speed: float = 0.1  # m/s
+    stop_max_v0: float = 3.0  # m/s
+    # loss weight of the samples that come to rest from moving (sample_weights; 1 = unweighted)
+    stop_weight: float = 4.0
+    stop_catch_up_s: float = 3.0  # s: a stopping sample displaced behind reaches the demonstrator's stop in this
     max_steps: int = 0  # stop after this many optimiser steps (0 = no limit)
     time_budget_s: float = 0.0  # stop after this much wall time (0 = no limit)
     device: str = "auto"  # auto | cpu | cuda
@@ -79,10 +102,13 @@ def to_tensors(ss: SampleSet, idx: np.ndarray, device: torch.device) -> dict[str
     return out
 
 
-def loss_fn(pred: Prediction, target: torch.Tensor, cfg: TrainConfig) -> tuple[torch.Tensor, dict[str, float]]:
-    """Eq. 5: L1 on (x, y, theta) summed over the horizon + alpha kappa^2 + beta jerk^2 (batch mean)."""
+def loss_fn(pred: Prediction, target: torch.Tensor, cfg: TrainConfig,
+            weights: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, float]]:
+    """Eq. 5: L1 on (x, y, theta) summed over the horizon + alpha kappa^2 + beta jerk^2 (batch mean;
+    the L1 term weighted by ``weights`` (B,) when given: ``sum(w l1) / sum(w)``)."""
     pose = pred.states[:, 1:, :3]
-    l1 = (pose - target[..., :3]).abs().sum(dim=(1, 2)).mean()
+    per_sample = (pose - target[..., :3]).abs().sum(dim=(1, 2))
+    l1 = per_sample.mean() if weights is None else (weights * per_sample).sum() / weights.sum().clamp(min=1e-9)
     reg_k = (pred.kappa**2).sum(dim=1).mean()
     reg_j = (pred.jerk**2).sum(dim=1).mean()
     loss = l1 + cfg.alpha_kappa * reg_k + cfg.beta_jerk * reg_j
@@ -100,6 +126,23 @@ def recovery_keep(target: torch.Tensor, v0: torch.Tensor, cfg: TrainConfig) -> t
     return 1.0 - u * u * (3.0 - 2.0 * u)
 
 
+def at_rest_at_end(target: torch.Tensor, cfg: TrainConfig) -> torch.Tensor:
+    """(B,) bool: the target moved less than ``stop_end_speed`` x 1 s over the horizon's last second."""
+    last = min(max(1, int(round(1.0 / PLAN_DT_S))), target.shape[1] - 1)
+    return torch.linalg.norm(target[:, -1, :2] - target[:, -1 - last, :2], dim=-1) < cfg.stop_end_speed * 1.0
+
+
+def sample_weights(batch: dict[str, torch.Tensor], cfg: TrainConfig) -> torch.Tensor | None:
+    """(B,) loss weights: ``stop_weight`` for a sample that comes to rest from moving (current speed
+    in (STOP_MOVING_MPS, stop_max_v0), target at rest at the end: whether to creep on or stop, ~1 % of
+    the demonstrations), 1 for the rest; None when ``stop_weight`` is 1."""
+    if cfg.stop_weight == 1.0:
+        return None
+    v0 = batch["ego"][:, 0]
+    creep = at_rest_at_end(batch["target"], cfg) & (v0 > STOP_MOVING_MPS) & (v0 < cfg.stop_max_v0)
+    return torch.where(creep, cfg.stop_weight, 1.0).to(v0.dtype)
+
+
 def perturb(batch: dict[str, torch.Tensor], cfg: TrainConfig, gen: torch.Generator) -> dict[str, torch.Tensor]:
     """Displace the current ego pose of some samples (ChauffeurNet); see the module docstring."""
     pts = batch["points"]
@@ -114,6 +157,14 @@ def perturb(batch: dict[str, torch.Tensor], cfg: TrainConfig, gen: torch.Generat
     dy = uni(cfg.perturb_lateral_m) * on
     dth = uni(cfg.perturb_heading_rad) * on
     rigid = (torch.rand(b, generator=gen) < cfg.perturb_rigid_prob).to(dev)
+    stopping = at_rest_at_end(batch["target"], cfg) & (batch["ego"][:, 0] < cfg.stop_max_v0) & (on > 0)
+    if cfg.perturb_stop_longitudinal_m > 0:
+        dx_stop = uni(cfg.perturb_stop_longitudinal_m)
+        if batch["ego"].shape[-1] > EGO_GAP:  # never into (or past) the leader's box
+            dx_stop = torch.minimum(dx_stop, (batch["ego"][:, EGO_GAP] - 0.1).clamp(min=0.0))
+        dx = torch.where(stopping, dx_stop, dx)
+    else:
+        stopping = torch.zeros_like(stopping)
     c, s = torch.cos(dth), torch.sin(dth)
     p = pts.clone()
     x, y, hc, hs = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
@@ -141,6 +192,13 @@ def perturb(batch: dict[str, torch.Tensor], cfg: TrainConfig, gen: torch.Generat
     tg = batch["target"].clone()
     keep = recovery_keep(tg, batch["ego"][:, 0], cfg)  # (B, T): 1 = still displaced, 0 = back on the path
     tx = tg[..., 0] + keep * dx[:, None]  # old frame: displaced start, converging to the path
+    # a stopping sample displaced ahead waits where it is until the demonstrator's path passes it;
+    # one displaced behind closes the distance to the demonstrator's stop over stop_catch_up_s
+    hold = (stopping & (dx > 0))[:, None]
+    tx = torch.where(hold, torch.maximum(tg[..., 0], dx[:, None]), tx)
+    u = (torch.arange(1, tg.shape[1] + 1, device=dev, dtype=tg.dtype) * PLAN_DT_S / cfg.stop_catch_up_s).clamp(max=1.0)
+    catch_up = (stopping & (dx < 0))[:, None]
+    tx = torch.where(catch_up, tg[..., 0] + dx[:, None] * (1.0 - u * u * (3.0 - 2.0 * u))[None], tx)
     ty = tg[..., 1] + keep * dy[:, None]
     th = tg[..., 2] + keep * dth[:, None]
     # heading of the recovery path where it moves; the (displaced) demonstrator heading where it stands
@@ -162,6 +220,9 @@ def perturb(batch: dict[str, torch.Tensor], cfg: TrainConfig, gen: torch.Generat
         ego[:, EGO_LATERAL] = (lat + torch.sin(herr) * dx + torch.cos(herr) * dy).clamp(
             -LANE_OFFSET_CLIP_M, LANE_OFFSET_CLIP_M)
         ego[:, EGO_HEADING] = torch.atan2(torch.sin(herr + dth), torch.cos(herr + dth))
+    if ego.shape[-1] > EGO_GAP:  # leader inputs: the displaced front bumper is dx nearer the leader
+        gap = ego[:, EGO_GAP]
+        ego[:, EGO_GAP] = torch.where(gap < LEADER_RANGE_M, (gap - dx).clamp(LEADER_MIN_GAP_M, LEADER_RANGE_M), gap)
     return {**batch, "points": p, "target": tg, "ego": ego}
 
 
@@ -252,6 +313,11 @@ def train(
     if tcfg.max_steps:
         total_steps = min(total_steps, tcfg.max_steps)
     lr_scale = [float(plateau["lr_scale"])]  # to a plateau: constant, cut at each plateau (below)
+    if plateau.get("finished") and plateau["best_metrics"]:
+        # the best epoch was the one the plateau rule stopped at: nothing after it to replay
+        log(f"{out}: already stopped at its validation plateau (best epoch {plateau['best_metrics']['epoch']})")
+        return {**plateau["best_metrics"], "epochs_run": plateau["best_metrics"]["epoch"], "train_wall_s": 0.0,
+                "mean_samples_per_s": 0.0, "params": count_parameters(model)}
 
     def lr_factor(k: int) -> float:
         if tcfg.patience > 0:
@@ -266,7 +332,7 @@ def train(
     metrics: dict = {}
     seen = 0
     t_train = 0.0
-    stop = False
+    stop = finished = False
     best_ade, best_metrics = float(plateau["best_ade"]), plateau["best_metrics"]
     stale, lr_drops = int(plateau["stale"]), int(plateau["lr_drops"])
     for epoch in range(start_epoch, tcfg.epochs):
@@ -283,7 +349,7 @@ def train(
             if tcfg.perturb_prob > 0:
                 batch = perturb(batch, tcfg, gen)
             pred = predict(model, batch)
-            loss, parts = loss_fn(pred, batch["target"], tcfg)
+            loss, parts = loss_fn(pred, batch["target"], tcfg, sample_weights(batch, tcfg))
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
@@ -334,14 +400,14 @@ def train(
                 log(f"validation plateau: ADE@4s fell by less than {100 * tcfg.plateau_min_drop:g} % for "
                     f"{tcfg.patience} epochs after {lr_drops} learning-rate cuts; best epoch "
                     f"{best_metrics['epoch']} (ADE@4s {best_ade:.3f})")
-                stop = True
+                stop = finished = True
         train_state = {
             "optimizer": opt.state_dict(),
             "epoch": epoch + 1,
             "step": step,
             "train_config": asdict(tcfg),
             "plateau": {"best_ade": best_ade, "best_metrics": best_metrics, "stale": stale, "lr_drops": lr_drops,
-                        "lr_scale": lr_scale[0]},
+                        "lr_scale": lr_scale[0], "finished": finished},
         }
         if save:
             save_checkpoint(
