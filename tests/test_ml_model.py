@@ -184,8 +184,3 @@ def test_curvature_rate_over_the_actuator_bound_is_penalised_only_when_asked():
     _, parts = loss_fn(Prediction(pred.jerk, pred.kappa, smooth), target, TrainConfig(curvature_rate_weight=2.0))
     assert parts["kdot_over2"] == 0.0
 
-
-def test_curvature_rate_limit_is_the_fallback_actuator_bound():
-    from sncosim.fallback.limits import PHYSICAL_CURVATURE_RATE
-
-    assert TrainConfig().curvature_rate_limit == pytest.approx(PHYSICAL_CURVATURE_RATE, abs=5e-4)

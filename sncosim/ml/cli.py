@@ -81,11 +81,12 @@ def _samples(args, folder: str = ""):
 def _train_config(args):
     from sncosim.ml.train import TrainConfig
 
-    stop = {k: v for k, v in (("perturb_stop_longitudinal_m", args.perturb_stop), ("stop_weight", args.stop_weight),
-                              ("curvature_rate_weight", args.curvature_rate_weight)) if v is not None}
+    # flags left unset keep TrainConfig's defaults
+    given = {k: v for k, v in (("perturb_stop_longitudinal_m", args.perturb_stop), ("stop_weight", args.stop_weight),
+                               ("curvature_rate_weight", args.curvature_rate_weight)) if v is not None}
     return TrainConfig(
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, max_steps=args.max_steps,
-        time_budget_s=args.time_budget, device=args.device, patience=args.patience, **stop,
+        time_budget_s=args.time_budget, device=args.device, patience=args.patience, **given,
     )
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from sncosim.fallback.limits import PHYSICAL_CURVATURE_RATE
 from sncosim.ml.checkpoint import load_into, save_checkpoint
 from sncosim.ml.dataset import SampleSet
 from sncosim.ml.features import (
@@ -55,7 +56,7 @@ class TrainConfig:
     # weight of sum max(|dkappa/dt| - curvature_rate_limit, 0)^2: plans that steer faster than the
     # actuator fail the fallback's feasibility check (0 = off, as before session 32's second model)
     curvature_rate_weight: float = 0.0
-    curvature_rate_limit: float = 0.153  # 1/(m s) = fallback.limits.PHYSICAL_CURVATURE_RATE
+    curvature_rate_limit: float = PHYSICAL_CURVATURE_RATE  # 1/(m s), the fallback's steering-actuator bound
     seed: int = 0
     val_fraction: float = 0.25
     perturb_prob: float = 0.6
@@ -134,14 +135,20 @@ def recovery_keep(target: torch.Tensor, v0: torch.Tensor, cfg: TrainConfig) -> t
     step = torch.hypot(*(torch.diff(target[..., :2], dim=1, prepend=torch.zeros_like(target[:, :1, :2])).unbind(-1)))
     dist = torch.cumsum(step, dim=1)
     length = cfg.recovery_base_m + cfg.recovery_time_s * v0.clamp(min=0.0)
-    u = (dist / length[:, None]).clamp(0.0, 1.0)
+    return _fade_out(dist / length[:, None])
+
+
+def _fade_out(u: torch.Tensor) -> torch.Tensor:
+    """Smoothstep from 1 at u <= 0 to 0 at u >= 1 (zero slope at both ends)."""
+    u = u.clamp(0.0, 1.0)
     return 1.0 - u * u * (3.0 - 2.0 * u)
 
 
 def at_rest_at_end(target: torch.Tensor, cfg: TrainConfig) -> torch.Tensor:
     """(B,) bool: the target moved less than ``stop_end_speed`` x 1 s over the horizon's last second."""
     last = min(max(1, int(round(1.0 / PLAN_DT_S))), target.shape[1] - 1)
-    return torch.linalg.norm(target[:, -1, :2] - target[:, -1 - last, :2], dim=-1) < cfg.stop_end_speed * 1.0
+    moved = torch.linalg.norm(target[:, -1, :2] - target[:, -1 - last, :2], dim=-1)
+    return moved < cfg.stop_end_speed * last * PLAN_DT_S
 
 
 def sample_weights(batch: dict[str, torch.Tensor], cfg: TrainConfig) -> torch.Tensor | None:
@@ -208,9 +215,9 @@ def perturb(batch: dict[str, torch.Tensor], cfg: TrainConfig, gen: torch.Generat
     # one displaced behind closes the distance to the demonstrator's stop over stop_catch_up_s
     hold = (stopping & (dx > 0))[:, None]
     tx = torch.where(hold, torch.maximum(tg[..., 0], dx[:, None]), tx)
-    u = (torch.arange(1, tg.shape[1] + 1, device=dev, dtype=tg.dtype) * PLAN_DT_S / cfg.stop_catch_up_s).clamp(max=1.0)
+    t_s = torch.arange(1, tg.shape[1] + 1, device=dev, dtype=tg.dtype) * PLAN_DT_S
     catch_up = (stopping & (dx < 0))[:, None]
-    tx = torch.where(catch_up, tg[..., 0] + dx[:, None] * (1.0 - u * u * (3.0 - 2.0 * u))[None], tx)
+    tx = torch.where(catch_up, tg[..., 0] + dx[:, None] * _fade_out(t_s / cfg.stop_catch_up_s)[None], tx)
     ty = tg[..., 1] + keep * dy[:, None]
     th = tg[..., 2] + keep * dth[:, None]
     # heading of the recovery path where it moves; the (displaced) demonstrator heading where it stands
