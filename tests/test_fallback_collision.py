@@ -346,6 +346,20 @@ def test_being_rear_ended_is_not_the_egos_collision():
     assert "collision_agent" not in fails(obs, ms.constant(obs))[0]
 
 
+def test_a_car_closing_in_from_behind_is_never_the_egos_leader():
+    """s33, intersection (development seeds): the ego slowing to 1.4 m/s for a queue, a car 45 m behind
+    it in its lane at 13 m/s. The constant-speed forecast drives that car through the ego and out in
+    front, where it counted as a leader 1-2 m ahead: every plan but the hardest stop failed headway.
+    A car in the next lane that overtakes and cuts in is still judged (the cut-in tests)."""
+    follower = ms.agent("F", -30.0, 0.0, v=13.0)
+    obs = ms.observation(v=1.5, agents=(follower,))
+    assert fails(obs, ms.constant(obs))[0] == set()
+    beside = ms.observation(v=1.5, agents=(ms.agent("N", -30.0, ms.LANE_W, v=13.0, lane_id="e_1"),))
+    ahead = ms.observation(v=1.5, agents=(ms.agent("L", 4.0 + 4.65, 0.0, v=0.5),))
+    assert "headway" in fails(ahead, ms.constant(ahead, a0=0.5))[0]  # the same metric ahead still fails
+    assert fails(beside, ms.constant(beside))[0] == set()
+
+
 def test_changing_lanes_in_front_of_a_faster_car_is_the_egos_collision():
     """s26, arterial (the held-out matrix's last ml+fallback collision): a lane change into the gap in
     front of a faster car in the next lane was excused as that car running into the ego's rear. The

@@ -10,7 +10,9 @@ metric's (SUMO SSM's) following encounters only: a vehicle within 45 deg of the 
 the band of half widths + 0.2 m, headway above 0.5 m/s (sncosim.metrics.footprints). State 0 (now) is
 not checked (no plan can change it); being run into from behind by a same-direction agent is not
 the ego's fault (nuPlan's at-fault rule) and does not count, nor is a pedestrian walking into the
-ego at rest; a vehicle driving into the ego at rest counts (s28: a stop inside a turning bus's sweep is
+ego at rest, nor is a vehicle behind the ego in its path now ever its leader (a constant-speed
+forecast drives a car closing in from behind through the ego and out in front: s33); a vehicle
+driving into the ego at rest counts (s28: a stop inside a turning bus's sweep is
 no refuge), and so does creeping at rest speed closer to an agent that stands still; TTC is
 only defined while the ego moves; a longitudinal metric fails only where it is both
 below its threshold and worse than at state 0, so a plan that resolves a cut-in passes. An agent
@@ -218,6 +220,9 @@ def collision_failures(
     ext_lon = 0.5 * p_len[mi] * acd + 0.5 * p_wid[mi] * sd
     ext_lat = 0.5 * p_len[mi] * sd + 0.5 * p_wid[mi] * acd
     keep = np.abs(lat) < 0.5 * vehicle.width + ext_lat + CORRIDOR_MARGIN_M
+    # a follower in the ego's path now gets ahead of it only by driving through it (a constant-speed
+    # forecast of a car closing in from behind, s33): it is never the ego's leader
+    keep &= ~_follower_now(dx, dy, eth, ath, p_len, p_wid, p_ped, vehicle)[mi]
     ni, ti, mi = ni[keep], ti[keep], mi[keep]
     gap = np.maximum(lon[keep] - 0.5 * vehicle.length - ext_lon[keep], 0.0)
     cd, lat, ext_lat = cd[keep], lat[keep], ext_lat[keep]
@@ -260,6 +265,19 @@ def collision_failures(
     d_lead = deficit[ni[lead], ti[lead]]
     out["unsafe_distance"][ni[lead][(d_lead > 0) & (d_lead > base_def + tol)]] = True
     return out, first
+
+
+def _follower_now(dx, dy, eth, ath, p_len, p_wid, p_ped, vehicle: VehicleParams) -> np.ndarray:
+    """(M,) True for a vehicle mode that is behind the ego now (centre behind the ego's centre),
+    heading within 60 deg of it and inside its RSS corridor (half widths + CORRIDOR_MARGIN_M).
+    ``dx``, ``dy`` (N, T, M) agent minus ego centres; state 0 is now, the same for every candidate."""
+    c, s = math.cos(float(eth[0, 0])), math.sin(float(eth[0, 0]))
+    lon = dx[0, 0].astype(float) * c + dy[0, 0].astype(float) * s
+    lat = -dx[0, 0].astype(float) * s + dy[0, 0].astype(float) * c
+    dth = ath[:, 0] - float(eth[0, 0])
+    ext_lat = 0.5 * p_len * np.abs(np.sin(dth)) + 0.5 * p_wid * np.abs(np.cos(dth))
+    return ((lon < 0) & (np.cos(dth) > SAME_DIRECTION_COS) & ~p_ped
+            & (np.abs(lat) < 0.5 * vehicle.width + ext_lat + CORRIDOR_MARGIN_M))
 
 
 def _ttc_headway(gap, v_ego, v_lon, follow):
