@@ -3,12 +3,17 @@
     x' = v cos(theta), y' = v sin(theta), theta' = kappa v, v' = a, a' = j
 
 integrated with explicit Euler at ``dt`` (s_{t+1} = s_t + s'_t dt), controls clipped by the
-vehicle limits gamma (jerk, acceleration, curvature and so steering angle, speed >= 0).
+vehicle limits gamma (jerk, acceleration, curvature and so steering angle, speed >= 0) and, where
+the limits give them, the steering actuator's rate: each curvature control may differ from the one
+before by at most ``min(max_curvature_rate, max_steering_jerk / v_mid) * dt`` (v_mid the mean speed
+of the two states the change lies between: the fallback's ``infeasible_curvature_rate`` and
+``infeasible_steering_jerk`` checks, which a clipped plan so passes by construction).
 The ML decoder (sncosim.ml) mirrors this function in torch; a test keeps them equal.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +30,14 @@ class KinematicLimits:
     max_decel: float  # m/s^2, positive
     max_curvature: float  # 1/m, magnitude (tan(max steer) / wheelbase)
     max_speed: float  # m/s
+    # the steering actuator: |dκ/dt| between successive controls (1/(m s)) and |dκ/dt| v (1/s²);
+    # inf = not clipped (ML checkpoints written before session 33 decode without them)
+    max_curvature_rate: float = math.inf
+    max_steering_jerk: float = math.inf
+
+    @property
+    def clips_curvature_rate(self) -> bool:
+        return math.isfinite(self.max_curvature_rate) or math.isfinite(self.max_steering_jerk)
 
     @staticmethod
     def from_vehicle(vehicle: VehicleParams) -> KinematicLimits:
@@ -93,6 +106,8 @@ def rollout(
     # the pose given the speeds: Euler sums as running sums (cumsum adds in order, so every value
     # is the one the step-by-step loop computes)
     k = np.minimum(np.maximum(kappa, -kc), kc)
+    if limits.clips_curvature_rate and n > 1:
+        k = rate_limited_curvature(k, v_arr, dt, limits)
     v_dt = v_arr[:-1]
     th = out[:, 2]
     th[1:] = k * v_dt * dt
@@ -107,3 +122,27 @@ def rollout(
     out[:-1, 6] = j_eff
     out[n, 5:] = out[n - 1, 5:]
     return Trajectory(t0=start.time, dt=dt, states=out)
+
+
+def curvature_step_bounds(v: np.ndarray, dt: float, limits: KinematicLimits) -> np.ndarray:
+    """The largest curvature change (1/m) allowed between controls t and t + 1, (len(v) - 2,):
+    ``min(max_curvature_rate, max_steering_jerk / v_mid) * dt`` with v_mid the mean of the speeds
+    v[t] and v[t + 1] of the two states whose kappa columns hold them (m/s)."""
+    v_mid = 0.5 * (v[:-2] + v[1:-1])
+    with np.errstate(divide="ignore"):
+        rate = np.minimum(limits.max_curvature_rate, limits.max_steering_jerk / np.maximum(v_mid, 0.0))
+    return rate * dt
+
+
+def rate_limited_curvature(k: np.ndarray, v: np.ndarray, dt: float, limits: KinematicLimits) -> np.ndarray:
+    """The curvature controls ``k`` (T,) 1/m with each change from the one before clipped to
+    :func:`curvature_step_bounds` of the speeds ``v`` (T + 1,) m/s; control 0 is kept. Sequential (a
+    clipped step moves every later one), in python floats where a clip acts."""
+    bound = curvature_step_bounds(v, dt, limits)
+    if np.all(np.abs(np.diff(k)) <= bound):
+        return k
+    out = k.tolist()
+    for t, b in enumerate(bound.tolist(), start=1):
+        prev = out[t - 1]
+        out[t] = min(max(out[t], prev - b), prev + b)
+    return np.array(out)

@@ -107,3 +107,23 @@ def test_warm_start_from_a_legacy_checkpoint_predicts_what_it_did(tmp_path):
         new.ego_embed[0].weight[:, 3:] += 0.1
     b["ego"][:, 3] = 1.0
     assert not torch.allclose(new(*(b[k] for k in FEATURE_FIELDS)).states, before)
+
+
+def test_checkpoint_without_steering_rate_limits_decodes_without_the_clip(tmp_path):
+    """Checkpoints written before the decoder's steering-rate clip keep their decoder: the planner
+    takes the clip from the checkpoint, the other limits from the vehicle."""
+    from sncosim.planners.ml import MLPlanner
+    from sncosim.types import VehicleParams
+
+    torch.manual_seed(6)
+    p = tmp_path / "old_limits.pt"
+    save_checkpoint(p, SafetyNetModel(TINY_MODEL), TINY_FEATURES)
+    new = MLPlanner(p).limits
+    assert new.clips_curvature_rate and new.max_curvature_rate == TINY_MODEL.kinematic_limits.max_curvature_rate
+    blob = torch.load(p, weights_only=True)
+    del blob["model_config"]["limits"]["max_curvature_rate"], blob["model_config"]["limits"]["max_steering_jerk"]
+    torch.save(blob, p)
+    m, _, _ = load_model(p)
+    assert not m.limits.clips_curvature_rate
+    old = MLPlanner(p).limits
+    assert not old.clips_curvature_rate and old.max_curvature == VehicleParams().max_curvature

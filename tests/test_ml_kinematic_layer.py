@@ -4,8 +4,11 @@ import numpy as np
 import pytest
 import torch
 
+from sncosim.fallback.feasibility import feasibility_failures
+from sncosim.fallback.limits import COMFORT
 from sncosim.kinematics import KinematicLimits, rollout
 from sncosim.ml.kinematic_layer import kinematic_rollout
+from sncosim.ml.model import ModelConfig
 from sncosim.types import EgoState, VehicleParams
 
 torch.set_num_threads(1)
@@ -91,3 +94,67 @@ def test_gradients_flow_to_controls():
     out = kinematic_rollout(st, j, k, DT, LIM)
     (out[:, -1, 0] + out[:, -1, 1]).sum().backward()
     assert j.grad.abs().sum() > 0 and k.grad.abs().sum() > 0
+
+
+RATE_LIM = ModelConfig().kinematic_limits  # a new model's decoder: the steering-rate clip on
+
+
+def _random_plans(seed, b=8, n=40):
+    rng = np.random.default_rng(seed)
+    jerk = rng.normal(0, 3, (b, n))
+    kappa = rng.normal(0, 0.08, (b, n))  # swings far faster than the steering actuator
+    starts = [EgoState(0.0, rng.normal(), rng.normal(), rng.normal(), abs(rng.normal(8, 8)), rng.normal(0, 1))
+              for _ in range(b)]
+    return jerk, kappa, starts
+
+
+def test_new_models_decode_through_the_fallbacks_steering_bounds():
+    assert RATE_LIM.max_curvature_rate == COMFORT.max_curvature_rate
+    assert RATE_LIM.max_steering_jerk == COMFORT.max_steering_jerk
+    assert not LIM.clips_curvature_rate and RATE_LIM.clips_curvature_rate
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_rate_clip_equals_numpy_and_passes_the_fallbacks_checks(seed):
+    jerk, kappa, starts = _random_plans(seed)
+    st = torch.tensor(np.stack([s.as_row() for s in starts]))
+    out = kinematic_rollout(st, torch.tensor(jerk), torch.tensor(kappa), DT, RATE_LIM).numpy()
+    for i, s in enumerate(starts):
+        ref = rollout(s, jerk[i], kappa[i], DT, RATE_LIM).states
+        np.testing.assert_allclose(out[i], ref, atol=1e-9)
+        fails = feasibility_failures(ref, DT, s, COMFORT)
+        assert not fails["infeasible_curvature_rate"][0] and not fails["infeasible_steering_jerk"][0]
+        assert not fails["infeasible_curvature"][0]
+        # without the clip the same controls fail (the test's plans do need it)
+        unclipped = feasibility_failures(rollout(s, jerk[i], kappa[i], DT, LIM).states, DT, s, COMFORT)
+        assert unclipped["infeasible_curvature_rate"][0]
+
+
+def test_rate_clip_leaves_a_feasible_plan_alone():
+    """A clothoid-like ramp within the bound decodes exactly as without the clip."""
+    s = EgoState(0.0, 0.0, 0.0, 0.0, 6.0, 0.0)
+    kappa = np.clip(np.arange(40) * 0.5 * RATE_LIM.max_curvature_rate * DT, 0, 0.15)
+    jerk = np.zeros(40)
+    np.testing.assert_array_equal(rollout(s, jerk, kappa, DT, RATE_LIM).states, rollout(s, jerk, kappa, DT, LIM).states)
+
+
+def test_rate_clip_follows_a_step_at_the_actuators_rate():
+    """A step in the curvature command becomes a ramp of max_curvature_rate * dt per step at low
+    speed, and of max_steering_jerk / v * dt at speed."""
+    for v, rate in ((2.0, RATE_LIM.max_curvature_rate), (20.0, RATE_LIM.max_steering_jerk / 20.0)):
+        s = EgoState(0.0, 0.0, 0.0, 0.0, v, 0.0)
+        kappa = np.r_[np.zeros(5), np.full(35, 0.1)]
+        k = rollout(s, np.zeros(40), kappa, DT, RATE_LIM).states[:, 5]
+        steps = np.diff(k[:-1])
+        np.testing.assert_allclose(steps[4:4 + 3], rate * DT, rtol=1e-9)
+        assert np.all(steps >= -1e-15) and np.all(steps <= rate * DT * (1 + 1e-9))
+        assert k[-1] == pytest.approx(min(0.1, rate * DT * 35))
+
+
+def test_gradients_flow_through_the_rate_clip_and_stay_finite_at_rest():
+    k = torch.full((2, 10), 0.01, requires_grad=True)
+    st = torch.zeros(2, 7)
+    st[0, 3] = 5.0  # one moving, one at rest (the steering-jerk bound divides by the speed)
+    out = kinematic_rollout(st, torch.zeros(2, 10), k, DT, RATE_LIM)
+    out[:, -1, 1].sum().backward()
+    assert torch.isfinite(k.grad).all() and k.grad[0].abs().sum() > 0

@@ -11,13 +11,14 @@ Inputs are the arrays of :mod:`sncosim.ml.features` as torch tensors, in the ego
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
 import torch
 from torch import nn
 
+from sncosim.fallback.limits import COMFORT
 from sncosim.kinematics import KinematicLimits
 from sncosim.ml.features import ATTR_DIM, EGO_DIM, POINT_DIM
 from sncosim.ml.kinematic_layer import kinematic_rollout
@@ -32,7 +33,12 @@ EGO_SCALE = (1 / 10.0, 1 / 3.0, 1 / 15.0, 1 / 0.5, 1 / 0.1, 1 / 10.0, 1 / 10.0)
 
 
 def _default_limits() -> dict:
-    return asdict(KinematicLimits.from_vehicle(VehicleParams()))
+    """The vehicle's limits and the steering bounds the fallback checks a proposal against (its
+    comfort preset, sncosim.fallback.limits: the actuator's dκ/dt, nuPlan's yaw acceleration): a new
+    model's plans pass the curvature-rate and steering-jerk checks by construction."""
+    limits = KinematicLimits.from_vehicle(VehicleParams())
+    return asdict(replace(limits, max_curvature_rate=COMFORT.max_curvature_rate,
+                          max_steering_jerk=COMFORT.max_steering_jerk))
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -74,11 +75,18 @@ class MLPlanner:
         self.checkpoint_path = Path(checkpoint_path) if checkpoint_path else DEFAULT_CHECKPOINT
         self.model, self.feature_cfg, self.meta = shared_model(self.checkpoint_path)
         self.fast = _fast_controls(self.model) if fast else None
-        self.limits = KinematicLimits.from_vehicle(VehicleParams())
+        self.limits = self._decoder_limits(VehicleParams())
         self.dt = self.model.cfg.dt
 
+    def _decoder_limits(self, vehicle: VehicleParams) -> KinematicLimits:
+        """The vehicle's limits with the steering-rate clip the model was trained through (none for
+        checkpoints written before it)."""
+        trained = self.model.cfg.kinematic_limits
+        return replace(KinematicLimits.from_vehicle(vehicle), max_curvature_rate=trained.max_curvature_rate,
+                       max_steering_jerk=trained.max_steering_jerk)
+
     def initialize(self, init: PlannerInit) -> None:
-        self.limits = KinematicLimits.from_vehicle(init.vehicle)
+        self.limits = self._decoder_limits(init.vehicle)
         if abs(self.model.cfg.dt - PLAN_DT_S) > 1e-9:  # pragma: no cover - a checkpoint for another rate
             raise ValueError(f"{self.checkpoint_path}: model step {self.model.cfg.dt} s, planner step {PLAN_DT_S} s")
 
