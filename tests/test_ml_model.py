@@ -184,3 +184,31 @@ def test_curvature_rate_over_the_actuator_bound_is_penalised_only_when_asked():
     _, parts = loss_fn(Prediction(pred.jerk, pred.kappa, smooth), target, TrainConfig(curvature_rate_weight=2.0))
     assert parts["kdot_over2"] == 0.0
 
+
+
+def test_running_ahead_of_the_demonstration_behind_a_leader_costs_more_only_when_asked():
+    from sncosim.ml.features import EGO_GAP
+    from sncosim.ml.model import Prediction
+    from sncosim.ml.train import following_leader, overshoot
+
+    T = TINY_MODEL.horizon
+    target = torch.zeros(3, T, 4)
+    target[:, :, 0] = torch.arange(1, T + 1) * 0.5  # 5 m/s straight on
+    ego = torch.zeros(3, 7)
+    ego[:, EGO_GAP] = torch.tensor([10.0, 10.0, 60.0])  # leader 10 m ahead, 10 m, none
+    states = torch.zeros(3, T + 1, 7)
+    states[:, 1:, 0] = target[:, :, 0]
+    states[0, 1:, 0] += 1.0  # 1 m ahead of the demonstration, behind a leader
+    states[1, 1:, 0] -= 1.0  # 1 m behind it, behind a leader
+    states[2, 1:, 0] += 1.0  # 1 m ahead, no leader
+    torch.testing.assert_close(overshoot(states[:, 1:], target).sum(1), torch.tensor([T * 1.0, 0.0, T * 1.0]))
+    cfg = TrainConfig(overshoot_weight=2.0, alpha_kappa=0.0, beta_jerk=0.0)
+    follow = following_leader({"ego": ego}, cfg)
+    assert follow.tolist() == [True, True, False]
+    assert following_leader({"ego": ego}, TrainConfig()) is None and following_leader({"ego": ego[:, :5]}, cfg) is None
+    pred = Prediction(torch.zeros(3, T), torch.zeros(3, T), states)
+    plain, _ = loss_fn(pred, target, TrainConfig(alpha_kappa=0.0, beta_jerk=0.0), None, follow)
+    asym, parts = loss_fn(pred, target, cfg, None, follow)
+    assert float(plain) == pytest.approx(T)  # 1 m off at every step, all three
+    assert float(asym) == pytest.approx((3 * T + 2.0 * T) / 3)  # only the first pays the extra
+    assert parts["overshoot"] == pytest.approx(T / 2)

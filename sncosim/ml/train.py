@@ -83,6 +83,12 @@ class TrainConfig:
     # loss weight of the samples that come to rest from moving (sample_weights; 1 = unweighted)
     stop_weight: float = 4.0
     stop_catch_up_s: float = 3.0  # s: a stopping sample displaced behind reaches the demonstrator's stop in this
+    # behind a leader (the gap input below overshoot_leader_gap_m) being ahead of the demonstrator
+    # along its heading costs 1 + overshoot_weight per metre, being behind it 1: the L1's median of
+    # the progress becomes a lower quantile (1 / (2 + overshoot_weight)) where the demonstrations
+    # mix "the queue moves on" with "it stays" (docs/ml.md, "Following"). 0 = off.
+    overshoot_weight: float = 0.0
+    overshoot_leader_gap_m: float = 30.0  # m, bumper gap to the leader in the ego's path
     max_steps: int = 0  # stop after this many optimiser steps (0 = no limit)
     time_budget_s: float = 0.0  # stop after this much wall time (0 = no limit)
     device: str = "auto"  # auto | cpu | cuda
@@ -108,16 +114,24 @@ def to_tensors(ss: SampleSet, idx: np.ndarray, device: torch.device) -> dict[str
 
 
 def loss_fn(pred: Prediction, target: torch.Tensor, cfg: TrainConfig,
-            weights: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, float]]:
+            weights: torch.Tensor | None = None,
+            following: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, float]]:
     """Eq. 5: L1 on (x, y, theta) summed over the horizon + alpha kappa^2 + beta jerk^2 (batch mean;
-    the L1 term weighted by ``weights`` (B,) when given: ``sum(w l1) / sum(w)``)."""
+    the L1 term weighted by ``weights`` (B,) when given: ``sum(w l1) / sum(w)``); with
+    ``cfg.overshoot_weight``, the samples ``following`` (B,) a leader pay that much more per metre
+    the plan runs ahead of the demonstration along its heading."""
     pose = pred.states[:, 1:, :3]
     per_sample = (pose - target[..., :3]).abs().sum(dim=(1, 2))
+    parts = {}
+    if cfg.overshoot_weight > 0 and following is not None:
+        over = overshoot(pred.states[:, 1:], target).sum(dim=1)
+        per_sample = per_sample + cfg.overshoot_weight * torch.where(following, over, torch.zeros_like(over))
+        parts["overshoot"] = float((over * following).sum().detach() / following.sum().clamp(min=1))
     l1 = per_sample.mean() if weights is None else (weights * per_sample).sum() / weights.sum().clamp(min=1e-9)
     reg_k = (pred.kappa**2).sum(dim=1).mean()
     reg_j = (pred.jerk**2).sum(dim=1).mean()
     loss = l1 + cfg.alpha_kappa * reg_k + cfg.beta_jerk * reg_j
-    parts = {"l1": float(l1.detach()), "kappa2": float(reg_k.detach()), "jerk2": float(reg_j.detach())}
+    parts = {"l1": float(l1.detach()), "kappa2": float(reg_k.detach()), "jerk2": float(reg_j.detach()), **parts}
     if cfg.curvature_rate_weight > 0:
         # the effective curvature's rate over the steering actuator's bound, squared (1/(m s))^2
         k = pred.states[:, 1:, KAPPA]
@@ -149,6 +163,23 @@ def at_rest_at_end(target: torch.Tensor, cfg: TrainConfig) -> torch.Tensor:
     last = min(max(1, int(round(1.0 / PLAN_DT_S))), target.shape[1] - 1)
     moved = torch.linalg.norm(target[:, -1, :2] - target[:, -1 - last, :2], dim=-1)
     return moved < cfg.stop_end_speed * last * PLAN_DT_S
+
+
+def overshoot(states: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """(B, T) metres the plan's states (B, T, >= 2) are ahead of the target poses (B, T, >= 3: x, y,
+    theta) along the target's heading; 0 where the plan is behind."""
+    along = (states[..., 0] - target[..., 0]) * torch.cos(target[..., 2]) + (
+        states[..., 1] - target[..., 1]) * torch.sin(target[..., 2])
+    return along.clamp(min=0.0)
+
+
+def following_leader(batch: dict[str, torch.Tensor], cfg: TrainConfig) -> torch.Tensor | None:
+    """(B,) bool: a leader in the ego's path within ``overshoot_leader_gap_m`` (the gap input); None
+    without overshoot_weight or for inputs without the leader columns."""
+    ego = batch["ego"]
+    if cfg.overshoot_weight <= 0 or ego.shape[1] <= EGO_GAP:
+        return None
+    return ego[:, EGO_GAP] < cfg.overshoot_leader_gap_m
 
 
 def sample_weights(batch: dict[str, torch.Tensor], cfg: TrainConfig) -> torch.Tensor | None:
@@ -368,7 +399,8 @@ def train(
             if tcfg.perturb_prob > 0:
                 batch = perturb(batch, tcfg, gen)
             pred = predict(model, batch)
-            loss, parts = loss_fn(pred, batch["target"], tcfg, sample_weights(batch, tcfg))
+            loss, parts = loss_fn(pred, batch["target"], tcfg, sample_weights(batch, tcfg),
+                                  following_leader(batch, tcfg))
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
