@@ -165,27 +165,6 @@ def test_samples_coming_to_rest_from_moving_weigh_stop_weight_in_the_loss():
     assert float(weighted) == pytest.approx(float((w * per).sum() / w.sum()))
 
 
-def test_curvature_rate_over_the_actuator_bound_is_penalised_only_when_asked():
-    from sncosim.ml.model import Prediction
-
-    T = TINY_MODEL.horizon
-    target = torch.zeros(1, T, 4)
-    states = torch.zeros(1, T + 1, 7)
-    states[0, 1:, 5] = torch.tensor([0.0, 0.05] * (T // 2))  # 0.5 1/(m s) back and forth: over 0.153
-    pred = Prediction(torch.zeros(1, T), torch.zeros(1, T), states)
-    plain, parts = loss_fn(pred, target, TrainConfig(alpha_kappa=0.0))
-    assert "kdot_over2" not in parts
-    steered, parts = loss_fn(pred, target, TrainConfig(alpha_kappa=0.0, curvature_rate_weight=2.0))
-    want = (T - 1) * (0.5 - TrainConfig().curvature_rate_limit) ** 2
-    assert parts["kdot_over2"] == pytest.approx(want, rel=1e-4)
-    assert float(steered - plain) == pytest.approx(2.0 * want, rel=1e-4)
-    smooth = states.clone()
-    smooth[0, 1:, 5] = torch.linspace(0.0, 0.05, T)  # 0.013 1/(m s): under the bound
-    _, parts = loss_fn(Prediction(pred.jerk, pred.kappa, smooth), target, TrainConfig(curvature_rate_weight=2.0))
-    assert parts["kdot_over2"] == 0.0
-
-
-
 def test_running_ahead_of_the_demonstration_behind_a_leader_costs_more_only_when_asked():
     from sncosim.ml.features import EGO_GAP
     from sncosim.ml.model import Prediction

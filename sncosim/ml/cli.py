@@ -83,7 +83,6 @@ def _train_config(args):
 
     # flags left unset keep TrainConfig's defaults
     given = {k: v for k, v in (("perturb_stop_longitudinal_m", args.perturb_stop), ("stop_weight", args.stop_weight),
-                               ("curvature_rate_weight", args.curvature_rate_weight),
                                ("overshoot_weight", args.overshoot_weight)) if v is not None}
     return TrainConfig(
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, max_steps=args.max_steps,
@@ -191,9 +190,6 @@ def _common_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--perturb-stop", type=non_negative_float, default=None,
                    help="m: longitudinal perturbation of the samples that come to rest, held at their stop "
                         "(docs/ml.md, 'Leader'; default TrainConfig's 2; 0 = off, as before session 32)")
-    p.add_argument("--curvature-rate-weight", type=non_negative_float, default=None,
-                   help="loss weight of the curvature rate over the steering actuator's 0.153 1/(m s), squared "
-                        "(default 0 = off)")
     p.add_argument("--overshoot-weight", type=non_negative_float, default=None,
                    help="extra L1 weight per metre the plan runs ahead of the demonstration behind a leader "
                         "within 30 m (default 0 = off)")

@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sncosim.fallback.limits import PHYSICAL_CURVATURE_RATE
 from sncosim.ml.checkpoint import load_into, save_checkpoint
 from sncosim.ml.dataset import SampleSet
 from sncosim.ml.features import (
@@ -38,7 +37,7 @@ from sncosim.ml.features import (
     FeatureConfig,
 )
 from sncosim.ml.model import ModelConfig, Prediction, SafetyNetModel, count_parameters
-from sncosim.types import KAPPA, PLAN_DT_S
+from sncosim.types import PLAN_DT_S
 
 ADE_HORIZONS_S = (1.0, 2.0, 3.0, 4.0)
 STOP_MOVING_MPS = 0.05  # m/s: slower counts as standing (sample_weights)
@@ -53,10 +52,6 @@ class TrainConfig:
     weight_decay: float = 1e-4
     alpha_kappa: float = 1.0  # weight of sum kappa^2 (1/m^2)
     beta_jerk: float = 0.01  # weight of sum jerk^2 (m^2/s^6)
-    # weight of sum max(|dkappa/dt| - curvature_rate_limit, 0)^2: plans that steer faster than the
-    # actuator fail the fallback's feasibility check (0 = off, as before session 32's second model)
-    curvature_rate_weight: float = 0.0
-    curvature_rate_limit: float = PHYSICAL_CURVATURE_RATE  # 1/(m s), the fallback's steering-actuator bound
     seed: int = 0
     val_fraction: float = 0.25
     perturb_prob: float = 0.6
@@ -132,13 +127,6 @@ def loss_fn(pred: Prediction, target: torch.Tensor, cfg: TrainConfig,
     reg_j = (pred.jerk**2).sum(dim=1).mean()
     loss = l1 + cfg.alpha_kappa * reg_k + cfg.beta_jerk * reg_j
     parts = {"l1": float(l1.detach()), "kappa2": float(reg_k.detach()), "jerk2": float(reg_j.detach()), **parts}
-    if cfg.curvature_rate_weight > 0:
-        # the effective curvature's rate over the steering actuator's bound, squared (1/(m s))^2
-        k = pred.states[:, 1:, KAPPA]
-        over = (torch.diff(k, dim=1).abs() / PLAN_DT_S - cfg.curvature_rate_limit).clamp(min=0.0)
-        reg_kdot = (over**2).sum(dim=1).mean()
-        loss = loss + cfg.curvature_rate_weight * reg_kdot
-        parts["kdot_over2"] = float(reg_kdot.detach())
     return loss, parts
 
 
